@@ -151,6 +151,8 @@ pub struct Outcome {
     pub max_m: f64,
     /// Largest heading error, radians.
     pub max_heading_rad: f64,
+    /// Sim time the position error first exceeded 0.25 m, seconds.
+    pub first_error_over_s: Option<f64>,
     /// Localizer update times (wall clock of this process).
     pub update: TimingSummary,
     /// Localizer update times (CPU time of this thread).
@@ -175,6 +177,9 @@ impl IdSource for Ids {
         self.0
     }
 }
+
+/// The position error the targets allow at most, metres.
+pub const ERROR_BOUND_M: f64 = 0.25;
 
 /// Control period of the firmware, ms.
 const STEP_MS: u64 = 10;
@@ -247,6 +252,7 @@ pub fn run(setup: &Setup) -> Outcome {
     let mut epoch_reported = false;
     let mut last_pose = (sx, sy);
     let mut last_estimate = Estimate::at(sx, sy, sth);
+    let mut first_error_over: Option<f64> = None;
     let mut guard = setup.guard.then(|| Guard::new(&map));
     let mut scanning = false;
     let mut pending_after_scan: Option<tankerino_ipc_types::CommandRequest> = None;
@@ -387,6 +393,11 @@ pub fn run(setup: &Setup) -> Outcome {
             epoch_reported = true;
             truth.estimate(now, e.x, e.y);
             last_estimate = e;
+            if first_error_over.is_none()
+                && (e.x - board.state.x).hypot(e.y - board.state.y) > ERROR_BOUND_M
+            {
+                first_error_over = Some(now as f64 / 1000.0);
+            }
             if let Some(t) = trace.as_mut() {
                 use std::io::Write;
                 let st = board.state;
@@ -499,6 +510,7 @@ pub fn run(setup: &Setup) -> Outcome {
         rms_m,
         max_m,
         max_heading_rad: max_heading,
+        first_error_over_s: first_error_over,
         update: timing.summary(),
         update_cpu: timing_cpu.summary(),
         explored_pct,

@@ -105,7 +105,7 @@ fn main() -> ExitCode {
             let opt = |v: Option<f64>| v.map_or("null".to_string(), |s| format!("{:.1}", s / 60.0));
             if json {
                 println!(
-                    "{{\"map\":\"{name}\",\"localizer\":\"{localizer}\",\"seed\":{seed},\"completed\":{},\"sim_min\":{:.1},\"coverage_pct\":{:.1},\"collisions\":{},\"outside_area_cells\":{},\"first_collision_min\":{},\"first_outside_min\":{},\"rms_error_m\":{:.3},\"max_error_m\":{:.3},\"max_heading_deg\":{:.1},\"update_p50_us\":{},\"update_p99_us\":{},\"update_max_us\":{},\"update_cpu_p99_us\":{},\"explored_pct\":{:.1},\"wall_s\":{:.1}}}",
+                    "{{\"map\":\"{name}\",\"localizer\":\"{localizer}\",\"seed\":{seed},\"completed\":{},\"sim_min\":{:.1},\"coverage_pct\":{:.1},\"collisions\":{},\"outside_area_cells\":{},\"first_collision_min\":{},\"first_outside_min\":{},\"first_error_over_25cm_min\":{},\"rms_error_m\":{:.3},\"max_error_m\":{:.3},\"max_heading_deg\":{:.1},\"update_p50_us\":{},\"update_p99_us\":{},\"update_max_us\":{},\"update_cpu_p99_us\":{},\"explored_pct\":{:.1},\"wall_s\":{:.1}}}",
                     o.completed,
                     o.sim_s / 60.0,
                     o.coverage_pct,
@@ -113,6 +113,7 @@ fn main() -> ExitCode {
                     o.outside_cells,
                     opt(o.first_collision_s),
                     opt(o.first_outside_s),
+                    opt(o.first_error_over_s),
                     o.rms_m,
                     o.max_m,
                     o.max_heading_rad.to_degrees(),
@@ -125,7 +126,7 @@ fn main() -> ExitCode {
                 );
             } else {
                 println!(
-                    "{name:24} {localizer:8} seed {seed}: {} {:.1} min, coverage {:.1}%, collisions {} (first {} min), outside {} (first {} min), rms {:.3} m, max {:.3} m, heading max {:.1} deg, update p50 {} us p99 {} us max {} us (cpu p99 {} us), false obstacles {}, {:.1} s",
+                    "{name:24} {localizer:8} seed {seed}: {} {:.1} min, coverage {:.1}%, collisions {} (first {} min), outside {} (first {} min), error over 0.25 m first at {} min, rms {:.3} m, max {:.3} m, heading max {:.1} deg, update p50 {} us p99 {} us max {} us (cpu p99 {} us), false obstacles {}, {:.1} s",
                     if o.completed { "done" } else { "open" },
                     o.sim_s / 60.0,
                     o.coverage_pct,
@@ -133,6 +134,7 @@ fn main() -> ExitCode {
                     opt(o.first_collision_s),
                     o.outside_cells,
                     opt(o.first_outside_s),
+                    opt(o.first_error_over_s),
                     o.rms_m,
                     o.max_m,
                     o.max_heading_rad.to_degrees(),

@@ -1,0 +1,41 @@
+#!/usr/bin/env bash
+# The planner benchmark: every planner on every map, the side-by-side with
+# the CaSSAndRA planner on the vector gardens, the 300 m x 200 m lawn, and
+# the repair after a new obstacle. Measures; does not judge (no thresholds),
+# except that it says which targets the side-by-side meets.
+#
+#   bench/planners.sh [OUT_DIR]        (default: target/bench-planners)
+#
+# Needs ../shared beside this repository, Python 3 with venv, and network
+# access the first time (pip install of bench/requirements.txt into
+# $BENCH_VENV, default /tmp/venv-bench).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+OUT="${1:-target/bench-planners}"
+SHARED="../shared"
+VENV="${BENCH_VENV:-/tmp/venv-bench}"
+mkdir -p "$OUT/paths"
+if [ ! -x "$VENV/bin/python" ]; then
+    python3 -m venv "$VENV"
+    "$VENV/bin/pip" install -q -r bench/requirements.txt
+fi
+cargo build --release -q -p tankerino-planner --example planner_bench
+BIN="${CARGO_TARGET_DIR:-target}/release/examples/planner_bench"
+
+echo "## Every planner on every map (cut 0.25 m)"
+echo
+"$BIN" table --maps "$SHARED/maps/gardens" "$SHARED/maps/ipa" --out "$OUT/paths" | tee "$OUT/table.md"
+echo
+echo "## Side by side with the CaSSAndRA planner (coverage_eval.py, cut 0.25 m)"
+echo
+"$VENV/bin/python" bench/planners_side_by_side.py "$OUT/paths" "$SHARED/maps/gardens" | tee "$OUT/side_by_side.md" || true
+echo
+echo "## 300 m x 200 m lawn, 60 trees, 10 cm cells"
+echo
+for p in swath grid estar; do "$BIN" scale --out "$OUT" --planner "$p"; done | tee "$OUT/scale.md"
+"$BIN" scale --out "$OUT" --planner swath --polygons | tee -a "$OUT/scale.md"
+"$VENV/bin/python" bench/planners_scale_peer.py "$OUT/scale_300x200.json" | tee -a "$OUT/scale.md"
+echo
+echo "## Repair after a new obstacle"
+echo
+"$BIN" repair --map "$SHARED/maps/gardens/bush_and_wall_12x16.yaml" | tee "$OUT/repair.md"
