@@ -116,10 +116,11 @@ pub struct SimArgs {
 /// `tankerino plan`.
 #[derive(Args, Debug, Clone)]
 pub struct PlanArgs {
-    /// Map (PNG or ROS map YAML).
+    /// Map (PNG, ROS map YAML, or a polygon garden `.json`).
     #[arg(long, required_unless_present = "list")]
     pub map: Option<PathBuf>,
-    /// Metres per pixel of a PNG map.
+    /// Metres per pixel of a PNG map, and the raster a garden `.json` is
+    /// scored on.
     #[arg(long, default_value_t = 0.10)]
     pub resolution: f64,
     /// Coverage planner; the project's best when absent.

@@ -4,8 +4,10 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use tankerino_config::CUT_WIDTH_M;
+use tankerino_map::GridMap;
 use tankerino_map::{load_map, LoadLimits};
-use tankerino_planner::report::{plan_report, write_path_csv};
+use tankerino_planner::coverage::garden::Garden;
+use tankerino_planner::report::{plan_garden_report, plan_report, write_path_csv};
 use tankerino_planner::{planner_by_name, DEFAULT_PLANNER, PLANNER_NAMES};
 
 use crate::cli::PlanArgs;
@@ -20,6 +22,23 @@ fn parse_start(s: &str) -> Result<(f64, f64), UsageError> {
         return Err(bad());
     }
     Ok((x, y))
+}
+
+/// Reads a polygon garden (`shared/maps/gardens/*.json`) and its raster at
+/// `resolution` metres per cell, within the limits maps are loaded with.
+fn load_garden(path: &std::path::Path, resolution: f64) -> anyhow::Result<(Garden, GridMap)> {
+    let limits = LoadLimits::default();
+    let size = std::fs::metadata(path).context("cannot read it")?.len();
+    if size > limits.max_file_bytes {
+        anyhow::bail!(
+            "{size} bytes, more than the {} a map may have",
+            limits.max_file_bytes
+        );
+    }
+    let text = std::fs::read_to_string(path).context("cannot read it")?;
+    let garden = Garden::from_json(&text)?;
+    let map = garden.rasterize(resolution, limits.max_cells as usize)?;
+    Ok((garden, map))
 }
 
 /// Runs the command.
@@ -61,16 +80,21 @@ pub fn run(args: PlanArgs) -> anyhow::Result<ExitCode> {
         .into());
     }
     let start = args.start.as_deref().map(parse_start).transpose()?;
-    let map = load_map(&map_path, args.resolution, &LoadLimits::default())
-        .map_err(|e| UsageError(format!("{}: {e}", map_path.display())))?;
-    let (report, path) = plan_report(
-        &map,
-        &map_path.display().to_string(),
-        planner.as_ref(),
-        cut,
-        start,
-    )
-    .map_err(|e| UsageError(format!("cannot plan: {e}")))?;
+    let shown = map_path.display().to_string();
+    let planned = if map_path.extension().is_some_and(|e| e == "json") {
+        let (garden, map) = load_garden(&map_path, args.resolution)
+            .map_err(|e| UsageError(format!("{shown}: {e}")))?;
+        if planner.name() == "swath" {
+            plan_garden_report(&garden, &map, &shown, cut, start)
+        } else {
+            plan_report(&map, &shown, planner.as_ref(), cut, start.or(garden.start))
+        }
+    } else {
+        let map = load_map(&map_path, args.resolution, &LoadLimits::default())
+            .map_err(|e| UsageError(format!("{shown}: {e}")))?;
+        plan_report(&map, &shown, planner.as_ref(), cut, start)
+    };
+    let (report, path) = planned.map_err(|e| UsageError(format!("cannot plan: {e}")))?;
     if let Some(out) = &args.path_out {
         let mut buf = Vec::new();
         write_path_csv(&path, &mut buf).context("formatting the path")?;

@@ -25,7 +25,13 @@ use crate::supervision::Supervision;
 use crate::UsageError;
 
 /// The services of the brain on the robot, in start order.
-pub const ROBOT_SERVICES: [&str; 5] = ["serial-gateway", "localizer", "mapper", "planner", "web-gateway"];
+pub const ROBOT_SERVICES: [&str; 5] = [
+    "serial-gateway",
+    "localizer",
+    "mapper",
+    "planner",
+    "web-gateway",
+];
 
 /// `tankerino.toml`, the robot's configuration (see `deploy/tankerino.toml`).
 #[derive(Debug, Deserialize)]
@@ -109,16 +115,24 @@ impl Default for SupervisorSection {
 
 /// Reads and checks the configuration file.
 pub fn load(path: &Path) -> Result<RobotConfig, UsageError> {
-    let text = std::fs::read_to_string(path).map_err(|e| UsageError(format!("{}: {e}", path.display())))?;
-    let cfg: RobotConfig = toml::from_str(&text).map_err(|e| UsageError(format!("{}: {}", path.display(), e.message())))?;
-    if cfg.supervisor.max_backoff_ms < cfg.supervisor.base_backoff_ms || cfg.supervisor.heartbeat_deadline_ms == 0 {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| UsageError(format!("{}: {e}", path.display())))?;
+    let cfg: RobotConfig = toml::from_str(&text)
+        .map_err(|e| UsageError(format!("{}: {}", path.display(), e.message())))?;
+    if cfg.supervisor.max_backoff_ms < cfg.supervisor.base_backoff_ms
+        || cfg.supervisor.heartbeat_deadline_ms == 0
+    {
         return Err(UsageError(format!(
             "{}: [supervisor] needs base_backoff_ms <= max_backoff_ms and heartbeat_deadline_ms > 0",
             path.display()
         )));
     }
     if cfg.mission.listen.parse::<std::net::SocketAddr>().is_err() {
-        return Err(UsageError(format!("{}: listen `{}` is not HOST:PORT", path.display(), cfg.mission.listen)));
+        return Err(UsageError(format!(
+            "{}: listen `{}` is not HOST:PORT",
+            path.display(),
+            cfg.mission.listen
+        )));
     }
     Ok(cfg)
 }
@@ -126,10 +140,15 @@ pub fn load(path: &Path) -> Result<RobotConfig, UsageError> {
 /// Runs until SIGTERM or SIGINT.
 pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
     let robot = load(&args.config)?;
-    tankerino_map::load_map(&robot.mission.map, 0.1, &tankerino_map::LoadLimits::default())
-        .map_err(|e| UsageError(format!("{}: {e}", robot.mission.map.display())))?;
+    tankerino_map::load_map(
+        &robot.mission.map,
+        0.1,
+        &tankerino_map::LoadLimits::default(),
+    )
+    .map_err(|e| UsageError(format!("{}: {e}", robot.mission.map.display())))?;
     let data_dir = &robot.mission.data_dir;
-    std::fs::create_dir_all(data_dir).with_context(|| format!("creating {}", data_dir.display()))?;
+    std::fs::create_dir_all(data_dir)
+        .with_context(|| format!("creating {}", data_dir.display()))?;
     let cfg = MissionConfig {
         instance: args.instance.clone(),
         data_dir: data_dir.clone(),
@@ -154,7 +173,8 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         autostart: false,
         mode: "arduino".into(),
     };
-    std::fs::create_dir_all(cfg.state_dir()).with_context(|| format!("creating {}", cfg.state_dir().display()))?;
+    std::fs::create_dir_all(cfg.state_dir())
+        .with_context(|| format!("creating {}", cfg.state_dir().display()))?;
     cfg.save()?;
     let iox = cfg.iox_config()?;
     let exe = std::env::current_exe().context("finding the tankerino binary")?;
@@ -185,7 +205,11 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
     tracing::info!(device = %cfg.serial_device.display(), data = %data_dir.display(), "robot mission starting");
     while node.wait(Duration::from_millis(20)).is_ok() {
         supervision.step(&mut supervisor)?;
-        if !ready && ROBOT_SERVICES.iter().all(|n| supervisor.pid_of(n).is_some()) {
+        if !ready
+            && ROBOT_SERVICES
+                .iter()
+                .all(|n| supervisor.pid_of(n).is_some())
+        {
             ready = true;
             notifier.notify("READY=1\nSTATUS=all services running");
         }

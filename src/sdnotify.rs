@@ -16,7 +16,11 @@ impl Notifier {
     pub fn from_env() -> Self {
         let socket = std::env::var_os("NOTIFY_SOCKET")
             .filter(|p| !p.is_empty() && !p.to_string_lossy().starts_with('@'))
-            .and_then(|p| UnixDatagram::unbound().ok().map(|s| (s, std::path::PathBuf::from(p))));
+            .and_then(|p| {
+                UnixDatagram::unbound()
+                    .ok()
+                    .map(|s| (s, std::path::PathBuf::from(p)))
+            });
         let watchdog = std::env::var("WATCHDOG_USEC")
             .ok()
             .and_then(|v| v.parse::<u64>().ok())

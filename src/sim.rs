@@ -19,13 +19,15 @@ use tankerino_ipc_types::{
     CommandState, GroundTruth, LinkStats, MissionState, MissionStatus, SERVICE_NAMES,
 };
 use tankerino_map::{load_map, LoadLimits};
-use tankerino_supervisor::{ChildSpec, Deadlines, RestartPolicy, RestartType, Strategy, Supervisor};
+use tankerino_supervisor::{
+    ChildSpec, Deadlines, RestartPolicy, RestartType, Strategy, Supervisor,
+};
 
 use crate::cli::{Noise, SimArgs};
 use crate::history;
 use crate::kill::{KillSchedule, KillSpec};
-use crate::supervision::Supervision;
 use crate::report::{Coverage, Link, Localization, PathStats, Report, Safety, SupervisorStats};
+use crate::supervision::Supervision;
 use crate::UsageError;
 
 /// Wall time the children get to stop after SIGTERM.
@@ -89,7 +91,12 @@ fn validate(args: &SimArgs) -> Result<(), UsageError> {
 
 /// The children of a mission: `tankerino service NAME --data-dir DATA` for
 /// each of `names`, in start order, under `policy`.
-pub fn child_specs(exe: &Path, data_dir: &Path, names: &[&'static str], policy: RestartPolicy) -> Vec<ChildSpec> {
+pub fn child_specs(
+    exe: &Path,
+    data_dir: &Path,
+    names: &[&'static str],
+    policy: RestartPolicy,
+) -> Vec<ChildSpec> {
     names
         .iter()
         .map(|&name| {
@@ -374,7 +381,10 @@ fn write_report(dir: &Path, data_dir: &Path, report: &Report) -> anyhow::Result<
     let json = serde_json::to_string_pretty(&value).context("formatting the report")?;
     tankerino_config::write_atomic(&path, json.as_bytes())
         .with_context(|| format!("writing {}", path.display()))?;
-    let html = tankerino_web_gateway::report_html(&value, &tankerino_web_gateway::ReportData::load(data_dir));
+    let html = tankerino_web_gateway::report_html(
+        &value,
+        &tankerino_web_gateway::ReportData::load(data_dir),
+    );
     let html_path = dir.join("report.html");
     tankerino_config::write_atomic(&html_path, html.as_bytes())
         .with_context(|| format!("writing {}", html_path.display()))?;
@@ -391,8 +401,16 @@ fn percentile(v: &[u64], p: usize) -> u64 {
 }
 
 /// The report's supervisor section as things stand.
-fn supervision_section(supervisor: &Supervisor, supervision: &Supervision, kills_injected: u64) -> SupervisorStats {
-    let mut recoveries: Vec<u64> = supervisor.recoveries().iter().map(|d| d.as_millis() as u64).collect();
+fn supervision_section(
+    supervisor: &Supervisor,
+    supervision: &Supervision,
+    kills_injected: u64,
+) -> SupervisorStats {
+    let mut recoveries: Vec<u64> = supervisor
+        .recoveries()
+        .iter()
+        .map(|d| d.as_millis() as u64)
+        .collect();
     recoveries.sort_unstable();
     let stats = supervision.stats();
     SupervisorStats {

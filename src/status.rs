@@ -32,9 +32,13 @@ fn to_json(t: &ServiceTable) -> serde_json::Value {
 
 /// Prints the table; exit 1 when no supervisor answers.
 pub fn run(args: StatusArgs) -> anyhow::Result<ExitCode> {
-    let iox = tankerino_ipc_types::config_for_instance(args.instance.as_deref()).map_err(|e| UsageError(e.to_string()))?;
+    let iox = tankerino_ipc_types::config_for_instance(args.instance.as_deref())
+        .map_err(|e| UsageError(e.to_string()))?;
     let node = create_node(&format!("status-{}", std::process::id()), &iox)?;
-    let sub = Ports::new(&node).service_table()?.subscriber_builder().create()?;
+    let sub = Ports::new(&node)
+        .service_table()?
+        .subscriber_builder()
+        .create()?;
     let start = Instant::now();
     let table = loop {
         if let Some(t) = sub.receive().context("receiving the service table")? {
@@ -45,17 +49,23 @@ pub fn run(args: StatusArgs) -> anyhow::Result<ExitCode> {
         }
     };
     let Some(t) = table else {
-        eprintln!("tankerino: no supervisor answered (is a mission running{}?)", match &args.instance {
-            Some(i) => format!(" with --instance {i}"),
-            None => String::new(),
-        });
+        eprintln!(
+            "tankerino: no supervisor answered (is a mission running{}?)",
+            match &args.instance {
+                Some(i) => format!(" with --instance {i}"),
+                None => String::new(),
+            }
+        );
         return Ok(ExitCode::from(1));
     };
     if args.json {
         println!("{}", to_json(&t));
         return Ok(ExitCode::SUCCESS);
     }
-    println!("{:<16} {:<11} {:>8} {:>10} {:>8}  last exit", "service", "state", "pid", "uptime s", "restarts");
+    println!(
+        "{:<16} {:<11} {:>8} {:>10} {:>8}  last exit",
+        "service", "state", "pid", "uptime s", "restarts"
+    );
     for e in &t.entries[..(t.count as usize).min(t.entries.len())] {
         println!(
             "{:<16} {:<11} {:>8} {:>10.1} {:>8}  {}",

@@ -10,8 +10,8 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use tankerino_ipc_types::open::Ports;
 use tankerino_ipc_types::{
-    CommandKind, CommandRequest, CommandStatus, Heartbeat, OperatorAction, OperatorCommand, ServiceTable,
-    SERVICE_NAMES,
+    CommandKind, CommandRequest, CommandStatus, Heartbeat, OperatorAction, OperatorCommand,
+    ServiceTable, SERVICE_NAMES,
 };
 use tankerino_supervisor::ledger::Ledger;
 use tankerino_supervisor::{Supervisor, SupervisorEvent};
@@ -88,13 +88,25 @@ impl Supervision {
                 events.extend(supervisor.heartbeat(name, b.pid));
             }
         }
-        while let Some(r) = self.requests_sub.receive().context("receiving command requests")? {
+        while let Some(r) = self
+            .requests_sub
+            .receive()
+            .context("receiving command requests")?
+        {
             self.ledger.requested(*r, now);
         }
-        while let Some(s) = self.status_sub.receive().context("receiving command status")? {
+        while let Some(s) = self
+            .status_sub
+            .receive()
+            .context("receiving command status")?
+        {
             self.ledger.status(&s);
         }
-        while let Some(op) = self.operator_sub.receive().context("receiving operator commands")? {
+        while let Some(op) = self
+            .operator_sub
+            .receive()
+            .context("receiving operator commands")?
+        {
             // The operator switching the autopilot on again ends a safe
             // stop once nothing is failing any more.
             if OperatorAction::from_u8(op.action) == Some(OperatorAction::AutopilotOn)
@@ -125,8 +137,13 @@ impl Supervision {
                     tracing::info!(service = %name, after_ms = after.as_millis() as u64, "back");
                     if name == "serial-gateway" && std::mem::take(&mut self.gateway_restarted) {
                         for r in self.ledger.replay(now) {
-                            tracing::info!(id = r.id, "replaying a command the dead gateway had not acknowledged");
-                            self.requests_pub.send_copy(r).context("replaying a command")?;
+                            tracing::info!(
+                                id = r.id,
+                                "replaying a command the dead gateway had not acknowledged"
+                            );
+                            self.requests_pub
+                                .send_copy(r)
+                                .context("replaying a command")?;
                         }
                     }
                 }
@@ -161,7 +178,9 @@ impl Supervision {
             kind: CommandKind::Stop as u8,
             value: 0,
         };
-        self.requests_pub.send_copy(stop).context("sending the safe stop")?;
+        self.requests_pub
+            .send_copy(stop)
+            .context("sending the safe stop")?;
         self.operator_pub
             .send_copy(OperatorCommand {
                 action: OperatorAction::AutopilotOff as u8,

@@ -135,3 +135,30 @@ fn plan_prints_the_contract_json_and_writes_the_path() {
     ok(&list);
     assert!(String::from_utf8_lossy(&list.stdout).contains("grid"));
 }
+
+#[test]
+fn plan_takes_a_polygon_garden_and_refuses_a_broken_one() {
+    let s = Scratch::new("g");
+    let garden = shared().join("maps/gardens/forest_rows_7x7.json");
+    let out = Command::new(bin())
+        .args(["plan", "--map", garden.to_str().unwrap(), "--json"])
+        .output()
+        .unwrap();
+    ok(&out);
+    let j: Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+    assert_eq!(j["planner"], "swath", "{j}");
+    assert_eq!(j["resolution_m"], 0.1, "{j}");
+    // Planned on the polygons, scored on their 10 cm raster.
+    assert!(j["coverage_pct"].as_f64().unwrap() > 99.0, "{j}");
+    let bad = s.dir.join("bad.json");
+    std::fs::write(&bad, br#"{"perimeter": [[0, 0], [1, 0]]}"#).unwrap();
+    let out = Command::new(bin())
+        .args(["plan", "--map", bad.to_str().unwrap(), "--json"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(out.stdout.is_empty());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(err.contains("fewer than 3 vertices"), "{err}");
+}

@@ -216,7 +216,9 @@ fn scale(out: &Path, planner: &str, polygons: bool, cut: f64) -> anyhow::Result<
         }
         let t = Instant::now();
         let path = SwathPlanner::new().plan_garden(&garden, start, cut)?;
-        (t.elapsed().as_secs_f64() * 1000.0, path, None)
+        let ms = t.elapsed().as_secs_f64() * 1000.0;
+        // Scored on the 10 cm raster, as the raster plans are (not timed).
+        (ms, path, Some(garden.rasterize(0.1, 40_000_000)?))
     } else {
         let map = garden.rasterize(0.1, 40_000_000)?;
         let p = planner_by_name(planner).context("unknown planner")?;

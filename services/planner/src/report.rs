@@ -11,7 +11,8 @@ use std::time::Instant;
 use serde::Serialize;
 use tankerino_map::GridMap;
 
-use crate::coverage::{default_start, CoveragePlanner, PlanError};
+use crate::coverage::garden::Garden;
+use crate::coverage::{default_start, CoveragePlanner, PlanError, SwathPlanner};
 use crate::metrics::score_path;
 
 /// The JSON object `tankerino plan --json` prints, field for field as
@@ -72,9 +73,67 @@ pub fn plan_report(
     let t0 = Instant::now();
     let path = planner.plan(map, start, cut_width)?;
     let compute_ms = t0.elapsed().as_secs_f64() * 1000.0;
-    let m = score_path(map, &path, start, cut_width);
-    let report = PlanReport {
-        planner: planner.name().to_string(),
+    let report = report_of_path(
+        map,
+        map_name,
+        planner.name(),
+        cut_width,
+        start,
+        &path,
+        compute_ms,
+    );
+    Ok((report, path))
+}
+
+/// Plans the polygon lawn `garden` exactly with the swath planner
+/// ([`SwathPlanner::plan_garden`]), from `start`, or the garden's own start,
+/// or [`default_start`] on `map`, and scores the path on `map`, the garden's
+/// rasterization (so the figures compare with those of the raster plans).
+pub fn plan_garden_report(
+    garden: &Garden,
+    map: &GridMap,
+    map_name: &str,
+    cut_width: f64,
+    start: Option<(f64, f64)>,
+) -> Result<(PlanReport, Vec<(f64, f64)>), PlanError> {
+    crate::coverage::validate(map, start.unwrap_or(map.origin()), cut_width)?;
+    let start = match start.or(garden.start) {
+        Some(s) => s,
+        None => default_start(map, cut_width).ok_or(PlanError::NoClearance {
+            cut_width_m: cut_width,
+            clearance_m: cut_width / 2.0,
+        })?,
+    };
+    let planner = SwathPlanner::new();
+    let t0 = Instant::now();
+    let path = planner.plan_garden(garden, start, cut_width)?;
+    let compute_ms = t0.elapsed().as_secs_f64() * 1000.0;
+    let report = report_of_path(
+        map,
+        map_name,
+        planner.name(),
+        cut_width,
+        start,
+        &path,
+        compute_ms,
+    );
+    Ok((report, path))
+}
+
+/// The report of `path`, planned from `start` by the planner named
+/// `planner` in `compute_ms`, scored on `map` ([`score_path`]).
+fn report_of_path(
+    map: &GridMap,
+    map_name: &str,
+    planner: &str,
+    cut_width: f64,
+    start: (f64, f64),
+    path: &[(f64, f64)],
+    compute_ms: f64,
+) -> PlanReport {
+    let m = score_path(map, path, start, cut_width);
+    PlanReport {
+        planner: planner.to_string(),
         map: map_name.to_string(),
         resolution_m: map.resolution(),
         cut_width_m: cut_width,
@@ -86,8 +145,7 @@ pub fn plan_report(
         turns: m.turns,
         turning_deg: round_to(m.turning_deg, 1),
         compute_ms: round_to(compute_ms, 3),
-    };
-    Ok((report, path))
+    }
 }
 
 /// Writes `path` as CSV: the header `x,y`, then one point a line, metres in
