@@ -357,7 +357,8 @@ pub(crate) mod tests {
     fn stalled_wheels_end_the_move_as_obstructed() {
         let mut b = MockBoard::new();
         let mut c = Controller::new(params());
-        c.start(1, Command::Forward { ticks: 100_000 }, 0, &mut b).unwrap();
+        c.start(1, Command::Forward { ticks: 100_000 }, 0, &mut b)
+            .unwrap();
         let mut t = 0;
         let finished = loop {
             let o = c.step(t, &mut b);

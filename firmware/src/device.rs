@@ -437,7 +437,13 @@ mod tests {
         d.handle_frame(cmd(3, Command::Stop), 2002, &mut b);
         assert!(drain(&mut d).contains(&DeviceMsg::Ack { id: 3 }));
         d.handle_frame(cmd(4, Command::Scan), 2003, &mut b);
-        assert!(matches!(drain(&mut d)[..], [DeviceMsg::Nak { id: 4, reason: NakReason::Stale }]));
+        assert!(matches!(
+            drain(&mut d)[..],
+            [DeviceMsg::Nak {
+                id: 4,
+                reason: NakReason::Stale
+            }]
+        ));
     }
 
     #[test]

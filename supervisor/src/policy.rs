@@ -95,7 +95,13 @@ impl RestartState {
 
     /// Records that the child ended at `now` (`abnormal` when by a signal
     /// or a non-zero code) and decides what follows.
-    pub fn ended(&mut self, policy: &RestartPolicy, restart: RestartType, abnormal: bool, now: u64) -> Decision {
+    pub fn ended(
+        &mut self,
+        policy: &RestartPolicy,
+        restart: RestartType,
+        abnormal: bool,
+        now: u64,
+    ) -> Decision {
         if restart == RestartType::Transient && !abnormal {
             self.started_at = None;
             return Decision::Stay;
@@ -167,11 +173,20 @@ mod tests {
         let p = RestartPolicy::default();
         let mut s = RestartState::default();
         s.started(0);
-        assert_eq!(s.ended(&p, RestartType::Transient, false, 10), Decision::Stay);
+        assert_eq!(
+            s.ended(&p, RestartType::Transient, false, 10),
+            Decision::Stay
+        );
         s.started(20);
-        assert_eq!(s.ended(&p, RestartType::Transient, true, 30), Decision::RestartAt(30));
+        assert_eq!(
+            s.ended(&p, RestartType::Transient, true, 30),
+            Decision::RestartAt(30)
+        );
         s.started(200);
-        assert!(matches!(s.ended(&p, RestartType::Permanent, false, 210), Decision::RestartAt(_)));
+        assert!(matches!(
+            s.ended(&p, RestartType::Permanent, false, 210),
+            Decision::RestartAt(_)
+        ));
     }
 
     #[test]

@@ -118,7 +118,12 @@ pub struct Supervisor {
 impl Supervisor {
     /// A supervisor of `specs`, in start order, under `strategy`; `iox` is
     /// the iceoryx2 configuration whose dead nodes it cleans up.
-    pub fn new(specs: Vec<ChildSpec>, strategy: Strategy, deadlines: Deadlines, iox: Config) -> Self {
+    pub fn new(
+        specs: Vec<ChildSpec>,
+        strategy: Strategy,
+        deadlines: Deadlines,
+        iox: Config,
+    ) -> Self {
         let slots = specs
             .into_iter()
             .map(|spec| Slot {
@@ -178,7 +183,9 @@ impl Supervisor {
         self.kill_hung(&mut events);
         let mut deaths = Vec::new();
         for (i, slot) in self.slots.iter_mut().enumerate() {
-            let Some(child) = slot.child.as_mut() else { continue };
+            let Some(child) = slot.child.as_mut() else {
+                continue;
+            };
             match child.try_wait() {
                 Ok(Some(status)) => {
                     let how = if slot.last_exit == "missed heartbeat deadline" {
@@ -206,14 +213,20 @@ impl Supervisor {
             // before the service starts again.
             remove_dead_nodes(&self.iox);
         }
-        let depends: Vec<bool> = self.slots.iter().map(|s| s.spec.depends_on_previous).collect();
+        let depends: Vec<bool> = self
+            .slots
+            .iter()
+            .map(|s| s.spec.depends_on_previous)
+            .collect();
         for (i, abnormal) in deaths {
             if std::mem::take(&mut self.slots[i].taken_down) {
                 // Restarted along with the child it depends on.
                 continue;
             }
             let slot = &mut self.slots[i];
-            let decision = slot.history.ended(&slot.spec.policy, slot.spec.restart, abnormal, now);
+            let decision = slot
+                .history
+                .ended(&slot.spec.policy, slot.spec.restart, abnormal, now);
             let at = match decision {
                 Decision::Stay => None,
                 Decision::RestartAt(t) => Some(t),
@@ -228,7 +241,10 @@ impl Supervisor {
                 }
             };
             slot.restart_at = at;
-            for j in restarted_with(self.strategy, i, &depends).into_iter().skip(1) {
+            for j in restarted_with(self.strategy, i, &depends)
+                .into_iter()
+                .skip(1)
+            {
                 let dep = &mut self.slots[j];
                 dep.restart_at = at.map(|t| t.max(dep.restart_at.unwrap_or(0)));
                 if let Some(c) = &dep.child {
@@ -241,9 +257,9 @@ impl Supervisor {
         // A failing child that has run healthy for a while is no longer failing.
         for slot in &mut self.slots {
             if slot.failing
-                && slot
-                    .started
-                    .is_some_and(|s| s.elapsed() >= Duration::from_millis(slot.spec.policy.healthy_after_ms))
+                && slot.started.is_some_and(|s| {
+                    s.elapsed() >= Duration::from_millis(slot.spec.policy.healthy_after_ms)
+                })
             {
                 slot.failing = false;
             }
@@ -258,7 +274,10 @@ impl Supervisor {
             };
             let silent_since = slot.last_beat.unwrap_or(started);
             let past_grace = started.elapsed() >= self.deadlines.startup_grace;
-            if past_grace && silent_since.elapsed() >= self.deadlines.heartbeat && slot.last_exit != "missed heartbeat deadline" {
+            if past_grace
+                && silent_since.elapsed() >= self.deadlines.heartbeat
+                && slot.last_exit != "missed heartbeat deadline"
+            {
                 let _ = signal(child.id(), Signal::SIGKILL);
                 slot.last_exit = "missed heartbeat deadline".into();
                 events.push(SupervisorEvent::Hung {
@@ -318,7 +337,8 @@ impl Supervisor {
 
     /// Sends `sig` to a running child; false when it is not running.
     pub fn signal(&self, name: &str, sig: Signal) -> bool {
-        self.pid_of(name).is_some_and(|pid| signal(pid, sig).is_ok())
+        self.pid_of(name)
+            .is_some_and(|pid| signal(pid, sig).is_ok())
     }
 
     /// Whether any child counts as failing.
@@ -328,7 +348,10 @@ impl Supervisor {
 
     /// Restarts per child, in start order.
     pub fn restarts(&self) -> Vec<(String, u32)> {
-        self.slots.iter().map(|s| (s.spec.name.clone(), s.restarts)).collect()
+        self.slots
+            .iter()
+            .map(|s| (s.spec.name.clone(), s.restarts))
+            .collect()
     }
 
     /// The service table, as published for the web gateway and `tankerino status`.
@@ -348,7 +371,10 @@ impl Supervisor {
                 name: FixedText::new(&s.spec.name),
                 state: state as u8,
                 pid: s.child.as_ref().map(|c| c.id()).unwrap_or(0),
-                uptime_ms: s.started.map(|t| t.elapsed().as_millis() as u64).unwrap_or(0),
+                uptime_ms: s
+                    .started
+                    .map(|t| t.elapsed().as_millis() as u64)
+                    .unwrap_or(0),
                 restarts: s.restarts,
                 last_exit: FixedText::new(&s.last_exit),
             };
@@ -447,13 +473,17 @@ mod tests {
     }
 
     fn iox(tag: &str) -> Config {
-        tankerino_ipc_types::config_for_instance(Some(&format!("svt{tag}{}", std::process::id()))).unwrap()
+        tankerino_ipc_types::config_for_instance(Some(&format!("svt{tag}{}", std::process::id())))
+            .unwrap()
     }
 
     #[test]
     fn a_child_that_exits_is_restarted_and_one_that_crashes_at_start_fails() {
         let mut s = Supervisor::new(
-            vec![spec("steady", "sleep 30", false), spec("crasher", "exit 3", false)],
+            vec![
+                spec("steady", "sleep 30", false),
+                spec("crasher", "exit 3", false),
+            ],
             Strategy::OneForOne,
             Deadlines {
                 heartbeat: Duration::from_secs(60),
@@ -462,10 +492,18 @@ mod tests {
             iox("a"),
         );
         let events = run_for(&mut s, 1_500);
-        assert!(events.contains(&SupervisorEvent::Failing { name: "crasher".into() }), "{events:?}");
+        assert!(
+            events.contains(&SupervisorEvent::Failing {
+                name: "crasher".into()
+            }),
+            "{events:?}"
+        );
         assert!(s.any_failing());
         let t = s.table(true);
-        assert_eq!(ServiceRunState::from_u8(t.entries[0].state), ServiceRunState::Running);
+        assert_eq!(
+            ServiceRunState::from_u8(t.entries[0].state),
+            ServiceRunState::Running
+        );
         assert_eq!(t.entries[0].restarts, 0);
         assert!(t.entries[1].restarts >= 5);
         assert_eq!(t.entries[1].last_exit.as_str(), "exited with code 3");
@@ -475,7 +513,10 @@ mod tests {
     #[test]
     fn rest_for_one_restarts_the_dependent_and_a_silent_child_is_killed() {
         let mut s = Supervisor::new(
-            vec![spec("base", "sleep 30", false), spec("dependent", "sleep 30", true)],
+            vec![
+                spec("base", "sleep 30", false),
+                spec("dependent", "sleep 30", true),
+            ],
             Strategy::RestForOne,
             Deadlines {
                 heartbeat: Duration::from_millis(300),
@@ -487,15 +528,27 @@ mod tests {
         let dependent = s.pid_of("dependent").unwrap();
         assert!(s.signal("base", Signal::SIGKILL));
         run_for(&mut s, 300);
-        assert_ne!(s.pid_of("dependent"), Some(dependent), "dependent restarted with base");
+        assert_ne!(
+            s.pid_of("dependent"),
+            Some(dependent),
+            "dependent restarted with base"
+        );
         assert_eq!(s.restarts()[1].1, 1);
         // Nobody beats: after the grace and the deadline both are killed as hung.
         let events = run_for(&mut s, 1_000);
-        assert!(events.iter().any(|e| matches!(e, SupervisorEvent::Hung { .. })), "{events:?}");
+        assert!(
+            events
+                .iter()
+                .any(|e| matches!(e, SupervisorEvent::Hung { .. })),
+            "{events:?}"
+        );
         // A child that beats is left alone, and its first beat after a
         // restart is a recovery.
         let pid = s.pid_of("base").unwrap();
-        assert!(matches!(s.heartbeat("base", pid), Some(SupervisorEvent::Recovered { .. })));
+        assert!(matches!(
+            s.heartbeat("base", pid),
+            Some(SupervisorEvent::Recovered { .. })
+        ));
         assert_eq!(s.heartbeat("base", pid), None);
         assert_eq!(s.heartbeat("base", pid + 100_000), None);
         s.shutdown(Duration::from_secs(2));
