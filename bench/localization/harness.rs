@@ -33,7 +33,7 @@ use tankerino_localizer::service::thread_cpu_time;
 use tankerino_localizer::timing::{Histogram, TimingSummary};
 use tankerino_map::GridMap;
 use tankerino_mapper::grid::Layers;
-use tankerino_planner::coverage::planner_by_name;
+use tankerino_planner::coverage::mission_planner_by_name;
 use tankerino_planner::mission::{IdSource, Mission, Output, Phase};
 use tankerino_serial_gateway::service::wire_command;
 use tankerino_simulator::board::SimBoard;
@@ -234,7 +234,7 @@ pub fn run(setup: &Setup) -> Outcome {
         .expect("a known localizer"),
     };
     let mut layers = Layers::from_map(&map);
-    let planner = planner_by_name(&setup.planner).expect("a known planner");
+    let planner = mission_planner_by_name(&setup.planner).expect("a known planner");
     let mut mission = Mission::new(planner, setup.cut_width);
     let mut ids = Ids(0);
     mission.set_map(layers.occupancy());

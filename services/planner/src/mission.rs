@@ -4,7 +4,9 @@
 //! In automatic mode it plans coverage from the current map and pose with
 //! the chosen [`CoveragePlanner`], then drives the plan's waypoints in
 //! order. Each command is one move of the thesis' CarrotCasing: a turn
-//! towards the next waypoint, or a straight step of at most 40 cm. After a
+//! towards the carrot, a point on the line to the next waypoint a little
+//! ahead of the robot, or a straight step of at most 40 cm, taken without a
+//! turn while it keeps the robot within 1.5 cm of the line. After a
 //! command ends it waits for fresh poses and computes the next move from
 //! the new estimate, so errors of one move are corrected by the next. A leg
 //! that the map now shows blocked is driven around with A*; a waypoint that
@@ -30,9 +32,20 @@ use crate::moves::{moves_to, normalize_angle, Move, Pose};
 pub const REACHED_M: f64 = 0.05;
 /// A waypoint nearer than this and behind the robot was passed, metres.
 pub const PASSED_M: f64 = 0.15;
-/// Heading errors under this are left to the next step, degrees: turning
-/// for every small error makes the robot dither.
-pub const TURN_DEADBAND_DEG: f64 = 5.0;
+/// A straight step is driven without a turn first when it would end at
+/// most this far to the side of the line being followed, metres: turning
+/// for every small error makes the robot dither, and leaving a larger one
+/// leaves unmowed strips between neighbouring lanes.
+pub const LATERAL_TOLERANCE_M: f64 = 0.015;
+/// ... and when the heading is within this of the carrot's bearing, degrees.
+pub const TURN_DEADBAND_DEG: f64 = 20.0;
+/// The carrot: the point on the line being followed this far ahead of the
+/// robot's projection on it, metres, which the robot aims at so that it
+/// comes back onto the line instead of converging on the line's far end.
+pub const LOOKAHEAD_M: f64 = 1.0;
+/// A leg starts on the line from the point last reached when the robot is
+/// within this of it, metres (else from where the robot stands).
+const LINE_START_M: f64 = 0.3;
 /// How far from an uncleared pose the nearest clear cell is looked for, metres.
 const SNAP_M: f64 = 0.5;
 /// Manual drive: the length of one forward or backward step, metres.
@@ -151,6 +164,8 @@ pub struct Mission {
     plan: Vec<(f64, f64)>,
     next: usize,
     leg: Vec<(f64, f64)>,
+    /// Where the line to `leg[0]` starts: the point last reached.
+    line_from: Option<(f64, f64)>,
     pose: Option<Pose>,
     pose_count: u32,
     settle_until: u32,
@@ -176,6 +191,7 @@ impl Mission {
             plan: Vec::new(),
             next: 0,
             leg: Vec::new(),
+            line_from: None,
             pose: None,
             pose_count: 0,
             settle_until: 0,
@@ -475,7 +491,13 @@ impl Mission {
                     continue;
                 }
                 match self.leg_to(pose, wp) {
-                    Some(leg) => self.leg = leg,
+                    Some(leg) => {
+                        self.leg = leg;
+                        let here = (pose.x, pose.y);
+                        self.line_from = self
+                            .line_from
+                            .filter(|f| (f.0 - here.0).hypot(f.1 - here.1) < LINE_START_M);
+                    }
                     None => {
                         // No way there from here now: skip it.
                         out.push(Output::Skipped {
@@ -494,6 +516,7 @@ impl Mission {
                 normalize_angle((target.1 - pose.y).atan2(target.0 - pose.x) - pose.theta);
             let passed = distance < PASSED_M && bearing.abs() > std::f64::consts::FRAC_PI_2;
             if distance < REACHED_M || passed {
+                self.line_from = Some(target);
                 self.leg.remove(0);
                 if self.leg.is_empty() {
                     self.next += 1;
@@ -502,17 +525,9 @@ impl Mission {
                 }
                 continue;
             }
-            let (moves, _) = moves_to(pose, target);
-            let first = match moves.first() {
-                // A small heading error is corrected by the next step.
-                Some(Move::Turn { angle_rad })
-                    if angle_rad.abs().to_degrees() < TURN_DEADBAND_DEG =>
-                {
-                    moves.get(1)
-                }
-                m => m,
-            };
-            match first {
+            let from = self.line_from.unwrap_or((pose.x, pose.y));
+            let first = line_step(pose, from, target);
+            match first.as_ref() {
                 Some(Move::Turn { angle_rad }) => {
                     let mdeg = (angle_rad.abs().to_degrees() * 1000.0).round() as u32;
                     let kind = if *angle_rad > 0.0 {
@@ -537,6 +552,54 @@ impl Mission {
             }
             return;
         }
+    }
+}
+
+/// The next move towards `target` on the line from `from`: straight on
+/// when a step would end within [`LATERAL_TOLERANCE_M`] of the line and the
+/// heading is near the carrot's bearing ([`LOOKAHEAD_M`]), else a turn
+/// towards the carrot. `None` when the target is reached.
+fn line_step(pose: Pose, from: (f64, f64), target: (f64, f64)) -> Option<Move> {
+    let (lx, ly) = (target.0 - from.0, target.1 - from.1);
+    let line = lx.hypot(ly);
+    let aim = if line < 1e-3 {
+        target
+    } else {
+        let (ux, uy) = (lx / line, ly / line);
+        let s = (pose.x - from.0) * ux + (pose.y - from.1) * uy + LOOKAHEAD_M;
+        if s >= line {
+            target
+        } else {
+            (from.0 + ux * s.max(0.0), from.1 + uy * s.max(0.0))
+        }
+    };
+    let distance = (target.0 - pose.x).hypot(target.1 - pose.y);
+    let step = distance.min(crate::moves::MAX_STEP_M);
+    let (ex, ey) = (
+        pose.x + step * pose.theta.cos(),
+        pose.y + step * pose.theta.sin(),
+    );
+    let off_line = if line < 1e-3 {
+        (target.0 - ex).hypot(target.1 - ey).min(distance)
+    } else {
+        ((ex - from.0) * ly - (ey - from.1) * lx).abs() / line
+    };
+    let to_aim = normalize_angle((aim.1 - pose.y).atan2(aim.0 - pose.x) - pose.theta);
+    let (moves, _) = moves_to(pose, aim);
+    let straight_on = off_line <= LATERAL_TOLERANCE_M
+        && to_aim.abs().to_degrees() < TURN_DEADBAND_DEG
+        // Within the tolerance of the target itself: no turn is worth it.
+        || distance < LATERAL_TOLERANCE_M;
+    match moves.first() {
+        Some(Move::Turn { .. }) if straight_on => Some(Move::Forward { distance_m: step }),
+        Some(Move::Turn { angle_rad }) => Some(Move::Turn {
+            angle_rad: *angle_rad,
+        }),
+        Some(Move::Forward { .. }) => Some(Move::Forward { distance_m: step }),
+        None if distance >= crate::moves::MIN_DISTANCE_M => {
+            Some(Move::Forward { distance_m: step })
+        }
+        None => None,
     }
 }
 
@@ -584,6 +647,28 @@ mod tests {
             self.0 += 1;
             self.0
         }
+    }
+
+    #[test]
+    fn a_step_that_would_leave_the_line_turns_back_towards_it() {
+        // On the line from (0, 0) to (5, 0), heading along it: straight on.
+        let on = line_step(Pose::new(1.0, 0.0, 0.0), (0.0, 0.0), (5.0, 0.0));
+        assert_eq!(on, Some(Move::Forward { distance_m: 0.4 }));
+        // 5 cm to the left, heading along it: a right turn towards the
+        // carrot, not a step parallel to the line.
+        let off = line_step(Pose::new(1.0, 0.05, 0.0), (0.0, 0.0), (5.0, 0.0));
+        assert!(
+            matches!(off, Some(Move::Turn { angle_rad }) if angle_rad < 0.0),
+            "{off:?}"
+        );
+        // Heading slightly off but ending within the tolerance: no turn.
+        let near = line_step(Pose::new(1.0, 0.0, 0.02), (0.0, 0.0), (5.0, 0.0));
+        assert_eq!(near, Some(Move::Forward { distance_m: 0.4 }));
+        // Close to the target, the last short step.
+        let end = line_step(Pose::new(4.9, 0.0, 0.0), (0.0, 0.0), (5.0, 0.0));
+        assert!(
+            matches!(end, Some(Move::Forward { distance_m }) if (distance_m - 0.1).abs() < 1e-9)
+        );
     }
 
     fn m_poll(m: &mut Mission, t: u64, ids: &mut Counter) -> Vec<Output> {

@@ -17,7 +17,7 @@ use tankerino_ipc_types::{
 };
 use tankerino_map::{Cell, GridMap};
 
-use crate::coverage::planner_by_name;
+use crate::coverage::mission_planner_by_name;
 use crate::mission::{IdSource, Mission, Output, Phase};
 
 /// Index of this service in `SERVICE_NAMES`.
@@ -156,7 +156,7 @@ impl MapAssembler {
 
 /// Runs the planner until SIGTERM or SIGINT.
 pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
-    let planner = planner_by_name(&cfg.planner)
+    let planner = mission_planner_by_name(&cfg.planner)
         .with_context(|| format!("unknown planner `{}`", cfg.planner))?;
     let mut mission = Mission::new(planner, cfg.cut_width_m);
     let plan_path = cfg.state_file("plan.json");

@@ -64,7 +64,7 @@ fn run(n: usize, drop: f64, seed: u64) -> Run {
             down.push(&buf[..len], now);
         }
         device.handle_bytes(&down.pull(now), now, &mut board);
-        if now % 10 == 0 {
+        if now.is_multiple_of(10) {
             device.tick(now, &mut board);
             board.advance(10);
         }

@@ -119,6 +119,23 @@ pub fn planner_by_name(name: &str) -> Option<Box<dyn CoveragePlanner>> {
     }
 }
 
+/// How much the lines of a mission's plan overlap, metres: the robot
+/// follows its lines to a few centimetres (localization and execution), and
+/// lines exactly one cut width apart would leave thin unmowed strips.
+pub const MISSION_OVERLAP_M: f64 = 0.04;
+
+/// The planner named `name` as a mission drives it: [`planner_by_name`],
+/// with `swath`'s lines overlapping by [`MISSION_OVERLAP_M`] (the thesis
+/// planners keep their own layout).
+pub fn mission_planner_by_name(name: &str) -> Option<Box<dyn CoveragePlanner>> {
+    match name {
+        "swath" => Some(Box::new(
+            SwathPlanner::new().with_overlap(MISSION_OVERLAP_M),
+        )),
+        _ => planner_by_name(name),
+    }
+}
+
 /// How far from a start without clearance a planner looks for a clear cell
 /// to begin at: one cut width, and at least two cells. Getting from the
 /// start to that cell is the caller's business (the mower is already too

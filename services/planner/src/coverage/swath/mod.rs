@@ -79,6 +79,7 @@ pub struct SwathPlanner {
     margin: f64,
     curve_margin: f64,
     angle: Option<f64>,
+    overlap: f64,
 }
 
 impl Default for SwathPlanner {
@@ -87,6 +88,7 @@ impl Default for SwathPlanner {
             margin: DEFAULT_MARGIN_M,
             curve_margin: DEFAULT_CURVE_MARGIN_M,
             angle: None,
+            overlap: 0.0,
         }
     }
 }
@@ -174,6 +176,24 @@ impl SwathPlanner {
         }
     }
 
+    /// How much neighbouring lines overlap, metres (default 0: lines one
+    /// cut width apart; negative or NaN counts as 0, at most half the cut
+    /// width is used). A robot that follows its lines to a few centimetres
+    /// leaves no unmowed strip between them when they overlap by as much.
+    pub fn with_overlap(self, overlap: f64) -> Self {
+        let overlap = if overlap >= 0.0 && overlap.is_finite() {
+            overlap
+        } else {
+            0.0
+        };
+        Self { overlap, ..self }
+    }
+
+    /// The distance between neighbouring lines for `cut_width`.
+    fn spacing(&self, cut_width: f64) -> f64 {
+        cut_width - self.overlap.min(cut_width / 2.0)
+    }
+
     /// A fixed swath angle in degrees from the x axis, or `None` (the
     /// default) to choose the best.
     pub fn with_angle(self, degrees: Option<f64>) -> Self {
@@ -258,7 +278,15 @@ impl SwathPlanner {
         let mut scratch = Scratch::default();
         let mut best: Option<(f64, Vec<(f64, f64)>)> = None;
         for theta in angles {
-            let path = plan_angle(&ground, &mut scratch, &curves, theta, r, origin, huge);
+            let path = plan_angle(
+                &ground,
+                &mut scratch,
+                &curves,
+                theta,
+                (r, self.spacing(cut_width)),
+                origin,
+                huge,
+            );
 
             let cost = path_length(&path) + TURN_COST_M * quick_turns(&path) as f64;
             if best.as_ref().is_none_or(|(c, _)| cost < *c) {
@@ -382,7 +410,7 @@ fn plan_angle(
     scratch: &mut Scratch,
     curves: &[Vec<(f64, f64)>],
     theta: f64,
-    r: f64,
+    (r, spacing): (f64, f64),
     start: (f64, f64),
     huge: bool,
 ) -> Vec<(f64, f64)> {
@@ -410,7 +438,6 @@ fn plan_angle(
         r,
         frame,
     };
-    let spacing = 2.0 * r;
     // Fine scan lines find the cells (bisection then places their ends
     // exactly); on huge lawns, every 0.8 swath.
     let fine = if huge {
@@ -486,6 +513,34 @@ mod tests {
         // stubs along the walls where the lines do not turn.
         assert!(m.length_m < 16.0 * 5.75 + 15.0 * 0.25 + 2.0, "{m:?}");
         assert!(m.turns <= 17, "{m:?}");
+    }
+
+    #[test]
+    fn overlapping_lines_are_closer_together_and_keep_clearance() {
+        let map = lawn(60, 40);
+        let lines = |p: &[(f64, f64)]| {
+            let mut ys: Vec<i64> = p
+                .windows(2)
+                .filter(|w| (w[1].0 - w[0].0).abs() > 3.0 && (w[1].1 - w[0].1).abs() < 1e-6)
+                .map(|w| (w[0].1 * 1000.0).round() as i64)
+                .collect();
+            ys.sort();
+            ys.dedup();
+            ys
+        };
+        let plain = SwathPlanner::new().plan(&map, (0.3, 0.3), 0.25).unwrap();
+        let over = SwathPlanner::new()
+            .with_overlap(0.05)
+            .plan(&map, (0.3, 0.3), 0.25)
+            .unwrap();
+        check(&map, &over, 0.25);
+        let (a, b) = (lines(&plain), lines(&over));
+        assert!(b.len() > a.len(), "{a:?} {b:?}");
+        let gaps: Vec<i64> = b.windows(2).map(|w| w[1] - w[0]).collect();
+        assert!(
+            gaps.iter().all(|&g| g <= 200),
+            "lines 0.2 m apart at most: {gaps:?}"
+        );
     }
 
     #[test]
