@@ -79,6 +79,7 @@ for map in "$gardens"/*.yaml; do
             jq -c --arg garden "$garden" --arg loc "$loc" --argjson seed "$seed" \
                 --argjson fc "$(event_min 'first collision' "$dir.err")" \
                 --argjson fo "$(event_min 'first outside-area cell' "$dir.err")" \
+                --argjson fe "$(event_min 'first pose error over 0.25 m' "$dir.err")" \
                 --argjson wall "$wall" --argjson code "$code" \
                 --slurpfile t "$timing" '{
                     garden: $garden, localizer: $loc, seed: $seed, exit: $code,
@@ -88,6 +89,7 @@ for map in "$gardens"/*.yaml; do
                     collisions: .safety.collisions,
                     outside_area_cells: .safety.outside_area_cells,
                     first_collision_min: $fc, first_outside_min: $fo,
+                    first_error_over_25cm_min: $fe,
                     rms_error_m: .localization.rms_error_m,
                     max_error_m: .localization.max_error_m,
                     update_p99_us: ($t[0].wall.p99_us // null),
@@ -100,18 +102,19 @@ for map in "$gardens"/*.yaml; do
 done
 
 echo
-echo "| garden | localizer | seed | coverage % | collisions | outside cells | first collision (min) | first outside (min) | rms (m) | max (m) | update p99 wall / cpu (us) | sim min |"
-echo "|---|---|---|---|---|---|---|---|---|---|---|---|"
-jq -r '"| \(.garden) | \(.localizer) | \(.seed) | \(.coverage_pct * 10 | round / 10) | \(.collisions) | \(.outside_area_cells) | \(.first_collision_min // "-") | \(.first_outside_min // "-") | \(.rms_error_m * 1000 | round / 1000) | \(.max_error_m * 1000 | round / 1000) | \(.update_p99_us // "-") / \(.update_cpu_p99_us // "-") | \(.sim_min * 10 | round / 10) |"' "$results"
+echo "| garden | localizer | seed | coverage % | collisions | outside cells | first collision (min) | first outside (min) | first error > 0.25 m (min) | rms (m) | max (m) | update p99 wall / cpu (us) | sim min |"
+echo "|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+jq -r '"| \(.garden) | \(.localizer) | \(.seed) | \(.coverage_pct * 10 | round / 10) | \(.collisions) | \(.outside_area_cells) | \(.first_collision_min // "-") | \(.first_outside_min // "-") | \(.first_error_over_25cm_min // "-") | \(.rms_error_m * 1000 | round / 1000) | \(.max_error_m * 1000 | round / 1000) | \(.update_p99_us // "-") / \(.update_cpu_p99_us // "-") | \(.sim_min * 10 | round / 10) |"' "$results"
 
 echo
-echo "| localizer | runs | coverage % min | collisions max | outside cells max | first collision or outside, earliest (min) | rms max (m) | max error max (m) | update p99 wall / cpu max (us) |"
-echo "|---|---|---|---|---|---|---|---|---|"
+echo "| localizer | runs | coverage % min | collisions max | outside cells max | first collision or outside, earliest (min) | first error > 0.25 m, earliest (min) | rms max (m) | max error max (m) | update p99 wall / cpu max (us) |"
+echo "|---|---|---|---|---|---|---|---|---|---|"
 jq -rs 'group_by(.localizer)[] | {
     l: .[0].localizer, n: length,
     cov: (map(.coverage_pct) | min), col: (map(.collisions) | max),
     out: (map(.outside_area_cells) | max),
     first: (map([.first_collision_min, .first_outside_min] | map(select(. != null)) | min) | map(select(. != null)) | min),
+    fe: (map(.first_error_over_25cm_min) | map(select(. != null)) | min),
     rms: (map(.rms_error_m) | max), mx: (map(.max_error_m) | max),
     p99: (map(.update_p99_us // 0) | max), cpu: (map(.update_cpu_p99_us // 0) | max) }
-  | "| \(.l) | \(.n) | \(.cov * 10 | round / 10) | \(.col) | \(.out) | \(.first // "never") | \(.rms * 1000 | round / 1000) | \(.mx * 1000 | round / 1000) | \(.p99) / \(.cpu) |"' "$results"
+  | "| \(.l) | \(.n) | \(.cov * 10 | round / 10) | \(.col) | \(.out) | \(.first // "never") | \(.fe // "never") | \(.rms * 1000 | round / 1000) | \(.mx * 1000 | round / 1000) | \(.p99) / \(.cpu) |"' "$results"

@@ -80,6 +80,9 @@ pub struct Truth {
     pub first_collision_ms: Option<u64>,
     /// Sim time at which the centre was first over a non-lawn cell, ms.
     pub first_outside_ms: Option<u64>,
+    /// Sim time at which an estimate was first off the true position by
+    /// more than [`ERROR_BOUND_M`], ms.
+    pub first_error_over_ms: Option<u64>,
     /// Distance travelled by the centre, metres.
     pub path_length_m: f64,
     /// Heading changes.
@@ -92,6 +95,9 @@ pub struct Truth {
     err_n: u64,
     err_max: f64,
 }
+
+/// The position error the localization targets allow at most, metres.
+pub const ERROR_BOUND_M: f64 = 0.25;
 
 /// How long true poses are kept to compare estimates against, milliseconds.
 const HISTORY_MS: u64 = 10_000;
@@ -114,6 +120,7 @@ impl Truth {
             collisions: 0,
             first_collision_ms: None,
             first_outside_ms: None,
+            first_error_over_ms: None,
             path_length_m: 0.0,
             turns: TurnCounter::default(),
             executions: HashMap::new(),
@@ -219,6 +226,14 @@ impl Truth {
         self.err_sq_sum += e * e;
         self.err_n += 1;
         self.err_max = self.err_max.max(e);
+        if e > ERROR_BOUND_M && self.first_error_over_ms.is_none() {
+            self.first_error_over_ms = Some(at_ms);
+            tracing::warn!(
+                sim_s = at_ms as f64 / 1000.0,
+                error_m = e,
+                "ground truth: first pose error over 0.25 m"
+            );
+        }
     }
 
     /// Reachable cells.
@@ -323,5 +338,9 @@ mod tests {
         assert_eq!(t.executions(), (3, 1));
         t.estimate(0, 1.03, 1.04);
         assert!((t.pose_errors().1 - 0.05).abs() < 1e-9);
+        assert_eq!(t.first_error_over_ms, None);
+        t.estimate(20, 1.3, 1.0);
+        t.estimate(20, 1.4, 1.0);
+        assert_eq!(t.first_error_over_ms, Some(20));
     }
 }
