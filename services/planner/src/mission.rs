@@ -6,7 +6,7 @@
 //! order. Each command is one move of the thesis' CarrotCasing: a turn
 //! towards the carrot, a point on the line to the next waypoint a little
 //! ahead of the robot, or a straight step of at most 40 cm, taken without a
-//! turn while it keeps the robot within 1.5 cm of the line. After a
+//! turn while it keeps the robot within 2 cm of the line. After a
 //! command ends it waits for fresh poses and computes the next move from
 //! the new estimate, so errors of one move are corrected by the next. A leg
 //! that the map now shows blocked is driven around with A*; a waypoint that
@@ -36,7 +36,7 @@ pub const PASSED_M: f64 = 0.15;
 /// most this far to the side of the line being followed, metres: turning
 /// for every small error makes the robot dither, and leaving a larger one
 /// leaves unmowed strips between neighbouring lanes.
-pub const LATERAL_TOLERANCE_M: f64 = 0.015;
+pub const LATERAL_TOLERANCE_M: f64 = 0.02;
 /// ... and when the heading is within this of the carrot's bearing, degrees.
 pub const TURN_DEADBAND_DEG: f64 = 20.0;
 /// The carrot: the point on the line being followed this far ahead of the

@@ -154,6 +154,13 @@ impl MapAssembler {
     }
 }
 
+/// Appends one whole line to the command log in a single write, so that a
+/// kill leaves no line half written.
+fn log_line(log: &mut std::fs::File, line: &str) -> anyhow::Result<()> {
+    log.write_all(line.as_bytes())
+        .context("writing the command log")
+}
+
 /// Runs the planner until SIGTERM or SIGINT.
 pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
     let planner = mission_planner_by_name(&cfg.planner)
@@ -319,19 +326,22 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
                     if first {
                         unresolved.insert(request.id, request);
                         save_unresolved(&unresolved)?;
-                        writeln!(log, "req {} {} {}", request.id, request.kind, request.value)
-                            .context("writing the command log")?;
+                        log_line(
+                            &mut log,
+                            &format!("req {} {} {}\n", request.id, request.kind, request.value),
+                        )?;
                     }
                     requests
                         .send_copy(request)
                         .context("publishing a command request")?;
                 }
                 Output::Final { id, state } => {
+                    // Logged before it is forgotten: a kill in between
+                    // means asking again and logging it twice, not losing it.
+                    log_line(&mut log, &format!("fin {} {}\n", id, state as u8))?;
                     if unresolved.remove(&id).is_some() {
                         save_unresolved(&unresolved)?;
                     }
-                    writeln!(log, "fin {} {}", id, state as u8)
-                        .context("writing the command log")?;
                 }
                 Output::NewPlan => {
                     publish_plan = true;

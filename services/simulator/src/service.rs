@@ -156,7 +156,10 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
         truth.observe(sim_ms, &board.state, step.moved, step.new_contact);
         while let Some(id) = device.poll_executed() {
             truth.executed(id);
-            writeln!(exec_log, "{} {} {}", device.epoch(), id, sim_ms)
+            // One write per line: a kill leaves no line half written.
+            let line = format!("{} {} {}\n", device.epoch(), id, sim_ms);
+            exec_log
+                .write_all(line.as_bytes())
                 .context("writing the execution log")?;
         }
         while let Some(len) = device.poll_transmit(&mut tx) {
