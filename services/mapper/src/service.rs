@@ -5,9 +5,13 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::prelude::*;
+use serde::{Deserialize, Serialize};
+use tankerino_config::write_atomic;
 use tankerino_config::MissionConfig;
+use tankerino_firmware::device::DeviceConfig;
 use tankerino_ipc_types::open::{create_node, Ports};
 use tankerino_ipc_types::{Heartbeat, Pose, TileHeader, TILE_SIZE};
+use tankerino_localizer::timing::{Histogram, TimingSummary};
 
 use crate::grid::Layers;
 use crate::persist;
@@ -29,6 +33,64 @@ const PUBLISH_EVERY: Duration = Duration::from_millis(100);
 const REFRESH_EVERY: Duration = Duration::from_secs(2);
 /// The layers are saved this often when they changed.
 const PERSIST_EVERY: Duration = Duration::from_secs(1);
+/// How well the mapper keeps up ([`Throughput`]) is saved this often.
+const TIMING_EVERY: Duration = Duration::from_secs(5);
+/// Where [`Throughput`] is saved in the mission state.
+pub const TIMING_FILE: &str = "mapper-timing.json";
+
+/// How well the mapper keeps up with the sensor reports (sans-IO): how
+/// many came, how many the board sent that never arrived here (gaps in the
+/// board's clock between consecutive reports), and how long placing one
+/// report's readings in the layers took.
+#[derive(Clone, Debug, Default)]
+pub struct Throughput {
+    last: Option<(u32, u64)>,
+    received: u64,
+    missed: u64,
+    integrate: Histogram,
+}
+
+/// [`Throughput`] as the mapper saves it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ThroughputSummary {
+    /// Reports received.
+    pub reports: u64,
+    /// Reports the board sent that never arrived.
+    pub missed: u64,
+    /// Time to place one report, wall clock.
+    pub integrate: TimingSummary,
+}
+
+impl Throughput {
+    /// A report of board `epoch` at board time `device_ms` came; the board
+    /// sends one every `period_ms`.
+    pub fn report(&mut self, epoch: u32, device_ms: u64, period_ms: u64) {
+        self.received += 1;
+        match self.last {
+            Some((e, t)) if e == epoch && device_ms <= t => return,
+            Some((e, t)) if e == epoch && period_ms > 0 => {
+                let periods = (device_ms - t + period_ms / 2) / period_ms;
+                self.missed += periods.saturating_sub(1);
+            }
+            _ => {}
+        }
+        self.last = Some((epoch, device_ms));
+    }
+
+    /// Placing one report took `us` microseconds.
+    pub fn integrated(&mut self, us: u64) {
+        self.integrate.record(us);
+    }
+
+    /// The figures to save.
+    pub fn summary(&self) -> ThroughputSummary {
+        ThroughputSummary {
+            reports: self.received,
+            missed: self.missed,
+            integrate: self.integrate.summary(),
+        }
+    }
+}
 
 /// The layers to start from: the saved ones if they fit the mission's map,
 /// else fresh ones seeded from the map.
@@ -120,6 +182,15 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
     let mut last_beat = Instant::now();
     let mut beat_seq = 0u64;
     let saver = Saver::start(state_path.clone());
+    let report_period_ms = DeviceConfig::new(0).report_period_ms;
+    let mut throughput = Throughput::default();
+    let mut last_timing = Instant::now();
+    let timing_path = cfg.state_file(TIMING_FILE);
+    let save_timing = |t: &Throughput| -> anyhow::Result<()> {
+        let bytes = serde_json::to_vec_pretty(&t.summary()).expect("figures serialise");
+        write_atomic(&timing_path, &bytes)
+            .with_context(|| format!("saving {}", timing_path.display()))
+    };
     while node.wait(Duration::from_millis(5)).is_ok() {
         for _ in 0..MAX_BATCH {
             let Some(p) = pose_sub.receive().context("receiving poses")? else {
@@ -136,11 +207,13 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
             let Some(r) = reports.receive().context("receiving reports")? else {
                 break;
             };
+            throughput.report(r.epoch, r.device_time_ms, report_period_ms);
             pairing.report(*r);
         }
         // Each report's readings are placed with the pose estimated for
         // the same report, once it has come.
         while let Some((r, p)) = pairing.take_paired() {
+            let started = Instant::now();
             let sigma_m = p.covariance[0].max(p.covariance[4]).max(0.0).sqrt();
             let sigma_rad = p.covariance[8].max(0.0).sqrt();
             for ray in rays(
@@ -155,6 +228,11 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
             }
             let now = clock.at(r.epoch, r.device_time_ms);
             layers.record_progress(now, PROGRESS_EVERY_MS);
+            throughput.integrated(started.elapsed().as_micros() as u64);
+        }
+        if last_timing.elapsed() >= TIMING_EVERY {
+            last_timing = Instant::now();
+            save_timing(&throughput)?;
         }
         if last_refresh.elapsed() >= REFRESH_EVERY {
             last_refresh = Instant::now();
@@ -188,6 +266,7 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
         }
     }
     drop(saver);
+    save_timing(&throughput)?;
     persist::save(&state_path, &layers)
         .with_context(|| format!("saving {}", state_path.display()))?;
     Ok(())
@@ -350,6 +429,22 @@ mod tests {
             x,
             ..Default::default()
         }
+    }
+
+    #[test]
+    fn throughput_counts_the_reports_that_never_came() {
+        let mut t = Throughput::default();
+        for ms in [0, 50, 100, 250, 300] {
+            t.report(1, ms, 50);
+        }
+        // 150 and 200 never came; a repeat and a new board epoch are no gap.
+        t.report(1, 300, 50);
+        t.report(2, 10, 50);
+        t.report(2, 60, 50);
+        t.integrated(120);
+        let s = t.summary();
+        assert_eq!((s.reports, s.missed), (8, 2));
+        assert_eq!(s.integrate.count, 1);
     }
 
     #[test]
