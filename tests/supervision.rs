@@ -162,13 +162,11 @@ fn a_service_that_crashes_at_start_forever_stops_the_robot_safely() {
     s.assert_nothing_left();
 }
 
-/// Issue 4's chaos run. It does not pass yet: with a random service
-/// SIGKILLed every 5 s the mission completes with no command executed
-/// twice, but one request in some 2000 ends with no outcome heard, and
-/// coverage falls from that of the same mission without kills. Run it with
-/// `cargo test --test supervision -- --ignored`.
+/// The chaos run: a random service SIGKILLed every 5 s through a whole
+/// mission, beside the same mission without kills (the ideal mower with
+/// odometry, so that the two differ only by the kills). Nothing is lost or
+/// run twice, and the kills cost at most one point of coverage.
 #[test]
-#[ignore = "one request in ~2000 still ends unheard and coverage drops under kills every 5 s; see the issue"]
 fn random_kills_every_five_seconds_lose_nothing_and_cost_no_coverage() {
     let map = common::shared().join("maps/gardens/geometric_garden_12x16.yaml");
     let map = map.to_str().unwrap();
@@ -181,6 +179,8 @@ fn random_kills_every_five_seconds_lose_nothing_and_cost_no_coverage() {
         "10",
         "--noise",
         "ideal",
+        "--localizer",
+        "odometry",
         "--planner",
         "grid",
         "--max-sim-minutes",
@@ -208,6 +208,10 @@ fn random_kills_every_five_seconds_lose_nothing_and_cost_no_coverage() {
     let (ca, cb) = (
         a["coverage"]["coverage_pct"].as_f64().unwrap(),
         b["coverage"]["coverage_pct"].as_f64().unwrap(),
+    );
+    println!(
+        "chaos: coverage {ca:.2} % without kills, {cb:.2} % with; link {}; supervisor {}",
+        b["link"], b["supervisor"]
     );
     assert!(
         (ca - cb).abs() <= 1.0,

@@ -3,6 +3,12 @@
 //! report, publishes each estimate, persists the estimate with the tick
 //! counts it belongs to (and the learned magnetometer calibration), and
 //! keeps statistics of the update time in `state/localizer-timing.json`.
+//!
+//! A restarted localizer starts from the latest estimate ([`LATEST_FILE`],
+//! rewritten after every batch of reports), so the motion it bridges with
+//! the cumulative tick counts is a report or two, not the 250 ms since the
+//! last periodic save: bridging a turn and a step as one motion would put
+//! the pose off for good with odometry alone.
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -26,6 +32,11 @@ const SERVICE_INDEX: u8 = 2;
 const PERSIST_EVERY: Duration = Duration::from_millis(250);
 /// File of the persisted estimate in the data directory.
 pub const STATE_FILE: &str = "localizer.json";
+/// File of the latest estimate in the data directory, rewritten in place.
+pub const LATEST_FILE: &str = "localizer-latest.json";
+/// Size of the record in [`LATEST_FILE`], bytes (an estimate's JSON is
+/// about 300, padded with spaces).
+const LATEST_LEN: usize = 1024;
 /// File of the update-time statistics in the data directory.
 pub const TIMING_FILE: &str = "localizer-timing.json";
 /// How often the timing statistics are written, wall time.
@@ -81,28 +92,58 @@ pub fn thread_cpu_time() -> Duration {
     )
 }
 
-/// What to start from: the persisted state, else the mission's start pose.
-pub fn initial_state(cfg: &MissionConfig) -> anyhow::Result<Saved> {
-    let path = cfg.state_file(STATE_FILE);
-    match std::fs::read(&path) {
-        Ok(bytes) => {
-            if let Ok(s) = serde_json::from_slice::<Saved>(&bytes) {
-                return Ok(s);
-            }
-            match serde_json::from_slice::<Estimate>(&bytes) {
-                Ok(estimate) => {
-                    return Ok(Saved {
-                        estimate,
-                        compass: None,
-                    })
-                }
-                Err(e) => {
-                    tracing::warn!(file = %path.display(), "ignoring unreadable saved pose: {e}")
-                }
-            }
+/// The latest estimate, rewritten in place with one positioned write of
+/// [`LATEST_LEN`] bytes after every batch of reports. A kill cannot tear a
+/// write, so the file always holds a whole estimate; it is not synced (the
+/// periodic save in [`STATE_FILE`] is what survives a power loss).
+struct Latest(std::fs::File);
+
+impl Latest {
+    fn open(path: &std::path::Path) -> anyhow::Result<Self> {
+        std::fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(path)
+            .map(Self)
+            .with_context(|| format!("opening {}", path.display()))
+    }
+
+    fn write(&self, e: &Estimate) -> anyhow::Result<()> {
+        use std::os::unix::fs::FileExt;
+        let mut buf = serde_json::to_vec(e).expect("an estimate serialises");
+        if buf.len() > LATEST_LEN {
+            return Ok(()); // cannot happen: a few hundred bytes
         }
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
-        Err(e) => return Err(e).with_context(|| format!("reading {}", path.display())),
+        buf.resize(LATEST_LEN, b' ');
+        self.0
+            .write_all_at(&buf, 0)
+            .context("writing the latest estimate")
+    }
+}
+
+/// The estimate in [`LATEST_FILE`], if there is a whole one.
+fn read_latest(cfg: &MissionConfig) -> Option<Estimate> {
+    let bytes = std::fs::read(cfg.state_file(LATEST_FILE)).ok()?;
+    serde_json::from_slice(&bytes).ok()
+}
+
+/// What to start from: the latest estimate and the persisted state, else
+/// the mission's start pose.
+pub fn initial_state(cfg: &MissionConfig) -> anyhow::Result<Saved> {
+    let mut saved = saved_state(cfg)?;
+    if let Some(latest) = read_latest(cfg) {
+        if let Some(s) = saved.as_mut() {
+            s.estimate = latest;
+        } else {
+            saved = Some(Saved {
+                estimate: latest,
+                compass: None,
+            });
+        }
+    }
+    if let Some(s) = saved {
+        return Ok(s);
     }
     let map = cfg
         .load_map()
@@ -113,6 +154,32 @@ pub fn initial_state(cfg: &MissionConfig) -> anyhow::Result<Saved> {
         estimate: Estimate::at(x, y, theta),
         compass: None,
     })
+}
+
+/// The periodically persisted state, if there is a readable one.
+fn saved_state(cfg: &MissionConfig) -> anyhow::Result<Option<Saved>> {
+    let path = cfg.state_file(STATE_FILE);
+    match std::fs::read(&path) {
+        Ok(bytes) => {
+            if let Ok(s) = serde_json::from_slice::<Saved>(&bytes) {
+                return Ok(Some(s));
+            }
+            match serde_json::from_slice::<Estimate>(&bytes) {
+                Ok(estimate) => {
+                    return Ok(Some(Saved {
+                        estimate,
+                        compass: None,
+                    }))
+                }
+                Err(e) => {
+                    tracing::warn!(file = %path.display(), "ignoring unreadable saved pose: {e}")
+                }
+            }
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+        Err(e) => return Err(e).with_context(|| format!("reading {}", path.display())),
+    }
+    Ok(None)
 }
 
 /// The estimator the mission names, starting from `saved`. A map too
@@ -177,6 +244,7 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
     let pose_pub = ports.pose()?.publisher_builder().create()?;
     let beat_pub = ports.heartbeats()?.publisher_builder().create()?;
     let state_path = cfg.state_file(STATE_FILE);
+    let latest = Latest::open(&cfg.state_file(LATEST_FILE))?;
     let timing_path = cfg.state_file(TIMING_FILE);
     let mut wall = Histogram::default();
     let mut cpu = Histogram::default();
@@ -242,6 +310,9 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
             })?;
             dirty = true;
         }
+        if !batch.is_empty() {
+            latest.write(loc.estimate())?;
+        }
         if dirty && last_persist.elapsed() >= PERSIST_EVERY {
             last_persist = Instant::now();
             dirty = false;
@@ -269,6 +340,55 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_restart_starts_from_the_latest_estimate_over_the_periodic_save() {
+        let dir = std::env::temp_dir().join(format!("tk-loc-latest-{}", std::process::id()));
+        let cfg = MissionConfig {
+            instance: None,
+            data_dir: dir.clone(),
+            map: tankerino_config::BUILTIN_MAP.into(),
+            planner: "grid".into(),
+            localizer: "odometry".into(),
+            speed: 1.0,
+            seed: 1,
+            noise: tankerino_config::NoiseLevel::Ideal,
+            faults: String::new(),
+            cut_width_m: tankerino_config::CUT_WIDTH_M,
+            listen: "127.0.0.1:0".into(),
+            serial_device: dir.join("robot.tty"),
+            autostart: true,
+            mode: "simulation".into(),
+        };
+        std::fs::create_dir_all(cfg.state_dir()).unwrap();
+        let compass = CompassCalibration::default();
+        let old = Saved {
+            estimate: Estimate::at(1.0, 1.0, 0.0),
+            compass: Some(compass.clone()),
+        };
+        std::fs::write(
+            cfg.state_file(STATE_FILE),
+            serde_json::to_vec(&old).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(initial_state(&cfg).unwrap(), old);
+        let latest = Latest::open(&cfg.state_file(LATEST_FILE)).unwrap();
+        let mut far = Estimate::at(2.0, 3.0, 1.5);
+        far.ticks_left = 123_456;
+        latest.write(&far).unwrap();
+        latest.write(&Estimate::at(2.5, 3.0, 1.5)).unwrap();
+        let s = initial_state(&cfg).unwrap();
+        assert_eq!(
+            s.estimate,
+            Estimate::at(2.5, 3.0, 1.5),
+            "the last write, whole"
+        );
+        assert_eq!(s.compass, Some(compass), "the calibration from the save");
+        // A record that does not parse is ignored.
+        std::fs::write(cfg.state_file(LATEST_FILE), b"{\"x\": 1").unwrap();
+        assert_eq!(initial_state(&cfg).unwrap(), old);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn saved_state_reads_both_formats() {
