@@ -178,8 +178,9 @@ impl IdSource for Ids {
     }
 }
 
-/// The position error the targets allow at most, metres.
-pub const ERROR_BOUND_M: f64 = 0.25;
+// The position error the targets allow at most: the one the simulator's
+// ground truth logs.
+use tankerino_simulator::truth::ERROR_BOUND_M;
 
 /// Control period of the firmware, ms.
 const STEP_MS: u64 = 10;

@@ -591,15 +591,9 @@ fn line_step(pose: Pose, from: (f64, f64), target: (f64, f64)) -> Option<Move> {
         // Within the tolerance of the target itself: no turn is worth it.
         || distance < LATERAL_TOLERANCE_M;
     match moves.first() {
-        Some(Move::Turn { .. }) if straight_on => Some(Move::Forward { distance_m: step }),
-        Some(Move::Turn { angle_rad }) => Some(Move::Turn {
-            angle_rad: *angle_rad,
-        }),
-        Some(Move::Forward { .. }) => Some(Move::Forward { distance_m: step }),
-        None if distance >= crate::moves::MIN_DISTANCE_M => {
-            Some(Move::Forward { distance_m: step })
-        }
-        None => None,
+        Some(&turn @ Move::Turn { .. }) if !straight_on => Some(turn),
+        _ if distance >= crate::moves::MIN_DISTANCE_M => Some(Move::Forward { distance_m: step }),
+        _ => None,
     }
 }
 

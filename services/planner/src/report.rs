@@ -62,27 +62,9 @@ pub fn plan_report(
     cut_width: f64,
     start: Option<(f64, f64)>,
 ) -> Result<(PlanReport, Vec<(f64, f64)>), PlanError> {
-    crate::coverage::validate(map, start.unwrap_or(map.origin()), cut_width)?;
-    let start = match start {
-        Some(s) => s,
-        None => default_start(map, cut_width).ok_or(PlanError::NoClearance {
-            cut_width_m: cut_width,
-            clearance_m: cut_width / 2.0,
-        })?,
-    };
-    let t0 = Instant::now();
-    let path = planner.plan(map, start, cut_width)?;
-    let compute_ms = t0.elapsed().as_secs_f64() * 1000.0;
-    let report = report_of_path(
-        map,
-        map_name,
-        planner.name(),
-        cut_width,
-        start,
-        &path,
-        compute_ms,
-    );
-    Ok((report, path))
+    timed_plan(map, map_name, planner.name(), cut_width, start, |s| {
+        planner.plan(map, s, cut_width)
+    })
 }
 
 /// Plans the polygon lawn `garden` exactly with the swath planner
@@ -96,27 +78,39 @@ pub fn plan_garden_report(
     cut_width: f64,
     start: Option<(f64, f64)>,
 ) -> Result<(PlanReport, Vec<(f64, f64)>), PlanError> {
+    let planner = SwathPlanner::new();
+    timed_plan(
+        map,
+        map_name,
+        planner.name(),
+        cut_width,
+        start.or(garden.start),
+        |s| planner.plan_garden(garden, s, cut_width),
+    )
+}
+
+/// Checks the input, resolves the start ([`default_start`] when `None`),
+/// times `plan` from it and scores its path on `map`.
+fn timed_plan(
+    map: &GridMap,
+    map_name: &str,
+    planner: &str,
+    cut_width: f64,
+    start: Option<(f64, f64)>,
+    plan: impl FnOnce((f64, f64)) -> Result<Vec<(f64, f64)>, PlanError>,
+) -> Result<(PlanReport, Vec<(f64, f64)>), PlanError> {
     crate::coverage::validate(map, start.unwrap_or(map.origin()), cut_width)?;
-    let start = match start.or(garden.start) {
+    let start = match start {
         Some(s) => s,
         None => default_start(map, cut_width).ok_or(PlanError::NoClearance {
             cut_width_m: cut_width,
             clearance_m: cut_width / 2.0,
         })?,
     };
-    let planner = SwathPlanner::new();
     let t0 = Instant::now();
-    let path = planner.plan_garden(garden, start, cut_width)?;
+    let path = plan(start)?;
     let compute_ms = t0.elapsed().as_secs_f64() * 1000.0;
-    let report = report_of_path(
-        map,
-        map_name,
-        planner.name(),
-        cut_width,
-        start,
-        &path,
-        compute_ms,
-    );
+    let report = report_of_path(map, map_name, planner, cut_width, start, &path, compute_ms);
     Ok((report, path))
 }
 
