@@ -11,6 +11,7 @@ use tankerino_firmware::device::{Device, DeviceConfig, DeviceStats};
 use tankerino_firmware::link::MAX_FRAME;
 use tankerino_ipc_types::open::{create_node, Ports};
 use tankerino_ipc_types::{GroundTruth, Heartbeat};
+use tankerino_map::encode_png;
 
 use crate::board::SimBoard;
 use crate::faults::{FaultSpec, FaultyLine, BAUD};
@@ -26,6 +27,11 @@ pub const CONTROL_PERIOD_MS: u64 = 10;
 const TRUTH_PERIOD_MS: u64 = 100;
 /// Index of this service in `SERVICE_NAMES`.
 const SERVICE_INDEX: u8 = 0;
+/// The ground truth's mowed map, written in the state directory at the end.
+pub const MOWED_FILE: &str = "mowed.png";
+/// The true path, one `sim_ms,x,y,theta` line per ground-truth period, in
+/// the state directory.
+pub const TRUTH_PATH_FILE: &str = "truth-path.csv";
 
 /// A fresh boot epoch: the clock's nanoseconds mixed with the pid, never 0.
 fn new_epoch() -> u32 {
@@ -102,6 +108,11 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
         .open(cfg.state_file("executions.log"))
         .context("opening the execution log")?;
 
+    let mut truth_path = std::io::BufWriter::new(
+        std::fs::File::create(cfg.state_file(TRUTH_PATH_FILE))
+            .context("creating the true path file")?,
+    );
+    writeln!(truth_path, "sim_ms,x,y,theta").context("writing the true path")?;
     let speed = cfg.speed.max(0.01);
     let wall_start = Instant::now();
     let mut sim_ms: u64 = 0;
@@ -203,6 +214,12 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
                     .sum(),
             };
             truth_pub.send_copy(gt).context("publishing ground truth")?;
+            writeln!(
+                truth_path,
+                "{sim_ms},{:.4},{:.4},{:.4}",
+                board.state.x, board.state.y, board.state.theta
+            )
+            .context("writing the true path")?;
             beat_seq += 1;
             beat_pub
                 .send_copy(Heartbeat {
@@ -214,5 +231,10 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
         }
     }
     tracing::info!(sim_s = sim_ms / 1000, "simulator stopping");
+    truth_path.flush().context("writing the true path")?;
+    let mowed = cfg.state_file(MOWED_FILE);
+    if let Err(e) = std::fs::write(&mowed, encode_png(&truth.mowed_map())) {
+        tracing::warn!(file = %mowed.display(), "cannot write the mowed map: {e}");
+    }
     Ok(())
 }

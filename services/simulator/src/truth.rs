@@ -246,6 +246,26 @@ impl Truth {
         self.mowed_count
     }
 
+    /// What was mowed, as a map on the mission's grid: reachable cells the
+    /// cutting disk went over are free, reachable cells it missed unknown,
+    /// cells the disk cannot reach occupied (written as a PNG in
+    /// map_server's colours, the missed cells stand out grey).
+    pub fn mowed_map(&self) -> GridMap {
+        let mut m = self.map.clone();
+        for y in 0..m.height() {
+            for x in 0..m.width() {
+                let i = m.index(x, y);
+                let cell = match (self.reachable[i], self.mowed[i]) {
+                    (true, true) => Cell::Free,
+                    (true, false) => Cell::Unknown,
+                    (false, _) => Cell::Occupied,
+                };
+                m.set(x, y, cell);
+            }
+        }
+        m
+    }
+
     /// Distinct non-lawn cells the centre has been over.
     pub fn outside_count(&self) -> u32 {
         self.outside_count
@@ -328,6 +348,13 @@ mod tests {
         // Only the 2 x 2 cells around (1.0, 1.0) have their centres within
         // 0.125 m of it; the next ring is 0.158 m away.
         assert_eq!(t.mowed_count(), 4);
+        let mowed = t.mowed_map();
+        let count = |c: Cell| mowed.cells().iter().filter(|&&x| x == c).count();
+        assert_eq!(count(Cell::Free), 4, "the mowed cells are free");
+        assert_eq!(mowed.get(9, 9), Cell::Free);
+        // The disk cannot reach the border ring: occupied; the rest missed.
+        assert_eq!(mowed.get(0, 0), Cell::Occupied);
+        assert_eq!(count(Cell::Unknown), t.reachable_count() as usize - 4);
         assert_eq!((t.first_collision_ms, t.first_outside_ms), (None, None));
         t.observe(10, &s, 0.0, true);
         t.observe(20, &s, 0.0, true);
