@@ -177,6 +177,9 @@ pub struct Mission {
     map_changed: bool,
     plan_error: Option<String>,
     obstructions: u32,
+    /// The last move was stopped by an obstacle ahead; what that means is
+    /// decided once the robot has settled.
+    obstructed: bool,
     back_off: bool,
 }
 
@@ -203,6 +206,7 @@ impl Mission {
             map_changed: false,
             plan_error: None,
             obstructions: 0,
+            obstructed: false,
             back_off: false,
         }
     }
@@ -376,21 +380,7 @@ impl Mission {
                     && s.reason == OUTCOME_OBSTRUCTED
                     && self.phase == Phase::Driving
                 {
-                    // Something stands in the way: back off, try the
-                    // waypoint again from the updated map, and give it up
-                    // if it keeps happening.
-                    self.back_off = true;
-                    self.leg.clear();
-                    self.obstructions += 1;
-                    if self.obstructions >= MAX_OBSTRUCTIONS {
-                        self.obstructions = 0;
-                        out.push(Output::Skipped {
-                            waypoint: self.next,
-                            reason: "obstructed",
-                        });
-                        self.next += 1;
-                        out.push(Output::Progress);
-                    }
+                    self.obstructed = true;
                 }
                 self.outstanding = None;
                 self.settle_until = self.pose_count.wrapping_add(SETTLE_POSES);
@@ -451,6 +441,9 @@ impl Mission {
                 let (Some(pose), Some(_)) = (self.pose, self.grid.as_ref()) else {
                     return out;
                 };
+                if std::mem::take(&mut self.obstructed) {
+                    self.after_obstruction(pose, &mut out);
+                }
                 if std::mem::take(&mut self.back_off) {
                     self.request(
                         CommandKind::Backward,
@@ -598,6 +591,34 @@ fn line_step(pose: Pose, from: (f64, f64), target: (f64, f64)) -> Option<Move> {
 }
 
 impl Mission {
+    /// A move was stopped by an obstacle ahead and the robot stands at
+    /// `pose`. Stopped within [`REACHED_M`] of its target it got there (a
+    /// lane's end by a wall lies within the firmware's stopping distance),
+    /// and driving goes on. Else something stands in the way: back off, try
+    /// the waypoint again from the updated map, and give it up if it keeps
+    /// happening.
+    fn after_obstruction(&mut self, pose: Pose, out: &mut Vec<Output>) {
+        let at_target = self
+            .leg
+            .first()
+            .is_some_and(|t| (t.0 - pose.x).hypot(t.1 - pose.y) < REACHED_M);
+        if at_target {
+            return;
+        }
+        self.back_off = true;
+        self.leg.clear();
+        self.obstructions += 1;
+        if self.obstructions >= MAX_OBSTRUCTIONS {
+            self.obstructions = 0;
+            out.push(Output::Skipped {
+                waypoint: self.next,
+                reason: "obstructed",
+            });
+            self.next += 1;
+            out.push(Output::Progress);
+        }
+    }
+
     /// The points that take the robot from `pose` to waypoint `wp`: the
     /// waypoint itself when the way is clear; else an A* transit, starting
     /// from the nearest clear cell when the robot stands too close to an
@@ -693,6 +714,21 @@ mod tests {
         }
     }
 
+    /// Where an ideal robot at `pose` is after doing exactly `request`.
+    fn ideal_after(pose: Pose, request: CommandRequest) -> Pose {
+        let v = request.value as f64 / 1000.0;
+        match CommandKind::from_u8(request.kind).unwrap() {
+            CommandKind::Forward => pose.after(Move::Forward { distance_m: v }),
+            CommandKind::TurnLeft => pose.after(Move::Turn {
+                angle_rad: v.to_radians(),
+            }),
+            CommandKind::TurnRight => pose.after(Move::Turn {
+                angle_rad: -v.to_radians(),
+            }),
+            _ => pose,
+        }
+    }
+
     /// Drives the executor with an ideal robot that does exactly what it is told.
     #[test]
     fn drives_the_whole_plan_with_an_ideal_robot() {
@@ -718,17 +754,7 @@ mod tests {
                 } = o
                 {
                     commands += 1;
-                    let v = request.value as f64 / 1000.0;
-                    pose = match CommandKind::from_u8(request.kind).unwrap() {
-                        CommandKind::Forward => pose.after(Move::Forward { distance_m: v }),
-                        CommandKind::TurnLeft => pose.after(Move::Turn {
-                            angle_rad: v.to_radians(),
-                        }),
-                        CommandKind::TurnRight => pose.after(Move::Turn {
-                            angle_rad: -v.to_radians(),
-                        }),
-                        _ => pose,
-                    };
+                    pose = ideal_after(pose, request);
                     m.status(&done(request.id));
                     for _ in 0..SETTLE_POSES {
                         m.set_pose(pose.x, pose.y, pose.theta);
@@ -767,6 +793,86 @@ mod tests {
                 request: first,
                 first: false
             }]
+        );
+    }
+
+    /// Polls until the executor asks for a new command.
+    fn next_request(m: &mut Mission, t: &mut u64, ids: &mut Counter) -> CommandRequest {
+        for _ in 0..100 {
+            *t += 100;
+            let polled = m.poll(*t, ids);
+            if let Some(r) = run_plans(m, polled).iter().find_map(|o| match o {
+                Output::Request {
+                    request,
+                    first: true,
+                } => Some(*request),
+                _ => None,
+            }) {
+                return r;
+            }
+        }
+        panic!("no command asked for");
+    }
+
+    /// Answers `request` as stopped by an obstacle ahead, the robot at `pose`.
+    fn obstructed(m: &mut Mission, request: CommandRequest, pose: Pose) {
+        m.status(&CommandStatus {
+            id: request.id,
+            state: CommandState::Done as u8,
+            reason: OUTCOME_OBSTRUCTED,
+            ..Default::default()
+        });
+        for _ in 0..SETTLE_POSES {
+            m.set_pose(pose.x, pose.y, pose.theta);
+        }
+    }
+
+    #[test]
+    fn an_obstacle_stop_at_the_target_counts_as_reached_and_elsewhere_backs_off() {
+        let map = GridMap::new(20, 12, 0.1, (0.0, 0.0), Cell::Free);
+        let mut m = Mission::new(planner_by_name("grid").unwrap(), 0.25);
+        let mut ids = Counter(0);
+        let mut t = 0;
+        m.set_map(map);
+        let mut pose = Pose::new(0.15, 0.15, 0.0);
+        m.set_pose(pose.x, pose.y, pose.theta);
+        m.operator(OperatorAction::AutopilotOn, 0, &mut ids);
+        // Stopped 10 cm into a 40 cm step, far from the lane's end: back off.
+        let step = next_request(&mut m, &mut t, &mut ids);
+        assert_eq!((step.kind, step.value), (CommandKind::Forward as u8, 400));
+        pose = pose.after(Move::Forward { distance_m: 0.1 });
+        obstructed(&mut m, step, pose);
+        let back = next_request(&mut m, &mut t, &mut ids);
+        assert_eq!(back.kind, CommandKind::Backward as u8, "{back:?}");
+        m.status(&done(back.id));
+        pose = pose.after(Move::Forward { distance_m: -0.1 });
+        for _ in 0..SETTLE_POSES {
+            m.set_pose(pose.x, pose.y, pose.theta);
+        }
+        // Driven on to the lane's last step, stopped 4 mm short of its
+        // end by the wall ahead: that end is reached, no back-off.
+        let last = loop {
+            let r = next_request(&mut m, &mut t, &mut ids);
+            if r.kind == CommandKind::Forward as u8 && r.value < 400 {
+                break r;
+            }
+            pose = ideal_after(pose, r);
+            m.status(&done(r.id));
+            for _ in 0..SETTLE_POSES {
+                m.set_pose(pose.x, pose.y, pose.theta);
+            }
+        };
+        let next_before = m.plan().1;
+        pose = pose.after(Move::Forward {
+            distance_m: last.value as f64 / 1000.0 - 0.004,
+        });
+        obstructed(&mut m, last, pose);
+        let after = next_request(&mut m, &mut t, &mut ids);
+        assert_ne!(after.kind, CommandKind::Backward as u8, "{after:?}");
+        assert_eq!(
+            m.plan().1,
+            next_before + 1,
+            "the waypoint counts as reached"
         );
     }
 
