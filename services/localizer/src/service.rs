@@ -250,7 +250,10 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
     let mut cpu = Histogram::default();
     let mut seq = 0u32;
     let mut beat_seq = 0u64;
-    let mut last_beat = Instant::now();
+    // The first heartbeat goes out at once: the supervisor times restarts by it.
+    let mut last_beat = Instant::now()
+        .checked_sub(Duration::from_secs(1))
+        .unwrap_or_else(Instant::now);
     let mut last_persist = Instant::now();
     let mut last_timing = Instant::now();
     let mut dirty = false;

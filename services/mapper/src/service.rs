@@ -179,7 +179,10 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
     let mut last_refresh = Instant::now();
     let mut last_persist = Instant::now();
     let mut saved_revision = layers.revision();
-    let mut last_beat = Instant::now();
+    // The first heartbeat goes out at once: the supervisor times restarts by it.
+    let mut last_beat = Instant::now()
+        .checked_sub(Duration::from_secs(1))
+        .unwrap_or_else(Instant::now);
     let mut beat_seq = 0u64;
     let saver = Saver::start(state_path.clone());
     let report_period_ms = DeviceConfig::new(0).report_period_ms;
