@@ -310,6 +310,7 @@ impl Mission {
             OperatorAction::AutopilotOff if self.phase != Phase::Manual => {
                 self.phase = Phase::Manual;
                 self.leg.clear();
+                self.obstructed = false;
                 self.request(CommandKind::Stop, 0, now, ids, &mut out);
             }
             OperatorAction::AutopilotOn | OperatorAction::AutopilotOff => {}
