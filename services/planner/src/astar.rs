@@ -12,10 +12,8 @@
 //! ([`Search::nearest`], Dijkstra). [`transit`] plans a world-frame transit
 //! and straightens it ([`shortcut`]).
 
-use std::cmp::Ordering;
-use std::collections::BinaryHeap;
-
 use crate::clearance::{ClearanceGrid, NEIGHBOURS};
+use crate::scratch::{Entry, SearchScratch};
 
 /// A* from cell `from` to cell `to` over the cells where `clear` (row by
 /// row, `width` x `height`) is true. Returns every cell of a shortest path
@@ -108,49 +106,11 @@ pub fn shortcut(grid: &ClearanceGrid, points: &[(f64, f64)]) -> Vec<(f64, f64)> 
     out
 }
 
-/// A heap entry: cell `idx` with priority `f` and path cost `g`.
-#[derive(Clone, Copy, Debug)]
-struct Entry {
-    f: f64,
-    g: f64,
-    idx: usize,
-}
-
-impl PartialEq for Entry {
-    fn eq(&self, other: &Self) -> bool {
-        self.cmp(other) == Ordering::Equal
-    }
-}
-
-impl Eq for Entry {}
-
-impl PartialOrd for Entry {
-    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
-        Some(self.cmp(other))
-    }
-}
-
-impl Ord for Entry {
-    /// Max-heap order: lowest `f` first, then highest `g` (deeper, nearer
-    /// the goal), then lowest index, so results are deterministic.
-    fn cmp(&self, other: &Self) -> Ordering {
-        other
-            .f
-            .total_cmp(&self.f)
-            .then(self.g.total_cmp(&other.g))
-            .then(other.idx.cmp(&self.idx))
-    }
-}
-
 /// Reusable scratch memory for grid searches. Each search costs time in
 /// the cells it touches, not in the size of the grid.
 #[derive(Debug, Default)]
 pub struct Search {
-    dist: Vec<f64>,
-    parent: Vec<usize>,
-    stamp: Vec<u32>,
-    round: u32,
-    heap: BinaryHeap<Entry>,
+    scratch: SearchScratch<usize>,
 }
 
 impl Search {
@@ -159,47 +119,13 @@ impl Search {
         Self::default()
     }
 
-    /// Starts a new search on a grid of `n` cells.
-    fn reset(&mut self, n: usize) {
-        if self.stamp.len() != n {
-            self.dist = vec![0.0; n];
-            self.parent = vec![0; n];
-            self.stamp = vec![0; n];
-            self.round = 0;
-        }
-        if self.round == u32::MAX {
-            self.stamp.iter_mut().for_each(|s| *s = 0);
-            self.round = 0;
-        }
-        self.round += 1;
-        self.heap.clear();
-    }
-
-    /// The best known cost to `i` in this search.
-    fn cost(&self, i: usize) -> f64 {
-        if self.stamp[i] == self.round {
-            self.dist[i]
-        } else {
-            f64::INFINITY
-        }
-    }
-
-    /// Records cost `g` and parent `p` for cell `i`.
-    fn set(&mut self, i: usize, g: f64, p: usize) {
-        self.stamp[i] = self.round;
-        self.dist[i] = g;
-        self.parent[i] = p;
-    }
-
     /// The path from the search's root to cell `i`, root first.
-    fn path_to(&self, mut i: usize, width: usize) -> Vec<(usize, usize)> {
-        let mut out = vec![(i % width, i / width)];
-        while self.parent[i] != i {
-            i = self.parent[i];
-            out.push((i % width, i / width));
-        }
-        out.reverse();
-        out
+    fn path_to(&self, i: usize, width: usize) -> Vec<(usize, usize)> {
+        self.scratch
+            .path_to(i)
+            .into_iter()
+            .map(|i| (i % width, i / width))
+            .collect()
     }
 
     /// Whether `c` lies in the grid and is clear, and the grid is consistent.
@@ -323,10 +249,11 @@ impl Search {
         h: impl Fn(usize) -> f64,
         mut settle: impl FnMut(usize, f64) -> bool,
     ) {
-        self.reset(width * height);
+        let s = &mut self.scratch;
+        s.reset(width * height);
         let root = from.1 * width + from.0;
-        self.set(root, 0.0, root);
-        self.heap.push(Entry {
+        s.set(root, 0.0, root);
+        s.heap.push(Entry {
             f: h(root),
             g: 0.0,
             idx: root,
@@ -338,8 +265,8 @@ impl Search {
                 && (y as usize) < height
                 && clear[y as usize * width + x as usize]
         };
-        while let Some(Entry { g, idx, .. }) = self.heap.pop() {
-            if g > self.cost(idx) {
+        while let Some(Entry { g, idx, .. }) = s.heap.pop() {
+            if g > s.cost(idx) {
                 continue;
             }
             if !settle(idx, g) {
@@ -361,9 +288,9 @@ impl Search {
                 } else {
                     1.0
                 };
-                if ng < self.cost(n) {
-                    self.set(n, ng, idx);
-                    self.heap.push(Entry {
+                if ng < s.cost(n) {
+                    s.set(n, ng, idx);
+                    s.heap.push(Entry {
                         f: ng + h(n),
                         g: ng,
                         idx: n,

@@ -8,6 +8,7 @@
 //!
 //! - [`clearance`]: where the mower's centre may be (the one clearance test).
 //! - [`astar`]: shortest paths on the clearance grid, for transits.
+//! - `scratch`: the searches' reusable costs, parents and open list.
 //! - [`coverage`]: the [`CoveragePlanner`] trait, its errors and the
 //!   planners by name ([`coverage::grid`], the thesis planner).
 //! - [`moves`]: from path points to robot moves (turn, forward).
@@ -25,6 +26,7 @@ pub mod metrics;
 pub mod mission;
 pub mod moves;
 pub mod report;
+mod scratch;
 pub mod service;
 
 pub use coverage::{planner_by_name, CoveragePlanner, PlanError, DEFAULT_PLANNER, PLANNER_NAMES};

@@ -7,10 +7,8 @@
 //! sphere tracing). Transits are shortest paths on that graph, then
 //! straightened with [`segment_is_clear`].
 
-use std::cmp::Ordering;
-use std::collections::BinaryHeap;
-
 use crate::coverage::field::{segment_is_clear, ClearanceField};
+use crate::scratch::{Entry, SearchScratch};
 
 /// A point this little below the level still has it (a line exactly on a
 /// wall does).
@@ -82,85 +80,9 @@ const SAFE_BUDGET: f64 = 40.0;
 /// Near its ends a transit need only keep the level, metres.
 const END_M: f64 = 0.3;
 
-/// A heap entry of the searches.
-#[derive(Clone, Copy)]
-struct Entry {
-    f: f64,
-    g: f64,
-    idx: usize,
-}
-
-impl PartialEq for Entry {
-    fn eq(&self, other: &Self) -> bool {
-        self.cmp(other) == Ordering::Equal
-    }
-}
-impl Eq for Entry {}
-impl PartialOrd for Entry {
-    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
-        Some(self.cmp(other))
-    }
-}
-impl Ord for Entry {
-    fn cmp(&self, other: &Self) -> Ordering {
-        other
-            .f
-            .total_cmp(&self.f)
-            .then(self.g.total_cmp(&other.g))
-            .then(other.idx.cmp(&self.idx))
-    }
-}
-
-/// Scratch memory of the searches, reused between calls.
-#[derive(Default)]
-pub(crate) struct Scratch {
-    dist: Vec<f64>,
-    parent: Vec<u32>,
-    stamp: Vec<u32>,
-    round: u32,
-    heap: BinaryHeap<Entry>,
-}
-
-impl Scratch {
-    fn reset(&mut self, n: usize) {
-        if self.stamp.len() != n {
-            self.dist = vec![0.0; n];
-            self.parent = vec![0; n];
-            self.stamp = vec![0; n];
-            self.round = 0;
-        }
-        if self.round == u32::MAX {
-            self.stamp.iter_mut().for_each(|s| *s = 0);
-            self.round = 0;
-        }
-        self.round += 1;
-        self.heap.clear();
-    }
-
-    fn cost(&self, i: usize) -> f64 {
-        if self.stamp[i] == self.round {
-            self.dist[i]
-        } else {
-            f64::INFINITY
-        }
-    }
-
-    fn set(&mut self, i: usize, g: f64, p: usize) {
-        self.stamp[i] = self.round;
-        self.dist[i] = g;
-        self.parent[i] = p as u32;
-    }
-
-    fn path_to(&self, mut i: usize) -> Vec<usize> {
-        let mut out = vec![i];
-        while self.parent[i] as usize != i {
-            i = self.parent[i] as usize;
-            out.push(i);
-        }
-        out.reverse();
-        out
-    }
-}
+/// Scratch memory of the searches on the samples, reused between calls
+/// (parents as `u32`: a 300 m x 200 m lawn has millions of samples).
+pub(crate) type Scratch = SearchScratch<u32>;
 
 impl Samples {
     /// Samples `field` on `nx` x `ny` points `h` apart from `origin`.
