@@ -286,3 +286,53 @@ impl<'a> Ports<'a> {
         )
     }
 }
+
+/// How often a service sends its heartbeat.
+pub const HEARTBEAT_PERIOD: std::time::Duration = std::time::Duration::from_millis(100);
+
+/// A service's heartbeats: the first as soon as the service is ready (the
+/// supervisor times a restart by it), then one every [`HEARTBEAT_PERIOD`].
+pub struct Heartbeats {
+    publisher: iceoryx2::port::publisher::Publisher<ipc::Service, Heartbeat, ()>,
+    service: u8,
+    seq: u64,
+    last: Option<std::time::Instant>,
+}
+
+impl Heartbeats {
+    /// Heartbeats of service `service` (its index in [`SERVICE_NAMES`]) on
+    /// `publisher`.
+    pub fn new(
+        publisher: iceoryx2::port::publisher::Publisher<ipc::Service, Heartbeat, ()>,
+        service: u8,
+    ) -> Self {
+        Self {
+            publisher,
+            service,
+            seq: 0,
+            last: None,
+        }
+    }
+
+    /// Sends a heartbeat if one is due at `now`.
+    pub fn beat_if_due(
+        &mut self,
+        now: std::time::Instant,
+    ) -> Result<(), iceoryx2::port::SendError> {
+        if self
+            .last
+            .is_some_and(|t| now.saturating_duration_since(t) < HEARTBEAT_PERIOD)
+        {
+            return Ok(());
+        }
+        self.last = Some(now);
+        self.seq += 1;
+        self.publisher
+            .send_copy(Heartbeat {
+                service: self.service,
+                pid: std::process::id(),
+                seq: self.seq,
+            })
+            .map(|_| ())
+    }
+}

@@ -16,8 +16,8 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
 use tankerino_config::{start_pose, write_atomic, MissionConfig};
-use tankerino_ipc_types::open::{create_node, Ports};
-use tankerino_ipc_types::{Heartbeat, Pose};
+use tankerino_ipc_types::open::{create_node, Heartbeats, Ports};
+use tankerino_ipc_types::Pose;
 
 use crate::compass::CompassCalibration;
 use crate::estimator::{Localizer, LocalizerError, Measurement};
@@ -242,18 +242,16 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
     let ports = Ports::new(&node);
     let reports = ports.sensor_reports()?.subscriber_builder().create()?;
     let pose_pub = ports.pose()?.publisher_builder().create()?;
-    let beat_pub = ports.heartbeats()?.publisher_builder().create()?;
+    let mut beats = Heartbeats::new(
+        ports.heartbeats()?.publisher_builder().create()?,
+        SERVICE_INDEX,
+    );
     let state_path = cfg.state_file(STATE_FILE);
     let latest = Latest::open(&cfg.state_file(LATEST_FILE))?;
     let timing_path = cfg.state_file(TIMING_FILE);
     let mut wall = Histogram::default();
     let mut cpu = Histogram::default();
     let mut seq = 0u32;
-    let mut beat_seq = 0u64;
-    // The first heartbeat goes out at once: the supervisor times restarts by it.
-    let mut last_beat = Instant::now()
-        .checked_sub(Duration::from_secs(1))
-        .unwrap_or_else(Instant::now);
     let mut last_persist = Instant::now();
     let mut last_timing = Instant::now();
     let mut dirty = false;
@@ -325,15 +323,7 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
             last_timing = Instant::now();
             save_timing(loc.name(), &wall, &cpu, skipped)?;
         }
-        if last_beat.elapsed() >= Duration::from_millis(100) {
-            last_beat = Instant::now();
-            beat_seq += 1;
-            beat_pub.send_copy(Heartbeat {
-                service: SERVICE_INDEX,
-                pid: std::process::id(),
-                seq: beat_seq,
-            })?;
-        }
+        beats.beat_if_due(Instant::now())?;
     }
     save(&loc)?;
     save_timing(loc.name(), &wall, &cpu, skipped)?;

@@ -9,8 +9,8 @@ use serde::{Deserialize, Serialize};
 use tankerino_config::write_atomic;
 use tankerino_config::MissionConfig;
 use tankerino_firmware::device::DeviceConfig;
-use tankerino_ipc_types::open::{create_node, Ports};
-use tankerino_ipc_types::{Heartbeat, Pose, TileHeader, TILE_SIZE};
+use tankerino_ipc_types::open::{create_node, Heartbeats, Ports};
+use tankerino_ipc_types::{Pose, TileHeader, TILE_SIZE};
 use tankerino_localizer::timing::{Histogram, TimingSummary};
 
 use crate::grid::Layers;
@@ -169,7 +169,10 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
         .publisher_builder()
         .initial_max_slice_len((TILE_SIZE * TILE_SIZE) as usize)
         .create()?;
-    let beat_pub = ports.heartbeats()?.publisher_builder().create()?;
+    let mut beats = Heartbeats::new(
+        ports.heartbeats()?.publisher_builder().create()?,
+        SERVICE_INDEX,
+    );
     let state_path = cfg.state_file(STATE_FILE);
     let radius = cfg.cut_width_m / 2.0;
     let mut last_pose: Option<Pose> = None;
@@ -179,11 +182,6 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
     let mut last_refresh = Instant::now();
     let mut last_persist = Instant::now();
     let mut saved_revision = layers.revision();
-    // The first heartbeat goes out at once: the supervisor times restarts by it.
-    let mut last_beat = Instant::now()
-        .checked_sub(Duration::from_secs(1))
-        .unwrap_or_else(Instant::now);
-    let mut beat_seq = 0u64;
     let saver = Saver::start(state_path.clone());
     let report_period_ms = DeviceConfig::new(0).report_period_ms;
     let mut throughput = Throughput::default();
@@ -258,15 +256,7 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
         if let Some(e) = saver.take_error() {
             tracing::warn!("saving the map layers failed: {e}");
         }
-        if last_beat.elapsed() >= Duration::from_millis(100) {
-            last_beat = Instant::now();
-            beat_seq += 1;
-            beat_pub.send_copy(Heartbeat {
-                service: SERVICE_INDEX,
-                pid: std::process::id(),
-                seq: beat_seq,
-            })?;
-        }
+        beats.beat_if_due(Instant::now())?;
     }
     drop(saver);
     save_timing(&throughput)?;

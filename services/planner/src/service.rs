@@ -10,10 +10,10 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
 use tankerino_config::{write_atomic, MissionConfig};
-use tankerino_ipc_types::open::{create_node, Ports};
+use tankerino_ipc_types::open::{create_node, Heartbeats, Ports};
 use tankerino_ipc_types::{
-    cell_bits, CommandRequest, FixedText, Heartbeat, MissionState, MissionStatus, OperatorAction,
-    PathHeader, PathPoint, MAX_PATH_POINTS,
+    cell_bits, CommandRequest, FixedText, MissionState, MissionStatus, OperatorAction, PathHeader,
+    PathPoint, MAX_PATH_POINTS,
 };
 use tankerino_map::{Cell, GridMap};
 
@@ -234,7 +234,10 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
         .publisher_builder()
         .initial_max_slice_len(MAX_PATH_POINTS)
         .create()?;
-    let beat_pub = ports.heartbeats()?.publisher_builder().create()?;
+    let mut beats = Heartbeats::new(
+        ports.heartbeats()?.publisher_builder().create()?,
+        SERVICE_INDEX,
+    );
 
     let speed = cfg.speed.max(0.01);
     let start = Instant::now();
@@ -251,11 +254,6 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
     let mut plan_revision = 0u64;
     let mut publish_plan = !mission.plan().0.is_empty();
     let mut last_status = Instant::now() - Duration::from_secs(1);
-    // The first heartbeat goes out at once: the supervisor times restarts by it.
-    let mut last_beat = Instant::now()
-        .checked_sub(Duration::from_secs(1))
-        .unwrap_or_else(Instant::now);
-    let mut beat_seq = 0u64;
     let mut last_saved_next = usize::MAX;
     let (plan_tx, plan_rx) = std::sync::mpsc::channel();
     for r in unresolved.values() {
@@ -426,15 +424,7 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
                 resumes,
             })?;
         }
-        if last_beat.elapsed() >= Duration::from_millis(100) {
-            last_beat = Instant::now();
-            beat_seq += 1;
-            beat_pub.send_copy(Heartbeat {
-                service: SERVICE_INDEX,
-                pid: std::process::id(),
-                seq: beat_seq,
-            })?;
-        }
+        beats.beat_if_due(Instant::now())?;
     }
     Ok(())
 }
