@@ -77,7 +77,9 @@ pub struct MapYaml {
 
 impl MapYaml {
     /// Parses the map_server subset of YAML: one `key: value` per line,
-    /// `#` comments, `origin` as a flow list. Unknown keys are ignored.
+    /// `#` comments, plain or single- or double-quoted values (a `#` inside
+    /// quotes is part of the value), `origin` as a flow list. Unknown keys
+    /// are ignored.
     pub fn parse(text: &str) -> Result<MapYaml, MapError> {
         let mut image = None;
         let mut resolution = None;
@@ -87,14 +89,15 @@ impl MapYaml {
         let mut free_thresh = 0.196;
         let bad = |m: String| MapError::BadYaml(m);
         for (n, raw) in text.lines().enumerate() {
-            let line = raw.split('#').next().unwrap_or("").trim();
-            if line.is_empty() {
+            let line = raw.trim();
+            if line.is_empty() || line.starts_with('#') {
                 continue;
             }
             let (key, value) = line
                 .split_once(':')
                 .ok_or_else(|| bad(format!("line {}: expected `key: value`", n + 1)))?;
-            let value = value.trim().trim_matches(|c| c == '"' || c == '\'');
+            let value = scalar(value).map_err(|m| bad(format!("line {}: {m}", n + 1)))?;
+            let value = value.as_str();
             let num = |v: &str| -> Result<f64, MapError> {
                 v.trim()
                     .parse::<f64>()
@@ -165,6 +168,77 @@ impl MapYaml {
             occupied_thresh,
             free_thresh,
         })
+    }
+}
+
+/// The scalar a `key:` is followed by, as YAML reads it: a single- or
+/// double-quoted string (where `#` is an ordinary character), or a plain
+/// value that ends where a comment begins (a `#` at its start or after a
+/// space or tab).
+fn scalar(rest: &str) -> Result<String, String> {
+    let rest = rest.trim();
+    let mut chars = rest.char_indices();
+    let (value, after) = match chars.next() {
+        Some((_, '"')) => {
+            let mut value = String::new();
+            let mut end = None;
+            while let Some((i, c)) = chars.next() {
+                match c {
+                    '"' => {
+                        end = Some(i + 1);
+                        break;
+                    }
+                    '\\' => match chars.next() {
+                        Some((_, 'n')) => value.push('\n'),
+                        Some((_, 't')) => value.push('\t'),
+                        Some((_, e @ ('"' | '\\' | '/'))) => value.push(e),
+                        Some((_, e)) => return Err(format!("unsupported escape `\\{e}`")),
+                        None => break,
+                    },
+                    c => value.push(c),
+                }
+            }
+            let end = end.ok_or("unterminated double-quoted value")?;
+            (value, &rest[end..])
+        }
+        Some((_, '\'')) => {
+            let mut value = String::new();
+            let mut end = None;
+            let mut chars = chars.peekable();
+            while let Some((i, c)) = chars.next() {
+                if c == '\'' {
+                    if chars.peek().is_some_and(|&(_, d)| d == '\'') {
+                        chars.next();
+                        value.push('\'');
+                    } else {
+                        end = Some(i + 1);
+                        break;
+                    }
+                } else {
+                    value.push(c);
+                }
+            }
+            let end = end.ok_or("unterminated single-quoted value")?;
+            (value, &rest[end..])
+        }
+        _ => {
+            let mut cut = rest.len();
+            let mut prev_blank = true;
+            for (i, c) in rest.char_indices() {
+                if c == '#' && prev_blank {
+                    cut = i;
+                    break;
+                }
+                prev_blank = c == ' ' || c == '\t';
+            }
+            return Ok(rest[..cut].trim_end().to_string());
+        }
+    };
+    let after = after.trim_start();
+    if after.is_empty() || after.starts_with('#') {
+        Ok(value)
+    } else {
+        Err(format!("unexpected `{after}` after a quoted value"))
     }
 }
 
@@ -336,6 +410,26 @@ mod tests {
         assert_eq!(y.image, PathBuf::from("g.png"));
         assert_eq!(y.resolution, 0.05);
         assert_eq!(y.origin, [-1.5, 2.0, 0.0]);
+    }
+
+    #[test]
+    fn yaml_quoted_values_keep_hashes_and_comments_are_dropped() {
+        let y = MapYaml::parse("image: \"a#b.png\"\nresolution: 0.1\n").unwrap();
+        assert_eq!(y.image, PathBuf::from("a#b.png"));
+        let y = MapYaml::parse("image: 'a #b.png' # the image\nresolution: 0.1\n").unwrap();
+        assert_eq!(y.image, PathBuf::from("a #b.png"));
+        let y = MapYaml::parse("image: a.png # comment\nresolution: 0.1 #c\n").unwrap();
+        assert_eq!(y.image, PathBuf::from("a.png"));
+        assert_eq!(y.resolution, 0.1);
+        // A `#` not preceded by a space is part of a plain value, as in YAML.
+        let y = MapYaml::parse("image: a#b.png\nresolution: 0.1\n").unwrap();
+        assert_eq!(y.image, PathBuf::from("a#b.png"));
+        let y = MapYaml::parse("image: 'it''s.png'\nresolution: 0.1\n").unwrap();
+        assert_eq!(y.image, PathBuf::from("it's.png"));
+        let y = MapYaml::parse("image: \"q\\\"#.png\"\nresolution: 0.1\n").unwrap();
+        assert_eq!(y.image, PathBuf::from("q\"#.png"));
+        assert!(MapYaml::parse("image: \"a.png\nresolution: 0.1\n").is_err());
+        assert!(MapYaml::parse("image: 'a.png' b\nresolution: 0.1\n").is_err());
     }
 
     #[test]
