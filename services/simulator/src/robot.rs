@@ -298,7 +298,7 @@ mod tests {
             .step(&mut s, (255, 255), 0.01, &mut rng, false);
         }
         assert!((s.x - 5.0 - 0.585).abs() < 0.01, "{}", s.x);
-        assert!(s.y.abs() - 5.0 < 1e-9 && s.theta.abs() < 1e-9);
+        assert!((s.y - 5.0).abs() < 1e-9 && s.theta.abs() < 1e-9, "{s:?}");
         assert!((s.wheel_left - (s.x - 5.0)).abs() < 1e-9);
     }
 
