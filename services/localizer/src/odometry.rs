@@ -174,7 +174,29 @@ mod tests {
         let mut o = odo();
         let e = *o.update(7, 27_200, 27_200, 50);
         assert!((e.x - 1.4).abs() < 1e-9 && (e.y - 2.0).abs() < 1e-12 && e.theta == 0.0);
-        assert!(e.covariance[0] > 0.0 && e.covariance[4] >= 0.0);
+    }
+
+    #[test]
+    fn covariance_grows_with_the_distance_driven() {
+        let mut o = odo();
+        // 0.4 m east from a certain pose: variance along the heading from
+        // the translation noise, heading variance from the drift, and no
+        // lateral variance yet (the heading was certain during the move).
+        let e1 = *o.update(7, 27_200, 27_200, 50);
+        let q = (0.02_f64 * 0.4).powi(2);
+        let c = e1.covariance;
+        assert!(
+            (c[0] - q).abs() < 1e-15 && (c[8] - q).abs() < 1e-15,
+            "{c:?}"
+        );
+        assert_eq!((c[4], c[1], c[3]), (0.0, 0.0, 0.0), "{c:?}");
+        // 0.4 m more: every variance grows; the heading's uncertainty now
+        // shows across the track, 0.4^2 * var(theta), plus the correlation.
+        let e2 = *o.update(7, 54_400, 54_400, 100);
+        let d = e2.covariance;
+        assert!(d[0] > c[0] && d[8] > c[8], "{d:?}");
+        assert!((d[4] - 0.16 * c[8]).abs() < 1e-15, "{d:?}");
+        assert!((d[5] - 0.4 * c[8]).abs() < 1e-15 && d[5] == d[7], "{d:?}");
     }
 
     #[test]
