@@ -168,8 +168,19 @@ mod tests {
         assert_eq!(r.free_cells, map.free_cells());
         assert!(r.reachable_cells <= r.free_cells && r.covered_cells <= r.reachable_cells);
         assert!(r.coverage_pct >= 99.0, "{r:?}");
-        assert!(r.length_m > 0.0 && r.turns > 0 && r.turning_deg > 0.0 && r.compute_ms >= 0.0);
+        assert!(r.length_m > 0.0 && r.turns > 0 && r.turning_deg > 0.0);
         assert!(!path.is_empty());
+        let length: f64 = path
+            .windows(2)
+            .map(|w| (w[1].0 - w[0].0).hypot(w[1].1 - w[0].1))
+            .sum();
+        assert!(
+            (r.length_m - length).abs() <= 0.0005,
+            "{} vs {length}",
+            r.length_m
+        );
+        let pct = r.covered_cells as f64 / r.reachable_cells as f64 * 100.0;
+        assert!((r.coverage_pct - pct).abs() <= 0.0005, "{r:?}");
         let json = serde_json::to_value(&r).unwrap();
         let keys: Vec<&str> = json
             .as_object()
@@ -195,6 +206,34 @@ mod tests {
         got.sort_unstable();
         expect.sort_unstable();
         assert_eq!(got, expect);
+    }
+
+    /// The grid planner, 30 ms slower.
+    struct Slow(GridPlanner);
+
+    impl CoveragePlanner for Slow {
+        fn name(&self) -> &'static str {
+            "slow"
+        }
+
+        fn plan(
+            &self,
+            map: &GridMap,
+            start: (f64, f64),
+            cut_width: f64,
+        ) -> Result<Vec<(f64, f64)>, PlanError> {
+            std::thread::sleep(std::time::Duration::from_millis(30));
+            self.0.plan(map, start, cut_width)
+        }
+    }
+
+    #[test]
+    fn compute_ms_is_the_time_of_the_plan_call_in_milliseconds() {
+        let map = tankerino_map::builtin_garden();
+        let (r, _) = plan_report(&map, "b", &Slow(GridPlanner::new()), 0.25, None).unwrap();
+        assert_eq!(r.planner, "slow");
+        assert!(r.compute_ms >= 30.0 && r.compute_ms.is_finite(), "{r:?}");
+        assert_eq!(r.compute_ms, round_to(r.compute_ms, 3));
     }
 
     #[test]
