@@ -8,6 +8,10 @@
 //! - `tankerino run`: the mission on the real robot, under systemd.
 //!
 //! Exit codes: 0 success; 1 the job ran but failed; 2 bad usage or input.
+//!
+//! Logs go to stderr, filtered by `TANKERINO_LOG`, else `RUST_LOG` (the
+//! `tracing_subscriber` directive syntax, e.g. `warn` or
+//! `info,tankerino_mapper=debug`), else at level `info`.
 
 mod cli;
 mod history;
@@ -39,9 +43,25 @@ impl std::fmt::Display for UsageError {
 
 impl std::error::Error for UsageError {}
 
+/// The log filter from the values of `TANKERINO_LOG` and `RUST_LOG`: the
+/// first of them that is set, not blank and valid, else `info`.
+fn log_filter(
+    tankerino_log: Option<&str>,
+    rust_log: Option<&str>,
+) -> tracing_subscriber::EnvFilter {
+    [tankerino_log, rust_log]
+        .into_iter()
+        .flatten()
+        .filter(|d| !d.trim().is_empty())
+        .find_map(|d| tracing_subscriber::EnvFilter::try_new(d).ok())
+        .unwrap_or_else(|| tracing_subscriber::EnvFilter::new("info"))
+}
+
 fn init_logging(role: &str) {
-    let filter = tracing_subscriber::EnvFilter::try_from_env("TANKERINO_LOG")
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let filter = log_filter(
+        std::env::var("TANKERINO_LOG").ok().as_deref(),
+        std::env::var("RUST_LOG").ok().as_deref(),
+    );
     use std::io::IsTerminal;
     // iceoryx2 logs through its own logger; keep it to errors.
     iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
@@ -90,5 +110,22 @@ fn main() -> ExitCode {
                 ExitCode::from(1)
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::log_filter;
+    use tracing_subscriber::filter::LevelFilter;
+
+    #[test]
+    fn log_filter_honours_tankerino_log_then_rust_log_then_info() {
+        let level = |t, r| log_filter(t, r).max_level_hint();
+        assert_eq!(level(None, None), Some(LevelFilter::INFO));
+        assert_eq!(level(None, Some("warn")), Some(LevelFilter::WARN));
+        assert_eq!(level(None, Some("")), Some(LevelFilter::INFO));
+        assert_eq!(level(Some("error"), Some("warn")), Some(LevelFilter::ERROR));
+        assert_eq!(level(Some("debug"), None), Some(LevelFilter::DEBUG));
+        assert_eq!(level(Some("=bad=;"), Some("warn")), Some(LevelFilter::WARN));
     }
 }
