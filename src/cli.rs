@@ -80,11 +80,13 @@ pub struct SimArgs {
     /// Simulator noise.
     #[arg(long, value_enum, default_value_t = Noise::Realistic)]
     pub noise: Noise,
-    /// Serial fault injection, e.g. `drop=0.2,corrupt=0.05`.
+    /// Serial fault injection, e.g. `drop=0.2,corrupt=0.05,delay_ms=0..50`
+    /// or `reset@30s` (a time with its unit: ms, s or m).
     #[arg(long, default_value = "")]
     pub faults: String,
     /// Kill services with SIGKILL during the mission, e.g. `every=5s` or
-    /// `mapper@60s` (wall-clock times from the mission's start).
+    /// `mapper@60s` (wall-clock times from the mission's start, each with
+    /// its unit: ms, s or m).
     #[arg(long)]
     pub kill: Option<String>,
     /// Stop after this many simulated minutes.

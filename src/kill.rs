@@ -2,6 +2,7 @@
 //!
 //! `every=5s` kills a random service every 5 seconds;
 //! `serial-gateway@30s,mapper@60s` kills those services at those times.
+//! Every time has its unit, `ms`, `s` or `m`; a bare number is refused.
 //! Times are wall-clock from the mission's start: processes die and are
 //! restarted in real time whatever the simulation's speed.
 //! The simulator is the robot's body, not a service of the brain: it is
@@ -9,6 +10,7 @@
 
 use rand::rngs::SmallRng;
 use rand::{Rng, SeedableRng};
+use tankerino_config::parse_duration_ms;
 
 /// Services `--kill` may target.
 pub const KILLABLE: [&str; 5] = [
@@ -26,10 +28,6 @@ pub enum KillSpec {
     Every(u64),
     /// These services at these times (ms), in time order.
     At(Vec<(String, u64)>),
-}
-
-fn parse_duration_ms(s: &str) -> Result<u64, String> {
-    tankerino_config::parse_duration_ms(s, 1000.0)
 }
 
 impl KillSpec {
@@ -125,6 +123,19 @@ mod tests {
         assert!(KillSpec::parse("every=0s").is_err());
         assert!(KillSpec::parse("mapper").is_err());
         assert!(KillSpec::parse("mapper@soon").is_err());
+    }
+
+    #[test]
+    fn times_need_a_unit() {
+        assert_eq!(KillSpec::parse("every=500ms"), Ok(KillSpec::Every(500)));
+        assert_eq!(KillSpec::parse("every=2m"), Ok(KillSpec::Every(120_000)));
+        for bare in ["every=5", "mapper@30", "mapper@30s,planner@60"] {
+            let e = KillSpec::parse(bare).unwrap_err();
+            assert!(
+                e.contains("unit") && e.contains("ms") && e.contains('s'),
+                "{bare}: {e}"
+            );
+        }
     }
 
     #[test]

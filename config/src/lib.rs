@@ -162,9 +162,9 @@ pub fn start_pose(map: &GridMap, cut_width: f64) -> Option<(f64, f64, f64)> {
     Some((x, y, 0.0))
 }
 
-/// Parses a duration such as `500ms`, `5s` or `2m` into milliseconds; a
-/// bare number is in `bare_unit_ms` milliseconds.
-pub fn parse_duration_ms(s: &str, bare_unit_ms: f64) -> Result<u64, String> {
+/// Parses a duration with its unit, `500ms`, `5s` or `2m`, into
+/// milliseconds. A bare number is refused: its unit would be a guess.
+pub fn parse_duration_ms(s: &str) -> Result<u64, String> {
     let s = s.trim();
     let (num, scale) = if let Some(v) = s.strip_suffix("ms") {
         (v, 1.0)
@@ -172,17 +172,22 @@ pub fn parse_duration_ms(s: &str, bare_unit_ms: f64) -> Result<u64, String> {
         (v, 1000.0)
     } else if let Some(v) = s.strip_suffix('m') {
         (v, 60_000.0)
+    } else if s.parse::<f64>().is_ok() {
+        return Err(format!(
+            "`{s}` has no unit: write {s}ms, {s}s or {s}m (milliseconds, seconds, minutes)"
+        ));
     } else {
-        (s, bare_unit_ms)
+        return Err(format!("`{s}` is not a duration (e.g. 500ms, 5s, 2m)"));
     };
     let v: f64 = num
         .trim()
         .parse()
         .map_err(|_| format!("`{s}` is not a duration (e.g. 500ms, 5s, 2m)"))?;
-    if !(v.is_finite() && v >= 0.0) {
+    let ms = v * scale;
+    if !(ms.is_finite() && ms >= 0.0 && ms < u64::MAX as f64) {
         return Err(format!("`{s}` is not a duration"));
     }
-    Ok((v * scale) as u64)
+    Ok(ms as u64)
 }
 
 /// Writes `bytes` to `path` so that a crash leaves either the old or the
@@ -220,13 +225,16 @@ mod tests {
 
     #[test]
     fn durations_parse_with_units() {
-        assert_eq!(parse_duration_ms("500ms", 1000.0), Ok(500));
-        assert_eq!(parse_duration_ms("5s", 1.0), Ok(5000));
-        assert_eq!(parse_duration_ms("2m", 1.0), Ok(120_000));
-        assert_eq!(parse_duration_ms("7", 1000.0), Ok(7000));
-        assert_eq!(parse_duration_ms("7", 1.0), Ok(7));
-        assert!(parse_duration_ms("soon", 1.0).is_err());
-        assert!(parse_duration_ms("-1s", 1.0).is_err());
+        assert_eq!(parse_duration_ms("500ms"), Ok(500));
+        assert_eq!(parse_duration_ms("5s"), Ok(5000));
+        assert_eq!(parse_duration_ms(" 1.5s "), Ok(1500));
+        assert_eq!(parse_duration_ms("2m"), Ok(120_000));
+        let bare = parse_duration_ms("7").unwrap_err();
+        assert!(bare.contains("no unit") && bare.contains("7ms") && bare.contains("7s"));
+        assert!(parse_duration_ms("soon").is_err());
+        assert!(parse_duration_ms("s").is_err());
+        assert!(parse_duration_ms("-1s").is_err());
+        assert!(parse_duration_ms("1e300m").is_err());
     }
 
     #[test]

@@ -15,6 +15,8 @@
 //! `split=P` (a frame is let out in two parts one control period apart),
 //! `stray=P` (per frame: garbage bytes before it). `reset@T` (e.g.
 //! `reset@30s`) resets the board at simulated time T; it may repeat.
+//! T has its unit, `ms`, `s` or `m`; the delays of `delay_ms` are plain
+//! numbers of milliseconds, the unit being in the key's name.
 
 use std::collections::VecDeque;
 
@@ -58,8 +60,19 @@ pub struct FaultSpec {
     pub resets_ms: Vec<u64>,
 }
 
-fn parse_ms(s: &str) -> Result<u64, String> {
-    tankerino_config::parse_duration_ms(s, 1.0)
+/// A point in time such as `30s`: the unit is required.
+fn parse_time_ms(s: &str) -> Result<u64, String> {
+    tankerino_config::parse_duration_ms(s).map_err(|e| format!("reset@{}: {e}", s.trim()))
+}
+
+/// One bound of `delay_ms=A..B`: a whole number of milliseconds.
+fn parse_delay_ms(key: &str, value: &str, bound: &str) -> Result<u64, String> {
+    bound.trim().parse().map_err(|_| {
+        format!(
+            "{key}={value}: `{}` is not a whole number of milliseconds (e.g. {key}=0..50)",
+            bound.trim()
+        )
+    })
 }
 
 fn parse_p(key: &str, v: &str) -> Result<f64, String> {
@@ -79,7 +92,7 @@ impl FaultSpec {
         let mut out = FaultSpec::default();
         for item in spec.split(',').map(str::trim).filter(|s| !s.is_empty()) {
             if let Some(t) = item.strip_prefix("reset@") {
-                out.resets_ms.push(parse_ms(t)?);
+                out.resets_ms.push(parse_time_ms(t)?);
                 continue;
             }
             let (key, value) = item
@@ -107,7 +120,10 @@ impl FaultSpec {
                     "stray" => line.stray = parse_p(key, value)?,
                     "delay_ms" => {
                         let (a, b) = value.split_once("..").unwrap_or((value, value));
-                        let (a, b) = (parse_ms(a)?, parse_ms(b)?);
+                        let (a, b) = (
+                            parse_delay_ms(key, value, a)?,
+                            parse_delay_ms(key, value, b)?,
+                        );
                         if a > b || b > 60_000 {
                             return Err(format!(
                                 "{key}={value}: expected A..B with A <= B <= 60000"
@@ -337,6 +353,31 @@ mod tests {
         assert!(FaultSpec::parse("delay_ms=50..10").is_err());
         assert!(FaultSpec::parse("drop").is_err());
         assert!(FaultSpec::parse("reset@soon").is_err());
+    }
+
+    #[test]
+    fn reset_times_need_a_unit_and_delays_are_milliseconds() {
+        assert_eq!(FaultSpec::parse("reset@1500ms").unwrap().resets_ms, [1500]);
+        assert_eq!(FaultSpec::parse("reset@2m").unwrap().resets_ms, [120_000]);
+        let e = FaultSpec::parse("reset@30").unwrap_err();
+        assert!(e.contains("unit") && e.contains("30s"), "{e}");
+        // The unit of delay_ms is in its name (CONTRACT.md: `delay_ms=0..50`).
+        let s = FaultSpec::parse("delay_ms=0..50").unwrap();
+        assert_eq!(
+            (s.to_robot.delay_ms, s.to_host.delay_ms),
+            ((0, 50), (0, 50))
+        );
+        assert_eq!(
+            FaultSpec::parse("to_host.delay_ms=20")
+                .unwrap()
+                .to_host
+                .delay_ms,
+            (20, 20)
+        );
+        for other_unit in ["delay_ms=0..1s", "delay_ms=1m", "delay_ms=0..2.5"] {
+            let e = FaultSpec::parse(other_unit).unwrap_err();
+            assert!(e.contains("milliseconds"), "{other_unit}: {e}");
+        }
     }
 
     #[test]
