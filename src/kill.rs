@@ -85,6 +85,11 @@ impl KillSchedule {
         }
     }
 
+    /// When the next kill is due (the time `due` takes), if any is left.
+    pub fn next_at(&self) -> Option<u64> {
+        (self.next_at != u64::MAX).then_some(self.next_at)
+    }
+
     /// The services due to be killed by simulated time `now_ms`.
     pub fn due(&mut self, now_ms: u64) -> Vec<String> {
         let mut out = Vec::new();

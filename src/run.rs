@@ -16,6 +16,7 @@ use anyhow::Context;
 use serde::Deserialize;
 use tankerino_config::{MissionConfig, NoiseLevel, CUT_WIDTH_M};
 use tankerino_ipc_types::open::{create_node, Ports};
+use tankerino_ipc_types::wake::{wait, waitset};
 use tankerino_supervisor::{Deadlines, RestartPolicy, Strategy, Supervisor};
 
 use crate::cli::RunArgs;
@@ -203,7 +204,26 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
     let mut ready = false;
     let mut last_watchdog = Instant::now();
     tracing::info!(device = %cfg.serial_device.display(), data = %data_dir.display(), "robot mission starting");
-    while node.wait(Duration::from_millis(20)).is_ok() {
+    // The loop sleeps until a child exits, a heartbeat or a command comes,
+    // or the next deadline of supervision or of the watchdog is due.
+    let waits = waitset()?;
+    let sources = supervision.wake_sources();
+    let woken_by = sources
+        .iter()
+        .map(|s| waits.attach_notification(s))
+        .collect::<Result<Vec<_>, _>>()?;
+    loop {
+        let mut next = supervision.next_deadline(&supervisor);
+        if let Some(every) = notifier.watchdog_interval() {
+            next = next.min(last_watchdog + every);
+        }
+        if !wait(
+            &waits,
+            Some(next.saturating_duration_since(Instant::now())),
+            |_| {},
+        )? {
+            break;
+        }
         supervision.step(&mut supervisor)?;
         if !ready
             && ROBOT_SERVICES
@@ -222,6 +242,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
     }
     notifier.notify("STOPPING=1");
     tracing::info!("stopping");
+    drop(woken_by);
     drop(supervision);
     supervisor.shutdown(Duration::from_secs(5));
     drop(node);

@@ -15,6 +15,7 @@ use anyhow::Context;
 use nix::sys::signal::Signal;
 use tankerino_config::{MissionConfig, NoiseLevel, BUILTIN_MAP, CUT_WIDTH_M};
 use tankerino_ipc_types::open::{create_node, Ports};
+use tankerino_ipc_types::wake::{wait, waitset};
 use tankerino_ipc_types::{
     CommandState, GroundTruth, LinkStats, MissionState, MissionStatus, SERVICE_NAMES,
 };
@@ -237,9 +238,9 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
 
     let node = create_node("supervisor", &iox)?;
     let ports = Ports::new(&node);
-    let mission_sub = ports.mission_status()?.subscriber_builder().create()?;
-    let truth_sub = ports.ground_truth()?.subscriber_builder().create()?;
-    let link_sub = ports.link_stats()?.subscriber_builder().create()?;
+    let mission_sub = ports.mission_status()?.receiver()?;
+    let truth_sub = ports.ground_truth()?.receiver()?;
+    let link_sub = ports.link_stats()?.receiver()?;
 
     let report_dir = args.report_dir.clone().unwrap_or_else(|| data_dir.clone());
     let mut supervisor = Supervisor::new(
@@ -261,11 +262,39 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
         planner,
         data_dir.display()
     );
+    // The loop sleeps until a child exits, a heartbeat, a command or a
+    // status comes, or the next deadline of supervision, of the kill
+    // schedule or of the completion is due.
+    let waits = waitset()?;
+    let sources = supervision.wake_sources();
+    let woken_by = sources
+        .iter()
+        .map(|s| waits.attach_notification(s))
+        .collect::<Result<Vec<_>, _>>()?;
+    let inputs_ready = [
+        waits.attach_notification(&mission_sub)?,
+        waits.attach_notification(&truth_sub)?,
+        waits.attach_notification(&link_sub)?,
+    ];
     let interrupted = loop {
-        if node.wait(Duration::from_millis(20)).is_err() {
+        let mut next = supervision.next_deadline(&supervisor);
+        if let Some(at) = schedule.as_ref().and_then(KillSchedule::next_at) {
+            next = next.min(wall_start + Duration::from_millis(at));
+        }
+        if let (Some(t), false) = (completed_at, reported_completion) {
+            next = next.min(t + COMPLETION_GRACE);
+        }
+        if !wait(
+            &waits,
+            Some(next.saturating_duration_since(Instant::now())),
+            |_| {},
+        )? {
             break true;
         }
         supervision.step(&mut supervisor)?;
+        mission_sub.clear_wakeups();
+        truth_sub.clear_wakeups();
+        link_sub.clear_wakeups();
         while let Some(s) = mission_sub.receive().context("receiving mission status")? {
             seen.mission = Some(*s);
         }
@@ -332,6 +361,8 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
         tracing::warn!(?killed, "services did not stop in time and were killed");
     }
     let supervisor_section = supervision_section(&supervisor, &supervision, kills_injected);
+    drop(woken_by);
+    drop(inputs_ready);
     drop(supervision);
     drop(link_sub);
     drop(truth_sub);

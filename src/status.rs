@@ -5,6 +5,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use tankerino_ipc_types::open::{create_node, Ports};
+use tankerino_ipc_types::wake::{wait, waitset};
 use tankerino_ipc_types::{ServiceRunState, ServiceTable};
 
 use crate::cli::StatusArgs;
@@ -35,16 +36,19 @@ pub fn run(args: StatusArgs) -> anyhow::Result<ExitCode> {
     let iox = tankerino_ipc_types::config_for_instance(args.instance.as_deref())
         .map_err(|e| UsageError(e.to_string()))?;
     let node = create_node(&format!("status-{}", std::process::id()), &iox)?;
-    let sub = Ports::new(&node)
-        .service_table()?
-        .subscriber_builder()
-        .create()?;
-    let start = Instant::now();
+    let sub = Ports::new(&node).service_table()?.receiver()?;
+    let waits = waitset()?;
+    let _table_ready = waits.attach_notification(&sub)?;
+    let give_up = Instant::now() + WAIT;
+    // The table has a history of one: a running supervisor's last table
+    // is there at once; else wait for the next, at most WAIT.
     let table = loop {
+        sub.clear_wakeups();
         if let Some(t) = sub.receive().context("receiving the service table")? {
             break Some(*t);
         }
-        if start.elapsed() >= WAIT || node.wait(Duration::from_millis(20)).is_err() {
+        let left = give_up.saturating_duration_since(Instant::now());
+        if left.is_zero() || !wait(&waits, Some(left), |_| {})? {
             break None;
         }
     };

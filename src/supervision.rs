@@ -4,11 +4,12 @@
 
 use std::time::{Duration, Instant};
 
+use std::os::unix::net::UnixStream;
+
 use anyhow::Context;
-use iceoryx2::port::publisher::Publisher;
-use iceoryx2::port::subscriber::Subscriber;
-use iceoryx2::prelude::*;
+use tankerino_ipc_types::channel::{Receiver, Sender};
 use tankerino_ipc_types::open::Ports;
+use tankerino_ipc_types::wake::Readable;
 use tankerino_ipc_types::{
     CommandKind, CommandRequest, CommandStatus, Heartbeat, OperatorAction, OperatorCommand,
     ServiceTable, SERVICE_NAMES,
@@ -36,13 +37,16 @@ pub struct SupervisionStats {
 
 /// The supervisor's ports and the state behind them.
 pub struct Supervision {
-    heartbeats: Subscriber<ipc::Service, Heartbeat, ()>,
-    requests_sub: Subscriber<ipc::Service, CommandRequest, ()>,
-    status_sub: Subscriber<ipc::Service, CommandStatus, ()>,
-    operator_sub: Subscriber<ipc::Service, OperatorCommand, ()>,
-    requests_pub: Publisher<ipc::Service, CommandRequest, ()>,
-    operator_pub: Publisher<ipc::Service, OperatorCommand, ()>,
-    table_pub: Publisher<ipc::Service, ServiceTable, ()>,
+    heartbeats: Receiver<Heartbeat>,
+    requests_sub: Receiver<CommandRequest>,
+    status_sub: Receiver<CommandStatus>,
+    operator_sub: Receiver<OperatorCommand>,
+    requests_pub: Sender<CommandRequest>,
+    operator_pub: Sender<OperatorCommand>,
+    table_pub: Sender<ServiceTable>,
+    /// Readable when a child exited (SIGCHLD, through signal-hook's pipe).
+    child_exits: UnixStream,
+    child_exits_fd: Readable,
     ledger: Ledger,
     start: Instant,
     last_table: Option<Instant>,
@@ -53,14 +57,23 @@ pub struct Supervision {
 impl Supervision {
     /// Opens the ports through `ports`.
     pub fn new(ports: &Ports) -> anyhow::Result<Self> {
+        let (exits_tx, child_exits) = UnixStream::pair().context("creating the SIGCHLD pipe")?;
+        child_exits
+            .set_nonblocking(true)
+            .context("creating the SIGCHLD pipe")?;
+        signal_hook::low_level::pipe::register(signal_hook::consts::SIGCHLD, exits_tx)
+            .context("watching for SIGCHLD")?;
+        let child_exits_fd = Readable::of(&child_exits)?;
         Ok(Self {
-            heartbeats: ports.heartbeats()?.subscriber_builder().create()?,
-            requests_sub: ports.command_requests()?.subscriber_builder().create()?,
-            status_sub: ports.command_status()?.subscriber_builder().create()?,
-            operator_sub: ports.operator_commands()?.subscriber_builder().create()?,
-            requests_pub: ports.command_requests()?.publisher_builder().create()?,
-            operator_pub: ports.operator_commands()?.publisher_builder().create()?,
-            table_pub: ports.service_table()?.publisher_builder().create()?,
+            heartbeats: ports.heartbeats()?.receiver()?,
+            requests_sub: ports.command_requests()?.receiver()?,
+            status_sub: ports.command_status()?.receiver()?,
+            operator_sub: ports.operator_commands()?.receiver()?,
+            requests_pub: ports.command_requests()?.sender()?,
+            operator_pub: ports.operator_commands()?.sender()?,
+            table_pub: ports.service_table()?.sender()?,
+            child_exits,
+            child_exits_fd,
             ledger: Ledger::new(),
             start: Instant::now(),
             last_table: None,
@@ -78,14 +91,39 @@ impl Supervision {
         self.start.elapsed().as_millis() as u64
     }
 
+    /// What wakes supervision, to attach to the loop's WaitSet:
+    /// heartbeats, command requests and outcomes (the ledger), operator
+    /// commands, and a child's exit. They borrow nothing: `self` must
+    /// outlive their attachments.
+    pub fn wake_sources(&self) -> Vec<Readable> {
+        vec![
+            Readable::behind(&self.heartbeats),
+            Readable::behind(&self.requests_sub),
+            Readable::behind(&self.status_sub),
+            Readable::behind(&self.operator_sub),
+            Readable::behind(&self.child_exits_fd),
+        ]
+    }
+
+    /// When [`Supervision::step`] is next due by itself: the supervisor's
+    /// next deadline or the next service table, whichever comes first.
+    pub fn next_deadline(&self, supervisor: &Supervisor) -> Instant {
+        let table = self
+            .last_table
+            .map_or_else(Instant::now, |t| t + TABLE_EVERY);
+        supervisor.next_deadline().map_or(table, |d| d.min(table))
+    }
+
     /// One round: the supervisor's events, heartbeats, the ledger, the
     /// safe stop, the table.
     pub fn step(&mut self, supervisor: &mut Supervisor) -> anyhow::Result<()> {
         let now = self.now_ms();
-        let mut events = supervisor.poll();
+        let at = Instant::now();
+        self.clear_wakeups();
+        let mut events = supervisor.poll(at);
         while let Some(b) = self.heartbeats.receive().context("receiving heartbeats")? {
             if let Some(name) = SERVICE_NAMES.get(b.service as usize) {
-                events.extend(supervisor.heartbeat(name, b.pid));
+                events.extend(supervisor.heartbeat(name, b.pid, at));
             }
         }
         while let Some(r) = self
@@ -163,6 +201,15 @@ impl Supervision {
                 .context("publishing the service table")?;
         }
         Ok(())
+    }
+
+    fn clear_wakeups(&self) {
+        self.heartbeats.clear_wakeups();
+        self.requests_sub.clear_wakeups();
+        self.status_sub.clear_wakeups();
+        self.operator_sub.clear_wakeups();
+        let mut buf = [0u8; 64];
+        while matches!(std::io::Read::read(&mut &self.child_exits, &mut buf), Ok(n) if n > 0) {}
     }
 
     /// Stops the robot and switches the autopilot off; the table tells the

@@ -9,8 +9,10 @@
 
 use iceoryx2::prelude::*;
 
+pub mod channel;
 pub mod open;
 pub mod text;
+pub mod wake;
 
 pub use open::{config_for_instance, Ports};
 pub use text::FixedText;
@@ -52,6 +54,15 @@ pub const SERVICE_NAMES: [&str; 6] = [
     "planner",
     "web-gateway",
 ];
+
+/// The index of the service `name` in [`SERVICE_NAMES`], the number its
+/// heartbeats and the service table carry.
+pub fn service_index(name: &str) -> Option<u8> {
+    SERVICE_NAMES
+        .iter()
+        .position(|n| *n == name)
+        .map(|i| i as u8)
+}
 
 /// One periodic sensor report from the robot, as the gateway received it.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]

@@ -4,16 +4,16 @@
 use core::fmt::Debug;
 
 use iceoryx2::prelude::*;
-use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
 
+use crate::channel::{Channel, Sender, SliceChannel};
 use crate::*;
 
 /// A node of this project (inter-process).
 pub type IpcNode = Node<ipc::Service>;
-/// A publish-subscribe service of fixed-size payloads.
-pub type Topic<T> = PortFactory<ipc::Service, T, ()>;
-/// A publish-subscribe service of slices with a header.
-pub type SliceTopic<T, H> = PortFactory<ipc::Service, [T], H>;
+/// A topic of fixed-size payloads.
+pub type Topic<T> = Channel<T>;
+/// A topic of slices with a header.
+pub type SliceTopic<T, H> = SliceChannel<T, H>;
 
 /// Why a node or service could not be opened.
 #[derive(Debug, thiserror::Error)]
@@ -37,6 +37,19 @@ pub enum IpcError {
         /// What iceoryx2 said.
         reason: String,
     },
+    /// A port of a topic could not be created, or failed.
+    #[error("{kind} of `{name}`: {reason}")]
+    Port {
+        /// The topic's name.
+        name: &'static str,
+        /// "publisher", "subscriber", "notifier" or "listener".
+        kind: &'static str,
+        /// What iceoryx2 said.
+        reason: String,
+    },
+    /// The WaitSet could not be created, attached to, or waited on.
+    #[error("waiting for events: {0}")]
+    Wait(String),
 }
 
 /// The iceoryx2 configuration of a mission: with an instance name, its own
@@ -92,12 +105,28 @@ fn service_name(name: &str) -> Result<ServiceName, IpcError> {
     })
 }
 
+fn event(node: &IpcNode, name: &str) -> Result<EventFactory, IpcError> {
+    node.service_builder(&service_name(name)?)
+        .event()
+        .max_notifiers(MAX_PUBLISHERS)
+        .max_listeners(MAX_SUBSCRIBERS)
+        .max_nodes(MAX_NODES)
+        .open_or_create()
+        .map_err(|e| IpcError::Service {
+            name: name.into(),
+            reason: e.to_string(),
+        })
+}
+
+type EventFactory = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
+
 fn topic<T: Debug + ZeroCopySend>(
     node: &IpcNode,
-    name: &str,
+    name: &'static str,
     qos: Qos,
 ) -> Result<Topic<T>, IpcError> {
-    node.service_builder(&service_name(name)?)
+    let pubsub = node
+        .service_builder(&service_name(name)?)
         .publish_subscribe::<T>()
         .max_publishers(MAX_PUBLISHERS)
         .max_subscribers(MAX_SUBSCRIBERS)
@@ -108,15 +137,21 @@ fn topic<T: Debug + ZeroCopySend>(
         .map_err(|e| IpcError::Service {
             name: name.into(),
             reason: e.to_string(),
-        })
+        })?;
+    Ok(Channel {
+        name,
+        pubsub,
+        event: event(node, name)?,
+    })
 }
 
 fn slice_topic<T: Debug + ZeroCopySend, H: Debug + ZeroCopySend>(
     node: &IpcNode,
-    name: &str,
+    name: &'static str,
     qos: Qos,
 ) -> Result<SliceTopic<T, H>, IpcError> {
-    node.service_builder(&service_name(name)?)
+    let pubsub = node
+        .service_builder(&service_name(name)?)
         .publish_subscribe::<[T]>()
         .user_header::<H>()
         .max_publishers(MAX_PUBLISHERS)
@@ -128,7 +163,12 @@ fn slice_topic<T: Debug + ZeroCopySend, H: Debug + ZeroCopySend>(
         .map_err(|e| IpcError::Service {
             name: name.into(),
             reason: e.to_string(),
-        })
+        })?;
+    Ok(SliceChannel {
+        name,
+        pubsub,
+        event: event(node, name)?,
+    })
 }
 
 /// Opens the services of this project from one node.
@@ -290,49 +330,36 @@ impl<'a> Ports<'a> {
 /// How often a service sends its heartbeat.
 pub const HEARTBEAT_PERIOD: std::time::Duration = std::time::Duration::from_millis(100);
 
-/// A service's heartbeats: the first as soon as the service is ready (the
-/// supervisor times a restart by it), then one every [`HEARTBEAT_PERIOD`].
+/// A service's heartbeats to the supervisor: the first as soon as the
+/// service is ready (the supervisor times a restart by it), then one on
+/// every tick of a [`HEARTBEAT_PERIOD`] interval of the service's WaitSet.
 pub struct Heartbeats {
-    publisher: iceoryx2::port::publisher::Publisher<ipc::Service, Heartbeat, ()>,
+    sender: Sender<Heartbeat>,
     service: u8,
     seq: u64,
-    last: Option<std::time::Instant>,
 }
 
 impl Heartbeats {
-    /// Heartbeats of service `service` (its index in [`SERVICE_NAMES`]) on
-    /// `publisher`.
-    pub fn new(
-        publisher: iceoryx2::port::publisher::Publisher<ipc::Service, Heartbeat, ()>,
-        service: u8,
-    ) -> Self {
-        Self {
-            publisher,
+    /// Heartbeats of the service `name` (one of [`SERVICE_NAMES`]).
+    pub fn open(ports: &Ports, name: &str) -> Result<Self, IpcError> {
+        let service = service_index(name).ok_or_else(|| IpcError::Node {
+            name: name.into(),
+            reason: "not a service of a mission".into(),
+        })?;
+        Ok(Self {
+            sender: ports.heartbeats()?.sender()?,
             service,
             seq: 0,
-            last: None,
-        }
+        })
     }
 
-    /// Sends a heartbeat if one is due at `now`.
-    pub fn beat_if_due(
-        &mut self,
-        now: std::time::Instant,
-    ) -> Result<(), iceoryx2::port::SendError> {
-        if self
-            .last
-            .is_some_and(|t| now.saturating_duration_since(t) < HEARTBEAT_PERIOD)
-        {
-            return Ok(());
-        }
-        self.last = Some(now);
+    /// Sends a heartbeat now.
+    pub fn beat(&mut self) -> Result<(), IpcError> {
         self.seq += 1;
-        self.publisher
-            .send_copy(Heartbeat {
-                service: self.service,
-                pid: std::process::id(),
-                seq: self.seq,
-            })
-            .map(|_| ())
+        self.sender.send_copy(Heartbeat {
+            service: self.service,
+            pid: std::process::id(),
+            seq: self.seq,
+        })
     }
 }

@@ -11,6 +11,9 @@ use tankerino_ipc_types::{FixedText, ServiceEntry, ServiceRunState, ServiceTable
 use crate::policy::{restarted_with, Decision, RestartPolicy, RestartState, RestartType, Strategy};
 use crate::process::{describe_exit, remove_dead_nodes, signal, spawn_child};
 
+/// The last exit of a child killed for missing its heartbeat deadline.
+const HUNG: &str = "missed heartbeat deadline";
+
 /// How to run one child.
 pub struct ChildSpec {
     /// Service name.
@@ -150,19 +153,20 @@ impl Supervisor {
         }
     }
 
-    fn now_ms(&self) -> u64 {
-        self.epoch.elapsed().as_millis() as u64
+    fn ms_at(&self, now: Instant) -> u64 {
+        now.saturating_duration_since(self.epoch).as_millis() as u64
     }
 
-    /// Records a heartbeat of the child named `name` from process `pid`.
-    pub fn heartbeat(&mut self, name: &str, pid: u32) -> Option<SupervisorEvent> {
+    /// Records a heartbeat, at `now`, of the child named `name` from
+    /// process `pid`.
+    pub fn heartbeat(&mut self, name: &str, pid: u32, now: Instant) -> Option<SupervisorEvent> {
         let slot = self.slots.iter_mut().find(|s| s.spec.name == name)?;
         if slot.child.as_ref().map(|c| c.id()) != Some(pid) {
             return None; // a beat from a process that is gone
         }
-        slot.last_beat = Some(Instant::now());
+        slot.last_beat = Some(now);
         let died = slot.died_at.take()?;
-        let after = died.elapsed();
+        let after = now.saturating_duration_since(died);
         self.recoveries.push(after);
         Some(SupervisorEvent::Recovered {
             name: slot.spec.name.clone(),
@@ -175,12 +179,40 @@ impl Supervisor {
         &self.recoveries
     }
 
+    /// The next time [`Supervisor::poll`] has something to do by itself: a
+    /// restart that is due, a heartbeat deadline, a failing child's
+    /// healthy time. `None` when only a child's exit or heartbeat can
+    /// change anything. A child's exit is not in it: the shell wakes for
+    /// that (SIGCHLD) and polls.
+    pub fn next_deadline(&self) -> Option<Instant> {
+        let at = |ms: u64| self.epoch + Duration::from_millis(ms);
+        self.slots
+            .iter()
+            .filter_map(|s| match (&s.child, s.started) {
+                (None, _) => s.restart_at.map(at),
+                (Some(_), Some(started)) => {
+                    let hung = (s.last_exit != HUNG).then(|| {
+                        let silent_since = s.last_beat.unwrap_or(started);
+                        (started + self.deadlines.startup_grace)
+                            .max(silent_since + self.deadlines.heartbeat)
+                    });
+                    let healthy = s
+                        .failing
+                        .then(|| started + Duration::from_millis(s.spec.policy.healthy_after_ms));
+                    hung.into_iter().chain(healthy).min()
+                }
+                (Some(_), None) => None,
+            })
+            .min()
+    }
+
     /// Reaps children that died, kills hung ones, decides restarts and
-    /// starts those that are due. Call it every few tens of milliseconds.
-    pub fn poll(&mut self) -> Vec<SupervisorEvent> {
+    /// starts those that are due, at `now`. Call it when a child exited
+    /// (SIGCHLD), when a heartbeat came, and at [`Supervisor::next_deadline`].
+    pub fn poll(&mut self, at: Instant) -> Vec<SupervisorEvent> {
         let mut events = Vec::new();
-        let now = self.now_ms();
-        self.kill_hung(&mut events);
+        let now = self.ms_at(at);
+        self.kill_hung(at, &mut events);
         let mut deaths = Vec::new();
         for (i, slot) in self.slots.iter_mut().enumerate() {
             let Some(child) = slot.child.as_mut() else {
@@ -188,7 +220,7 @@ impl Supervisor {
             };
             match child.try_wait() {
                 Ok(Some(status)) => {
-                    let how = if slot.last_exit == "missed heartbeat deadline" {
+                    let how = if slot.last_exit == HUNG {
                         format!("{}, {}", slot.last_exit, describe_exit(status))
                     } else {
                         describe_exit(status)
@@ -196,7 +228,7 @@ impl Supervisor {
                     slot.child = None;
                     slot.started = None;
                     slot.last_beat = None;
-                    slot.died_at.get_or_insert_with(Instant::now);
+                    slot.died_at.get_or_insert(at);
                     slot.last_exit = how.clone();
                     events.push(SupervisorEvent::Exited {
                         name: slot.spec.name.clone(),
@@ -253,12 +285,13 @@ impl Supervisor {
                 }
             }
         }
-        self.start_due(now, &mut events);
+        self.start_due(now, at, &mut events);
         // A failing child that has run healthy for a while is no longer failing.
         for slot in &mut self.slots {
             if slot.failing
                 && slot.started.is_some_and(|s| {
-                    s.elapsed() >= Duration::from_millis(slot.spec.policy.healthy_after_ms)
+                    at.saturating_duration_since(s)
+                        >= Duration::from_millis(slot.spec.policy.healthy_after_ms)
                 })
             {
                 slot.failing = false;
@@ -267,19 +300,19 @@ impl Supervisor {
         events
     }
 
-    fn kill_hung(&mut self, events: &mut Vec<SupervisorEvent>) {
+    fn kill_hung(&mut self, now: Instant, events: &mut Vec<SupervisorEvent>) {
         for slot in &mut self.slots {
             let (Some(child), Some(started)) = (&slot.child, slot.started) else {
                 continue;
             };
             let silent_since = slot.last_beat.unwrap_or(started);
-            let past_grace = started.elapsed() >= self.deadlines.startup_grace;
+            let past_grace = now.saturating_duration_since(started) >= self.deadlines.startup_grace;
             if past_grace
-                && silent_since.elapsed() >= self.deadlines.heartbeat
-                && slot.last_exit != "missed heartbeat deadline"
+                && now.saturating_duration_since(silent_since) >= self.deadlines.heartbeat
+                && slot.last_exit != HUNG
             {
                 let _ = signal(child.id(), Signal::SIGKILL);
-                slot.last_exit = "missed heartbeat deadline".into();
+                slot.last_exit = HUNG.into();
                 events.push(SupervisorEvent::Hung {
                     name: slot.spec.name.clone(),
                 });
@@ -287,7 +320,7 @@ impl Supervisor {
         }
     }
 
-    fn start_due(&mut self, now: u64, events: &mut Vec<SupervisorEvent>) {
+    fn start_due(&mut self, now: u64, at: Instant, events: &mut Vec<SupervisorEvent>) {
         for i in 0..self.slots.len() {
             let slot = &self.slots[i];
             if slot.child.is_some() || slot.restart_at.is_none_or(|t| t > now) {
@@ -303,7 +336,7 @@ impl Supervisor {
                 Ok(child) => {
                     let pid = child.id();
                     slot.child = Some(child);
-                    slot.started = Some(Instant::now());
+                    slot.started = Some(at);
                     slot.last_beat = None;
                     slot.restart_at = None;
                     slot.history.started(now);
@@ -462,14 +495,27 @@ mod tests {
         }
     }
 
-    fn run_for(s: &mut Supervisor, ms: u64) -> Vec<SupervisorEvent> {
-        let end = Instant::now() + Duration::from_millis(ms);
+    /// Polls at the test's clock, moving it on by `step` after each poll,
+    /// until `done` holds for the events so far. The children are real
+    /// processes: their exits take real time, waited for here (bounded),
+    /// while every deadline is judged by the test's clock alone.
+    fn poll_until(
+        s: &mut Supervisor,
+        clock: &mut Instant,
+        step: Duration,
+        done: impl Fn(&Supervisor, &[SupervisorEvent]) -> bool,
+    ) -> Vec<SupervisorEvent> {
+        let give_up = Instant::now() + Duration::from_secs(60);
         let mut all = Vec::new();
-        while Instant::now() < end {
-            all.extend(s.poll());
-            std::thread::sleep(Duration::from_millis(5));
+        loop {
+            all.extend(s.poll(*clock));
+            if done(s, &all) {
+                return all;
+            }
+            assert!(Instant::now() < give_up, "gave up waiting: {all:?}");
+            std::thread::sleep(Duration::from_millis(2));
+            *clock += step;
         }
-        all
     }
 
     fn iox(tag: &str) -> Config {
@@ -491,13 +537,13 @@ mod tests {
             },
             iox("a"),
         );
-        let events = run_for(&mut s, 1_500);
-        assert!(
-            events.contains(&SupervisorEvent::Failing {
-                name: "crasher".into()
-            }),
-            "{events:?}"
-        );
+        let mut clock = Instant::now();
+        let failing = SupervisorEvent::Failing {
+            name: "crasher".into(),
+        };
+        poll_until(&mut s, &mut clock, Duration::from_millis(20), |_, e| {
+            e.contains(&failing)
+        });
         assert!(s.any_failing());
         let t = s.table(true);
         assert_eq!(
@@ -524,33 +570,54 @@ mod tests {
             },
             iox("b"),
         );
-        run_for(&mut s, 100);
+        // The clock stands still while the children start and die: no
+        // deadline passes.
+        let mut clock = Instant::now();
+        let still = Duration::ZERO;
+        let both_up = |s: &Supervisor, _: &[SupervisorEvent]| {
+            s.pid_of("base").is_some() && s.pid_of("dependent").is_some()
+        };
+        poll_until(&mut s, &mut clock, still, both_up);
+        assert_eq!(s.next_deadline(), Some(clock + Duration::from_millis(300)));
         let dependent = s.pid_of("dependent").unwrap();
         assert!(s.signal("base", Signal::SIGKILL));
-        run_for(&mut s, 300);
+        poll_until(&mut s, &mut clock, still, |s, _| {
+            s.restarts()[1].1 == 1 && both_up(s, &[])
+        });
         assert_ne!(
             s.pid_of("dependent"),
             Some(dependent),
             "dependent restarted with base"
         );
-        assert_eq!(s.restarts()[1].1, 1);
-        // Nobody beats: after the grace and the deadline both are killed as hung.
-        let events = run_for(&mut s, 1_000);
+        assert_eq!(s.restarts()[0].1, 1);
+        // Nobody beats: past the grace and the deadline both are killed as
+        // hung, and started again after their backoff (the clock moves on
+        // by the base backoff a poll; they are up the poll their restart
+        // is due, long before another deadline).
+        clock += Duration::from_millis(1_000);
+        let events = poll_until(&mut s, &mut clock, Duration::from_millis(10), |s, e| {
+            e.iter()
+                .filter(|e| matches!(e, SupervisorEvent::Hung { .. }))
+                .count()
+                == 2
+                && s.restarts().iter().all(|(_, n)| *n == 2)
+                && both_up(s, e)
+        });
         assert!(
-            events
+            !events
                 .iter()
-                .any(|e| matches!(e, SupervisorEvent::Hung { .. })),
+                .any(|e| matches!(e, SupervisorEvent::Failing { .. })),
             "{events:?}"
         );
         // A child that beats is left alone, and its first beat after a
         // restart is a recovery.
         let pid = s.pid_of("base").unwrap();
         assert!(matches!(
-            s.heartbeat("base", pid),
+            s.heartbeat("base", pid, clock),
             Some(SupervisorEvent::Recovered { .. })
         ));
-        assert_eq!(s.heartbeat("base", pid), None);
-        assert_eq!(s.heartbeat("base", pid + 100_000), None);
+        assert_eq!(s.heartbeat("base", pid, clock), None);
+        assert_eq!(s.heartbeat("base", pid + 100_000, clock), None);
         s.shutdown(Duration::from_secs(2));
     }
 }

@@ -16,7 +16,8 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
 use tankerino_config::{start_pose, write_atomic, MissionConfig};
-use tankerino_ipc_types::open::{create_node, Heartbeats, Ports};
+use tankerino_ipc_types::open::{create_node, Heartbeats, Ports, HEARTBEAT_PERIOD};
+use tankerino_ipc_types::wake::{wait, waitset};
 use tankerino_ipc_types::Pose;
 
 use crate::compass::CompassCalibration;
@@ -26,8 +27,6 @@ use crate::odometry::Estimate;
 use crate::sensors::LIDAR_MAX_M;
 use crate::timing::{Histogram, TimingSummary};
 
-/// Index of this service in `SERVICE_NAMES`.
-const SERVICE_INDEX: u8 = 2;
 /// How often the estimate is persisted, wall time.
 const PERSIST_EVERY: Duration = Duration::from_millis(250);
 /// File of the persisted estimate in the data directory.
@@ -240,20 +239,15 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
     let iox = cfg.iox_config()?;
     let node = create_node("localizer", &iox)?;
     let ports = Ports::new(&node);
-    let reports = ports.sensor_reports()?.subscriber_builder().create()?;
-    let pose_pub = ports.pose()?.publisher_builder().create()?;
-    let mut beats = Heartbeats::new(
-        ports.heartbeats()?.publisher_builder().create()?,
-        SERVICE_INDEX,
-    );
+    let reports = ports.sensor_reports()?.receiver()?;
+    let pose_pub = ports.pose()?.sender()?;
+    let mut beats = Heartbeats::open(&ports, "localizer")?;
     let state_path = cfg.state_file(STATE_FILE);
     let latest = Latest::open(&cfg.state_file(LATEST_FILE))?;
     let timing_path = cfg.state_file(TIMING_FILE);
     let mut wall = Histogram::default();
     let mut cpu = Histogram::default();
     let mut seq = 0u32;
-    let mut last_persist = Instant::now();
-    let mut last_timing = Instant::now();
     let mut dirty = false;
     let mut batch: Vec<Measurement> = Vec::with_capacity(MAX_BATCH);
     let mut skipped = 0u64;
@@ -274,7 +268,27 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
             write_atomic(&timing_path, &bytes)
                 .with_context(|| format!("saving {}", timing_path.display()))
         };
-    while node.wait(Duration::from_millis(2)).is_ok() {
+    // The loop sleeps until reports come or a timer is due.
+    let waits = waitset()?;
+    let _reports_ready = waits.attach_notification(&reports)?;
+    let beat_tick = waits.attach_interval(HEARTBEAT_PERIOD)?;
+    let persist_tick = waits.attach_interval(PERSIST_EVERY)?;
+    let timing_tick = waits.attach_interval(TIMING_EVERY)?;
+    beats.beat()?;
+    // Reports may be waiting already: take them before the first sleep.
+    let mut more = true;
+    loop {
+        let (mut beat, mut persist, mut timing) = (false, false, false);
+        let timeout = more.then_some(Duration::ZERO);
+        let go_on = wait(&waits, timeout, |id| {
+            beat |= id.has_event_from(&beat_tick);
+            persist |= id.has_event_from(&persist_tick);
+            timing |= id.has_event_from(&timing_tick);
+        })?;
+        if !go_on {
+            break;
+        }
+        reports.clear_wakeups();
         // Take what is waiting (at most a batch, so the heartbeat goes on
         // however fast reports come). When the localizer fell behind, the
         // older reports move the particles and only the newest are weighed.
@@ -285,6 +299,7 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
                 None => break,
             }
         }
+        more = batch.len() == MAX_BATCH;
         let weigh_from = batch.len().saturating_sub(WEIGH_NEWEST);
         for (i, m) in batch.iter().enumerate() {
             let (t0, c0) = (Instant::now(), thread_cpu_time());
@@ -314,16 +329,16 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
         if !batch.is_empty() {
             latest.write(loc.estimate())?;
         }
-        if dirty && last_persist.elapsed() >= PERSIST_EVERY {
-            last_persist = Instant::now();
+        if dirty && persist {
             dirty = false;
             save(&loc)?;
         }
-        if last_timing.elapsed() >= TIMING_EVERY {
-            last_timing = Instant::now();
+        if timing {
             save_timing(loc.name(), &wall, &cpu, skipped)?;
         }
-        beats.beat_if_due(Instant::now())?;
+        if beat {
+            beats.beat()?;
+        }
     }
     save(&loc)?;
     save_timing(loc.name(), &wall, &cpu, skipped)?;

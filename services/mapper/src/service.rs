@@ -3,22 +3,19 @@
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use iceoryx2::port::publisher::Publisher;
-use iceoryx2::prelude::*;
 use serde::{Deserialize, Serialize};
 use tankerino_config::write_atomic;
 use tankerino_config::MissionConfig;
 use tankerino_firmware::device::DeviceConfig;
-use tankerino_ipc_types::open::{create_node, Heartbeats, Ports};
-use tankerino_ipc_types::{Pose, TileHeader, TILE_SIZE};
+use tankerino_ipc_types::open::{create_node, Heartbeats, Ports, HEARTBEAT_PERIOD};
+use tankerino_ipc_types::wake::{wait, waitset};
+use tankerino_ipc_types::{Pose, TILE_SIZE};
 use tankerino_localizer::timing::{Histogram, TimingSummary};
 
 use crate::grid::Layers;
 use crate::persist;
 use crate::sensors::rays;
 
-/// Index of this service in `SERVICE_NAMES`.
-const SERVICE_INDEX: u8 = 3;
 /// Metadata file of the persisted layers in the mission state (the layer
 /// images sit beside it, see [`crate::persist`]).
 pub const STATE_FILE: &str = "map-layers.json";
@@ -142,61 +139,66 @@ impl MissionClock {
     }
 }
 
-fn publish(
-    tiles: &Publisher<ipc::Service, [u8], TileHeader>,
-    header: TileHeader,
-    bytes: &[u8],
-) -> anyhow::Result<()> {
-    let mut sample = tiles
-        .loan_slice_uninit(bytes.len())
-        .context("loaning a tile")?;
-    *sample.user_header_mut() = header;
-    let sample = sample.write_from_slice(bytes);
-    sample.send().context("sending a tile")?;
-    Ok(())
-}
-
 /// Runs the mapper until SIGTERM or SIGINT.
 pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
     let mut layers = initial_layers(cfg)?;
     let iox = cfg.iox_config()?;
     let node = create_node("mapper", &iox)?;
     let ports = Ports::new(&node);
-    let pose_sub = ports.pose()?.subscriber_builder().create()?;
-    let reports = ports.sensor_reports()?.subscriber_builder().create()?;
+    let pose_sub = ports.pose()?.receiver()?;
+    let reports = ports.sensor_reports()?.receiver()?;
     let tiles = ports
         .map_tiles()?
-        .publisher_builder()
-        .initial_max_slice_len((TILE_SIZE * TILE_SIZE) as usize)
-        .create()?;
-    let mut beats = Heartbeats::new(
-        ports.heartbeats()?.publisher_builder().create()?,
-        SERVICE_INDEX,
-    );
+        .sender((TILE_SIZE * TILE_SIZE) as usize)?;
+    let mut beats = Heartbeats::open(&ports, "mapper")?;
     let state_path = cfg.state_file(STATE_FILE);
     let radius = cfg.cut_width_m / 2.0;
     let mut last_pose: Option<Pose> = None;
     let mut pairing = Pairing::default();
     let mut clock = MissionClock::resume(layers.progress().last().map_or(0, |p| p.time_ms));
-    let mut last_publish = Instant::now();
-    let mut last_refresh = Instant::now();
-    let mut last_persist = Instant::now();
     let mut saved_revision = layers.revision();
     let saver = Saver::start(state_path.clone());
     let report_period_ms = DeviceConfig::new(0).report_period_ms;
     let mut throughput = Throughput::default();
-    let mut last_timing = Instant::now();
     let timing_path = cfg.state_file(TIMING_FILE);
     let save_timing = |t: &Throughput| -> anyhow::Result<()> {
         let bytes = serde_json::to_vec_pretty(&t.summary()).expect("figures serialise");
         write_atomic(&timing_path, &bytes)
             .with_context(|| format!("saving {}", timing_path.display()))
     };
-    while node.wait(Duration::from_millis(5)).is_ok() {
-        for _ in 0..MAX_BATCH {
+    // The loop sleeps until poses or reports come or a timer is due.
+    let waits = waitset()?;
+    let _poses_ready = waits.attach_notification(&pose_sub)?;
+    let _reports_ready = waits.attach_notification(&reports)?;
+    let beat_tick = waits.attach_interval(HEARTBEAT_PERIOD)?;
+    let publish_tick = waits.attach_interval(PUBLISH_EVERY)?;
+    let refresh_tick = waits.attach_interval(REFRESH_EVERY)?;
+    let persist_tick = waits.attach_interval(PERSIST_EVERY)?;
+    let timing_tick = waits.attach_interval(TIMING_EVERY)?;
+    beats.beat()?;
+    // Poses and reports may be waiting already: take them first.
+    let mut more = true;
+    loop {
+        let mut due = Due::default();
+        let timeout = more.then_some(Duration::ZERO);
+        let go_on = wait(&waits, timeout, |id| {
+            due.beat |= id.has_event_from(&beat_tick);
+            due.publish |= id.has_event_from(&publish_tick);
+            due.refresh |= id.has_event_from(&refresh_tick);
+            due.persist |= id.has_event_from(&persist_tick);
+            due.timing |= id.has_event_from(&timing_tick);
+        })?;
+        if !go_on {
+            break;
+        }
+        pose_sub.clear_wakeups();
+        reports.clear_wakeups();
+        more = false;
+        for i in 0..MAX_BATCH {
             let Some(p) = pose_sub.receive().context("receiving poses")? else {
                 break;
             };
+            more |= i + 1 == MAX_BATCH;
             let from = last_pose
                 .filter(|q| q.epoch == p.epoch)
                 .map_or((p.x, p.y), |q| (q.x, q.y));
@@ -204,10 +206,11 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
             last_pose = Some(*p);
             pairing.pose(*p);
         }
-        for _ in 0..MAX_BATCH {
+        for i in 0..MAX_BATCH {
             let Some(r) = reports.receive().context("receiving reports")? else {
                 break;
             };
+            more |= i + 1 == MAX_BATCH;
             throughput.report(r.epoch, r.device_time_ms, report_period_ms);
             pairing.report(*r);
         }
@@ -231,38 +234,43 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
             layers.record_progress(now, PROGRESS_EVERY_MS);
             throughput.integrated(started.elapsed().as_micros() as u64);
         }
-        if last_timing.elapsed() >= TIMING_EVERY {
-            last_timing = Instant::now();
+        if due.timing {
             save_timing(&throughput)?;
         }
-        if last_refresh.elapsed() >= REFRESH_EVERY {
-            last_refresh = Instant::now();
+        if due.refresh {
             layers.mark_all_dirty();
         }
-        if last_publish.elapsed() >= PUBLISH_EVERY {
-            last_publish = Instant::now();
+        if due.publish {
             for (h, bytes) in layers.take_dirty_tiles() {
-                publish(&tiles, h, &bytes)?;
+                tiles.send(h, &bytes).context("sending a tile")?;
             }
         }
-        if layers.revision() != saved_revision
-            && last_persist.elapsed() >= PERSIST_EVERY
-            && saver.idle()
-        {
-            last_persist = Instant::now();
+        if layers.revision() != saved_revision && due.persist && saver.idle() {
             saved_revision = layers.revision();
             saver.save(layers.clone());
         }
         if let Some(e) = saver.take_error() {
             tracing::warn!("saving the map layers failed: {e}");
         }
-        beats.beat_if_due(Instant::now())?;
+        if due.beat {
+            beats.beat()?;
+        }
     }
     drop(saver);
     save_timing(&throughput)?;
     persist::save(&state_path, &layers)
         .with_context(|| format!("saving {}", state_path.display()))?;
     Ok(())
+}
+
+/// The timers of the mapper's loop that fired in one wake-up.
+#[derive(Default)]
+struct Due {
+    beat: bool,
+    publish: bool,
+    refresh: bool,
+    persist: bool,
+    timing: bool,
 }
 
 /// Most poses or reports taken per pass of the loop, so the heartbeat goes

@@ -392,15 +392,31 @@ impl Mission {
         out
     }
 
+    /// How long the outstanding request is waited for before it is
+    /// published again.
+    fn patience(o: &Outstanding) -> u64 {
+        if o.accepted {
+            RESEND_AFTER_MS * 5
+        } else {
+            RESEND_AFTER_MS
+        }
+    }
+
+    /// The next time [`Mission::poll`] has something to do by itself (an
+    /// unanswered request to repeat), or `None` when only an input can
+    /// move the mission on. The shell sleeps until then or until an input
+    /// comes, and calls `poll` after either.
+    pub fn poll_timeout(&self) -> Option<u64> {
+        self.outstanding
+            .as_ref()
+            .map(|o| o.sent_at + Self::patience(o))
+    }
+
     /// Lets time pass: plan, drive, repeat unanswered requests.
     pub fn poll(&mut self, now: u64, ids: &mut dyn IdSource) -> Vec<Output> {
         let mut out = Vec::new();
         if let Some(o) = self.outstanding.as_mut() {
-            let patience = if o.accepted {
-                RESEND_AFTER_MS * 5
-            } else {
-                RESEND_AFTER_MS
-            };
+            let patience = Self::patience(o);
             if now.saturating_sub(o.sent_at) >= patience {
                 o.sent_at = now;
                 out.push(Output::Request {
@@ -786,6 +802,8 @@ mod tests {
             _ => None,
         });
         let first = first.expect("a first command");
+        // The shell is told when to come back by itself.
+        assert_eq!(m.poll_timeout(), Some(20 + RESEND_AFTER_MS));
         assert!(m.poll(1_000, &mut ids).is_empty());
         let again = m.poll(RESEND_AFTER_MS + 100, &mut ids);
         assert_eq!(

@@ -10,7 +10,8 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
 use tankerino_config::{write_atomic, MissionConfig};
-use tankerino_ipc_types::open::{create_node, Heartbeats, Ports};
+use tankerino_ipc_types::open::{create_node, Heartbeats, Ports, HEARTBEAT_PERIOD};
+use tankerino_ipc_types::wake::{wait, waitset, wake_pair};
 use tankerino_ipc_types::{
     cell_bits, CommandRequest, FixedText, MissionState, MissionStatus, OperatorAction, PathHeader,
     PathPoint, MAX_PATH_POINTS,
@@ -20,8 +21,8 @@ use tankerino_map::{Cell, GridMap};
 use crate::coverage::mission_planner_by_name;
 use crate::mission::{IdSource, Mission, Output, Phase};
 
-/// Index of this service in `SERVICE_NAMES`.
-const SERVICE_INDEX: u8 = 4;
+/// The mission status is published this often (wall time).
+const STATUS_EVERY: Duration = Duration::from_millis(100);
 /// Unanswered requests are published again this often (wall time).
 const UNANSWERED_REASK: Duration = Duration::from_secs(5);
 /// IDs are reserved from the persisted counter in blocks of this size.
@@ -221,23 +222,16 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
     let iox = cfg.iox_config()?;
     let node = create_node("planner", &iox)?;
     let ports = Ports::new(&node);
-    let tiles = ports.map_tiles()?.subscriber_builder().create()?;
-    let poses = ports.pose()?.subscriber_builder().create()?;
-    let statuses = ports.command_status()?.subscriber_builder().create()?;
-    let operator = ports.operator_commands()?.subscriber_builder().create()?;
-    let table = ports.service_table()?.subscriber_builder().create()?;
+    let tiles = ports.map_tiles()?.receiver()?;
+    let poses = ports.pose()?.receiver()?;
+    let statuses = ports.command_status()?.receiver()?;
+    let operator = ports.operator_commands()?.receiver()?;
+    let table = ports.service_table()?.receiver()?;
     let mut safe_stopped = false;
-    let requests = ports.command_requests()?.publisher_builder().create()?;
-    let mission_pub = ports.mission_status()?.publisher_builder().create()?;
-    let path_pub = ports
-        .plan_path()?
-        .publisher_builder()
-        .initial_max_slice_len(MAX_PATH_POINTS)
-        .create()?;
-    let mut beats = Heartbeats::new(
-        ports.heartbeats()?.publisher_builder().create()?,
-        SERVICE_INDEX,
-    );
+    let requests = ports.command_requests()?.sender()?;
+    let mission_pub = ports.mission_status()?.sender()?;
+    let path_pub = ports.plan_path()?.sender(MAX_PATH_POINTS)?;
+    let mut beats = Heartbeats::open(&ports, "planner")?;
 
     let speed = cfg.speed.max(0.01);
     let start = Instant::now();
@@ -253,9 +247,10 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
     let mut autopilot_saved: Option<bool> = None;
     let mut plan_revision = 0u64;
     let mut publish_plan = !mission.plan().0.is_empty();
-    let mut last_status = Instant::now() - Duration::from_secs(1);
-    let mut last_saved_next = usize::MAX;
+    let mut save_plan = false;
     let (plan_tx, plan_rx) = std::sync::mpsc::channel();
+    // The planning thread wakes the loop when its plan is ready.
+    let (plan_waker, plan_ready) = wake_pair().context("creating the planner's wake-up")?;
     for r in unresolved.values() {
         tracing::info!(
             id = r.id,
@@ -265,10 +260,44 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
             .send_copy(*r)
             .context("publishing a command request")?;
     }
+    // The loop sleeps until an input comes, the plan is ready, or a timer
+    // (its own or the mission's) is due.
+    let waits = waitset()?;
+    let _inputs = [
+        waits.attach_notification(&tiles)?,
+        waits.attach_notification(&poses)?,
+        waits.attach_notification(&statuses)?,
+        waits.attach_notification(&operator)?,
+        waits.attach_notification(&table)?,
+        waits.attach_notification(&plan_ready)?,
+    ];
+    let beat_tick = waits.attach_interval(HEARTBEAT_PERIOD)?;
+    let status_tick = waits.attach_interval(STATUS_EVERY)?;
     // Requests still unanswered after a while are asked for again (same ID:
     // the gateway or the firmware answers from what it knows).
-    let mut last_reask = Instant::now();
-    while node.wait(Duration::from_millis(2)).is_ok() {
+    let reask_tick = waits.attach_interval(UNANSWERED_REASK)?;
+    beats.beat()?;
+    let mut first = true;
+    loop {
+        let (mut beat, mut status_due, mut reask) = (false, std::mem::take(&mut first), false);
+        // Mission time runs `speed` times the wall clock.
+        let timeout = mission
+            .poll_timeout()
+            .map(|t| Duration::from_secs_f64(t.saturating_sub(clock()) as f64 / 1000.0 / speed));
+        let go_on = wait(&waits, timeout, |id| {
+            beat |= id.has_event_from(&beat_tick);
+            status_due |= id.has_event_from(&status_tick);
+            reask |= id.has_event_from(&reask_tick);
+        })?;
+        if !go_on {
+            break;
+        }
+        tiles.clear_wakeups();
+        poses.clear_wakeups();
+        statuses.clear_wakeups();
+        operator.clear_wakeups();
+        table.clear_wakeups();
+        plan_ready.clear();
         let now = clock();
         let mut outputs = Vec::new();
         while let Some(t) = tiles.receive().context("receiving map tiles")? {
@@ -303,8 +332,7 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
             autostart = false;
             outputs.extend(mission.operator(OperatorAction::AutopilotOn, now, &mut ids));
         }
-        if last_reask.elapsed() >= UNANSWERED_REASK {
-            last_reask = Instant::now();
+        if reask {
             for r in unresolved.values() {
                 requests
                     .send_copy(*r)
@@ -343,17 +371,19 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
                 }
                 Output::NewPlan => {
                     publish_plan = true;
-                    last_saved_next = usize::MAX;
+                    save_plan = true;
                 }
-                Output::Progress => {}
+                Output::Progress => save_plan = true,
                 Output::Plan(job) => {
                     // Off the loop: heartbeats and commands go on while a
                     // large lawn is planned.
                     let tx = plan_tx.clone();
+                    let waker = plan_waker.clone();
                     std::thread::Builder::new()
                         .name("plan".into())
                         .spawn(move || {
                             let _ = tx.send(job.run());
+                            waker.wake();
                         })
                         .context("starting the planning thread")?;
                 }
@@ -369,8 +399,7 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
                 .with_context(|| format!("saving {}", autopilot_path.display()))?;
         }
         let (plan, next) = mission.plan();
-        if next != last_saved_next && !plan.is_empty() {
-            last_saved_next = next;
+        if std::mem::take(&mut save_plan) && !plan.is_empty() {
             let saved = SavedPlan {
                 planner: cfg.planner.clone(),
                 waypoints: plan.to_vec(),
@@ -391,20 +420,13 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
                     y: y as f32,
                 })
                 .collect();
-            let mut sample = path_pub
-                .loan_slice_uninit(pts.len())
-                .context("loaning the path")?;
-            *sample.user_header_mut() = PathHeader {
+            let header = PathHeader {
                 revision: plan_revision,
                 next: next as u32,
             };
-            sample
-                .write_from_slice(&pts)
-                .send()
-                .context("publishing the path")?;
+            path_pub.send(header, &pts).context("publishing the path")?;
         }
-        if last_status.elapsed() >= Duration::from_millis(100) {
-            last_status = Instant::now();
+        if status_due {
             let state = match mission.phase() {
                 Phase::Completed => MissionState::Completed,
                 Phase::Manual => MissionState::Idle,
@@ -424,7 +446,9 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
                 resumes,
             })?;
         }
-        beats.beat_if_due(Instant::now())?;
+        if beat {
+            beats.beat()?;
+        }
     }
     Ok(())
 }

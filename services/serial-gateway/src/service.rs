@@ -10,15 +10,16 @@ use tankerino_firmware::hal::RobotParams;
 use tankerino_firmware::link::{
     encode_frame, Command, DeviceFrame, FrameDecoder, Outcome, MAX_FRAME,
 };
-use tankerino_ipc_types::open::{create_node, Ports};
+use tankerino_ipc_types::open::{create_node, Heartbeats, Ports, HEARTBEAT_PERIOD};
+use tankerino_ipc_types::wake::{wait, waitset, Readable};
 use tankerino_ipc_types::{
-    CommandKind, CommandRequest, CommandState, CommandStatus, Heartbeat, LinkStats, SensorReport,
+    CommandKind, CommandRequest, CommandState, CommandStatus, LinkStats, SensorReport,
 };
 
 use crate::host::{HostConfig, HostEvent, HostLink, Resolution};
 
-/// Index of this service in `SERVICE_NAMES`.
-const SERVICE_INDEX: u8 = 1;
+/// How often opening a serial device that is not there is tried again.
+const OPEN_RETRY: Duration = Duration::from_millis(50);
 /// Baud rate of the Arduino's USB serial port.
 pub const BAUD: u32 = 115_200;
 
@@ -80,37 +81,13 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
     let iox = cfg.iox_config()?;
     let node = create_node("serial-gateway", &iox)?;
     let ports = Ports::new(&node);
-    let requests = ports.command_requests()?.subscriber_builder().create()?;
-    let status_pub = ports.command_status()?.publisher_builder().create()?;
-    let report_pub = ports.sensor_reports()?.publisher_builder().create()?;
-    let stats_pub = ports.link_stats()?.publisher_builder().create()?;
-    let beat_pub = ports.heartbeats()?.publisher_builder().create()?;
-
-    // The device may not be there yet (the simulator creates it; a real
-    // board may still be enumerating): keep trying, and keep answering
-    // signals meanwhile.
-    let mut beat_seq = 0u64;
-    let beat = |seq: &mut u64| -> anyhow::Result<()> {
-        *seq += 1;
-        beat_pub.send_copy(Heartbeat {
-            service: SERVICE_INDEX,
-            pid: std::process::id(),
-            seq: *seq,
-        })?;
-        Ok(())
-    };
-    let mut port = loop {
-        // Alive while waiting, too: the supervisor's deadline is for hangs.
-        beat(&mut beat_seq)?;
-        match open_port(cfg) {
-            Ok(p) => break p,
-            Err(e) => {
-                tracing::debug!("{e:#}; retrying");
-                if node.wait(Duration::from_millis(50)).is_err() {
-                    return Ok(());
-                }
-            }
-        }
+    let requests = ports.command_requests()?.receiver()?;
+    let status_pub = ports.command_status()?.sender()?;
+    let report_pub = ports.sensor_reports()?.sender()?;
+    let stats_pub = ports.link_stats()?.sender()?;
+    let mut beats = Heartbeats::open(&ports, "serial-gateway")?;
+    let Some(mut port) = wait_for_port(cfg, &mut beats)? else {
+        return Ok(());
     };
     tracing::info!(device = %cfg.serial_device.display(), "serial port open");
 
@@ -123,9 +100,27 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
     let mut rx = [0u8; 1024];
     let mut tx = [0u8; MAX_FRAME];
     let mut next_stats = 0u64;
-    let mut last_wall_beat = Instant::now();
-    while node.wait(Duration::from_millis(1)).is_ok() {
+    // The loop sleeps until bytes come on the line, a request comes, or
+    // the link's next timer (mission time) or the heartbeat (wall time)
+    // is due.
+    let waits = waitset()?;
+    let line = Readable::of(&port)?;
+    let line_ready = waits.attach_notification(&line)?;
+    let _requests_ready = waits.attach_notification(&requests)?;
+    let beat_tick = waits.attach_interval(HEARTBEAT_PERIOD)?;
+    loop {
         let now = clock();
+        let next = link.poll_timeout().min(next_stats);
+        let timeout = Duration::from_secs_f64(next.saturating_sub(now) as f64 / 1000.0 / speed);
+        let (mut beat, mut bytes) = (false, false);
+        if !wait(&waits, Some(timeout), |id| {
+            beat |= id.has_event_from(&beat_tick);
+            bytes |= id.has_event_from(&line_ready);
+        })? {
+            break;
+        }
+        let now = clock();
+        requests.clear_wakeups();
         // Requests from the planner (and replays).
         while let Some(req) = requests.receive().context("receiving command requests")? {
             match wire_command(&req, &params) {
@@ -146,7 +141,7 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
             }
         }
         // Bytes from the board.
-        loop {
+        while bytes {
             match port.read(&mut rx) {
                 Ok(0) => break,
                 Ok(n) => {
@@ -233,10 +228,31 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
                 indeterminate: s.indeterminate,
             })?;
         }
-        if last_wall_beat.elapsed() >= Duration::from_millis(100) {
-            last_wall_beat = Instant::now();
-            beat(&mut beat_seq)?;
+        if beat {
+            beats.beat()?;
         }
     }
     Ok(())
+}
+
+/// Opens the serial device, which may not be there yet (the simulator
+/// creates it; a real board may still be enumerating): tries again every
+/// [`OPEN_RETRY`], beating meanwhile (the supervisor's deadline is for
+/// hangs). `None` when SIGTERM or SIGINT came first.
+fn wait_for_port(
+    cfg: &MissionConfig,
+    beats: &mut Heartbeats,
+) -> anyhow::Result<Option<serialport::TTYPort>> {
+    let waits = waitset()?;
+    let _retry = waits.attach_interval(OPEN_RETRY)?;
+    loop {
+        beats.beat()?;
+        match open_port(cfg) {
+            Ok(p) => return Ok(Some(p)),
+            Err(e) => tracing::debug!("{e:#}; retrying"),
+        }
+        if !wait(&waits, None, |_| {})? {
+            return Ok(None);
+        }
+    }
 }

@@ -9,8 +9,9 @@ use anyhow::Context;
 use tankerino_config::{start_pose, MissionConfig, BODY_RADIUS_M};
 use tankerino_firmware::device::{Device, DeviceConfig, DeviceStats};
 use tankerino_firmware::link::MAX_FRAME;
-use tankerino_ipc_types::open::{create_node, Ports};
-use tankerino_ipc_types::{GroundTruth, Heartbeat};
+use tankerino_ipc_types::open::{create_node, Heartbeats, Ports, HEARTBEAT_PERIOD};
+use tankerino_ipc_types::wake::{wait, waitset};
+use tankerino_ipc_types::GroundTruth;
 use tankerino_map::encode_png;
 
 use crate::board::SimBoard;
@@ -25,8 +26,6 @@ use crate::world::World;
 pub const CONTROL_PERIOD_MS: u64 = 10;
 /// Ground truth is published this often, simulated milliseconds.
 const TRUTH_PERIOD_MS: u64 = 100;
-/// Index of this service in `SERVICE_NAMES`.
-const SERVICE_INDEX: u8 = 0;
 /// The ground truth's mowed map, written in the state directory at the end.
 pub const MOWED_FILE: &str = "mowed.png";
 /// The true path, one `sim_ms,x,y,theta` line per ground-truth period, in
@@ -99,9 +98,9 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
     let iox = cfg.iox_config()?;
     let node = create_node("simulator", &iox)?;
     let ports = Ports::new(&node);
-    let truth_pub = ports.ground_truth()?.publisher_builder().create()?;
-    let pose_sub = ports.pose()?.subscriber_builder().create()?;
-    let beat_pub = ports.heartbeats()?.publisher_builder().create()?;
+    let truth_pub = ports.ground_truth()?.sender()?;
+    let pose_sub = ports.pose()?.receiver()?;
+    let mut beats = Heartbeats::open(&ports, "simulator")?;
     let mut exec_log = std::fs::OpenOptions::new()
         .create(true)
         .append(true)
@@ -119,15 +118,37 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
     let mut in_contact = false;
     let mut rx = [0u8; 4096];
     let mut tx = [0u8; MAX_FRAME];
-    let mut beat_seq = 0u64;
     let mut next_truth_ms = 0;
     let dt = CONTROL_PERIOD_MS as f64 / 1000.0;
-    loop {
+    // Simulated time advances one control period at a time, paced at
+    // `speed` times the wall clock; between periods the loop sleeps, and
+    // wakes for poses (the localization error against the truth) and for
+    // its heartbeat, which is in wall time whatever the speed.
+    let waits = waitset()?;
+    let poses_ready = waits.attach_notification(&pose_sub)?;
+    let beat_tick = waits.attach_interval(HEARTBEAT_PERIOD)?;
+    beats.beat()?;
+    'mission: loop {
         sim_ms += CONTROL_PERIOD_MS;
         let due = wall_start + Duration::from_secs_f64(sim_ms as f64 / 1000.0 / speed);
-        let wait = due.saturating_duration_since(Instant::now());
-        if node.wait(wait).is_err() {
-            break;
+        loop {
+            let left = due.saturating_duration_since(Instant::now());
+            let (mut beat, mut poses) = (false, false);
+            if !wait(&waits, Some(left), |id| {
+                beat |= id.has_event_from(&beat_tick);
+                poses |= id.has_event_from(&poses_ready);
+            })? {
+                break 'mission;
+            }
+            if beat {
+                beats.beat().context("publishing heartbeat")?;
+            }
+            if poses {
+                pose_sub.clear_wakeups();
+            }
+            if left.is_zero() || Instant::now() >= due {
+                break;
+            }
         }
         if resets.peek().is_some_and(|&t| sim_ms >= t) {
             resets.next();
@@ -220,14 +241,6 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
                 board.state.x, board.state.y, board.state.theta
             )
             .context("writing the true path")?;
-            beat_seq += 1;
-            beat_pub
-                .send_copy(Heartbeat {
-                    service: SERVICE_INDEX,
-                    pid: std::process::id(),
-                    seq: beat_seq,
-                })
-                .context("publishing heartbeat")?;
         }
     }
     tracing::info!(sim_s = sim_ms / 1000, "simulator stopping");

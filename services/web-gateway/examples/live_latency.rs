@@ -100,7 +100,7 @@ async fn main() -> anyhow::Result<()> {
         let first = seq + 1;
         let publisher = std::thread::spawn(move || -> anyhow::Result<u32> {
             let node = create_node("latency-bench", &iox)?;
-            let poses = Ports::new(&node).pose()?.publisher_builder().create()?;
+            let poses = Ports::new(&node).pose()?.sender()?;
             let end = Instant::now() + Duration::from_secs(seconds);
             let mut s = first;
             std::thread::sleep(Duration::from_millis(300));

@@ -1,10 +1,13 @@
 //! The bridge between iceoryx2 and tokio: one dedicated thread owns the
-//! gateway's iceoryx2 node and every port (they are not `Send`), polls the
-//! subscribers, publishes the heartbeat and the operator commands, and hands
-//! the web side a [`Snapshot`] through a `watch` channel.
+//! gateway's iceoryx2 node and every port (they are not `Send`), sleeps in
+//! its WaitSet until a sample comes, the web side hands it an operator
+//! command (a [`Waker`] beside the channel), or its heartbeat is due;
+//! publishes the heartbeat and the operator commands, and hands the web
+//! side a [`Snapshot`] through a `watch` channel, at most every
+//! [`SNAPSHOT_EVERY`].
 //!
-//! The thread's `node.wait` notices SIGINT and SIGTERM (iceoryx2's signal
-//! handling); the thread then ends and the web side sees [`Bridge::ended`].
+//! The WaitSet notices SIGINT and SIGTERM (iceoryx2's signal handling);
+//! the thread then ends and the web side sees [`Bridge::ended`].
 
 use std::fmt::Debug;
 use std::io;
@@ -14,10 +17,10 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use iceoryx2::config::Config;
-use iceoryx2::port::publisher::Publisher;
-use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
+use tankerino_ipc_types::channel::{Receiver, Sender, SliceReceiver};
 use tankerino_ipc_types::open::{create_node, IpcError, IpcNode, Ports};
+use tankerino_ipc_types::wake::{wait, waitset, wake_pair, Readable, WakeUp, Waker};
 use tankerino_ipc_types::{
     names, CommandRequest, GroundTruth, Heartbeat, LinkStats, MissionStatus, OperatorAction,
     OperatorCommand, PathHeader, PathPoint, Pose, SensorReport, ServiceTable, TileHeader,
@@ -30,8 +33,8 @@ use crate::record::CommandCounts;
 
 /// The node's name, which is also this service's name in [`SERVICE_NAMES`].
 pub const NODE_NAME: &str = "web-gateway";
-/// How often the thread polls its subscribers.
-const POLL: Duration = Duration::from_millis(20);
+/// Snapshots for the web side are made at most this often.
+pub const SNAPSHOT_EVERY: Duration = Duration::from_millis(20);
 /// How often the heartbeat is published.
 pub const HEARTBEAT_PERIOD: Duration = Duration::from_millis(100);
 /// Operator commands waiting for the thread at most.
@@ -45,17 +48,7 @@ pub enum BridgeError {
     /// The node or a service could not be opened.
     #[error(transparent)]
     Open(#[from] IpcError),
-    /// A publisher or subscriber could not be created.
-    #[error("cannot create a {kind} on `{topic}`: {reason}")]
-    Port {
-        /// "publisher" or "subscriber".
-        kind: &'static str,
-        /// The service name.
-        topic: &'static str,
-        /// What iceoryx2 said.
-        reason: String,
-    },
-    /// The thread could not be spawned.
+    /// The thread could not be spawned, or its wake-up not created.
     #[error("cannot start the IPC thread: {0}")]
     Thread(io::Error),
     /// The thread ended before it reported that it was ready.
@@ -96,6 +89,7 @@ struct CommandJob {
 #[derive(Debug)]
 pub struct Bridge {
     commands: mpsc::Sender<CommandJob>,
+    waker: Waker,
     snapshots: watch::Receiver<Arc<Snapshot>>,
     ended: watch::Receiver<bool>,
     stop: Arc<AtomicBool>,
@@ -123,6 +117,7 @@ impl Bridge {
         let (snap_tx, snapshots) = watch::channel(Arc::new(first));
         let (ended_tx, ended) = watch::channel(false);
         let (commands, command_rx) = mpsc::channel(COMMAND_QUEUE);
+        let (waker, wakeup) = wake_pair().map_err(BridgeError::Thread)?;
         let stop = Arc::new(AtomicBool::new(false));
         let thread_stop = Arc::clone(&stop);
         let thread = std::thread::Builder::new()
@@ -137,11 +132,12 @@ impl Bridge {
                     }
                 };
                 let _ = ready_tx.send(Ok(()));
-                endpoints.run(&thread_stop, snap_tx, command_rx, counts)
+                endpoints.run(&thread_stop, &wakeup, snap_tx, command_rx, counts)
             })
             .map_err(BridgeError::Thread)?;
         let mut bridge = Self {
             commands,
+            waker,
             snapshots,
             ended,
             stop,
@@ -167,7 +163,7 @@ impl Bridge {
 
     /// A handle for publishing operator commands.
     pub fn commander(&self) -> Commander {
-        Commander(self.commands.clone())
+        Commander(self.commands.clone(), self.waker.clone())
     }
 
     /// Resolves when the thread has ended (a signal, or [`Bridge::stop`]).
@@ -181,6 +177,7 @@ impl Bridge {
     /// Stops the thread and waits for it; returns why it ended.
     pub async fn stop(&mut self) -> Option<BridgeExit> {
         self.stop.store(true, Ordering::Release);
+        self.waker.wake();
         let thread = self.thread.take()?;
         tokio::task::spawn_blocking(move || thread.join().ok())
             .await
@@ -193,12 +190,13 @@ impl Drop for Bridge {
     /// A bridge dropped without [`Bridge::stop`] still ends its thread.
     fn drop(&mut self) {
         self.stop.store(true, Ordering::Release);
+        self.waker.wake();
     }
 }
 
 /// Sends operator commands to the IPC thread; cheap to clone.
 #[derive(Debug, Clone)]
-pub struct Commander(mpsc::Sender<CommandJob>);
+pub struct Commander(mpsc::Sender<CommandJob>, Waker);
 
 impl Commander {
     /// Publishes `action`; answers once iceoryx2 has sent it.
@@ -210,6 +208,7 @@ impl Commander {
                 mpsc::error::TrySendError::Full(_) => PublishError::Busy,
                 mpsc::error::TrySendError::Closed(_) => PublishError::Stopped,
             })?;
+        self.1.wake();
         answer.await.unwrap_or(Err(PublishError::Stopped))
     }
 }
@@ -244,13 +243,14 @@ impl Health {
     }
 }
 
-type Sub<T> = Subscriber<ipc::Service, T, ()>;
-type SliceSub<T, H> = Subscriber<ipc::Service, [T], H>;
-type Pub<T> = Publisher<ipc::Service, T, ()>;
+type Sub<T> = Receiver<T>;
+type SliceSub<T, H> = SliceReceiver<T, H>;
+type Pub<T> = Sender<T>;
 
 /// The node and its ports; lives on the IPC thread only.
 struct Endpoints {
-    node: IpcNode,
+    /// Kept for the ports' lifetime.
+    _node: IpcNode,
     pose: Sub<Pose>,
     mission: Sub<MissionStatus>,
     link: Sub<LinkStats>,
@@ -264,34 +264,15 @@ struct Endpoints {
     commands: Pub<OperatorCommand>,
 }
 
-fn port_err(
-    kind: &'static str,
-    topic: &'static str,
-) -> impl FnOnce(&dyn std::fmt::Display) -> BridgeError {
-    move |e| BridgeError::Port {
-        kind,
-        topic,
-        reason: e.to_string(),
-    }
-}
-
 macro_rules! subscriber {
-    ($ports:expr, $open:ident, $topic:expr) => {
-        $ports
-            .$open()?
-            .subscriber_builder()
-            .create()
-            .map_err(|e| port_err("subscriber", $topic)(&e))?
+    ($ports:expr, $open:ident) => {
+        $ports.$open()?.receiver()?
     };
 }
 
 macro_rules! publisher {
-    ($ports:expr, $open:ident, $topic:expr) => {
-        $ports
-            .$open()?
-            .publisher_builder()
-            .create()
-            .map_err(|e| port_err("publisher", $topic)(&e))?
+    ($ports:expr, $open:ident) => {
+        $ports.$open()?.sender()?
     };
 }
 
@@ -300,26 +281,54 @@ impl Endpoints {
         let node = create_node(NODE_NAME, config)?;
         let ports = Ports::new(&node);
         let endpoints = Self {
-            pose: subscriber!(ports, pose, names::POSE),
-            mission: subscriber!(ports, mission_status, names::MISSION_STATUS),
-            link: subscriber!(ports, link_stats, names::LINK_STATS),
-            services: subscriber!(ports, service_table, names::SERVICE_TABLE),
-            truth: subscriber!(ports, ground_truth, names::GROUND_TRUTH),
-            sensors: subscriber!(ports, sensor_reports, names::SENSOR_REPORTS),
-            requests: subscriber!(ports, command_requests, names::COMMAND_REQUESTS),
-            path: subscriber!(ports, plan_path, names::PLAN_PATH),
-            tiles: subscriber!(ports, map_tiles, names::MAP_TILES),
-            heartbeat: publisher!(ports, heartbeats, names::HEARTBEATS),
-            commands: publisher!(ports, operator_commands, names::OPERATOR_COMMANDS),
-            node,
+            pose: subscriber!(ports, pose),
+            mission: subscriber!(ports, mission_status),
+            link: subscriber!(ports, link_stats),
+            services: subscriber!(ports, service_table),
+            truth: subscriber!(ports, ground_truth),
+            sensors: subscriber!(ports, sensor_reports),
+            requests: subscriber!(ports, command_requests),
+            path: subscriber!(ports, plan_path),
+            tiles: subscriber!(ports, map_tiles),
+            heartbeat: publisher!(ports, heartbeats),
+            commands: publisher!(ports, operator_commands),
+            _node: node,
         };
         Ok(endpoints)
     }
 
-    /// The polling loop; returns when stopped or signalled.
+    /// What wakes the loop: every subscription's listener.
+    fn wake_sources(&self) -> Vec<Readable> {
+        vec![
+            Readable::behind(&self.pose),
+            Readable::behind(&self.mission),
+            Readable::behind(&self.link),
+            Readable::behind(&self.services),
+            Readable::behind(&self.truth),
+            Readable::behind(&self.sensors),
+            Readable::behind(&self.requests),
+            Readable::behind(&self.path),
+            Readable::behind(&self.tiles),
+        ]
+    }
+
+    fn clear_wakeups(&self) {
+        self.pose.clear_wakeups();
+        self.mission.clear_wakeups();
+        self.link.clear_wakeups();
+        self.services.clear_wakeups();
+        self.truth.clear_wakeups();
+        self.sensors.clear_wakeups();
+        self.requests.clear_wakeups();
+        self.path.clear_wakeups();
+        self.tiles.clear_wakeups();
+    }
+
+    /// The loop; returns when stopped or signalled.
     fn run(
         self,
         stop: &AtomicBool,
+        wakeup: &WakeUp,
         snapshots: watch::Sender<Arc<Snapshot>>,
         mut jobs: mpsc::Receiver<CommandJob>,
         counts: CommandCounts,
@@ -334,7 +343,7 @@ impl Endpoints {
             pid,
             seq: 0,
         };
-        let mut last_beat: Option<Instant> = None;
+        let mut last_snapshot: Option<Instant> = None;
         // Sequence numbers keep increasing across restarts of the gateway.
         let mut seq = SystemTime::now()
             .duration_since(UNIX_EPOCH)
@@ -342,11 +351,32 @@ impl Endpoints {
         let mut mirror = Mirror::with_commands(counts);
         let mut health: [Health; 9] = Default::default();
         let mut bad_tiles = 0u64;
+        let waits = match waitset() {
+            Ok(w) => w,
+            Err(e) => {
+                tracing::error!(error = %e, "cannot wait for events");
+                return BridgeExit::Stopped;
+            }
+        };
+        let sources = self.wake_sources();
+        let attached: Result<Vec<_>, _> = sources
+            .iter()
+            .map(|s| waits.attach_notification(s))
+            .chain([waits.attach_notification(wakeup)])
+            .collect();
+        let beat_tick = waits.attach_interval(HEARTBEAT_PERIOD);
+        let (Ok(_woken_by), Ok(beat_tick)) = (attached, beat_tick) else {
+            tracing::error!("cannot attach the bridge's inputs to its WaitSet");
+            return BridgeExit::Stopped;
+        };
         tracing::info!("IPC bridge running");
+        let mut beat_due = true;
         loop {
             if stop.load(Ordering::Acquire) {
                 return BridgeExit::Stopped;
             }
+            wakeup.clear();
+            self.clear_wakeups();
             let now = Instant::now();
             drain(&self.pose, names::POSE, &mut health[0], |v| {
                 mirror.pose(v, now)
@@ -406,19 +436,36 @@ impl Endpoints {
                 };
                 let _ = job.reply.send(result);
             }
-            if last_beat.is_none_or(|t| now.duration_since(t) >= HEARTBEAT_PERIOD) {
+            if std::mem::take(&mut beat_due) {
                 beat.seq += 1;
                 if let Err(e) = self.heartbeat.send_copy(beat) {
                     tracing::warn!(error = %e, "cannot publish the heartbeat");
                 }
-                last_beat = Some(now);
             }
-            if let Some(snapshot) = mirror.take_snapshot() {
-                snapshots.send_replace(snapshot);
+            // Snapshots at most every SNAPSHOT_EVERY: a change sooner
+            // waits for that deadline.
+            let snapshot_at = |last: Option<Instant>| last.map_or(now, |t| t + SNAPSHOT_EVERY);
+            if now >= snapshot_at(last_snapshot) {
+                if let Some(snapshot) = mirror.take_snapshot() {
+                    snapshots.send_replace(snapshot);
+                    last_snapshot = Some(now);
+                }
             }
-            if let Err(e) = self.node.wait(POLL) {
-                tracing::info!(reason = %e, "IPC bridge ends on a signal");
-                return BridgeExit::Signal;
+            let timeout = mirror
+                .has_changes()
+                .then(|| snapshot_at(last_snapshot).saturating_duration_since(Instant::now()));
+            match wait(&waits, timeout, |id| {
+                beat_due |= id.has_event_from(&beat_tick)
+            }) {
+                Ok(true) => {}
+                Ok(false) => {
+                    tracing::info!("IPC bridge ends on a signal");
+                    return BridgeExit::Signal;
+                }
+                Err(e) => {
+                    tracing::error!(error = %e, "IPC bridge cannot wait");
+                    return BridgeExit::Stopped;
+                }
             }
         }
     }

@@ -162,6 +162,11 @@ impl Mirror {
         self.changed = true;
     }
 
+    /// Whether anything changed since the last snapshot.
+    pub fn has_changes(&self) -> bool {
+        self.changed
+    }
+
     /// A snapshot if anything changed since the last one.
     pub fn take_snapshot(&mut self) -> Option<Arc<Snapshot>> {
         std::mem::take(&mut self.changed).then(|| self.snapshot())

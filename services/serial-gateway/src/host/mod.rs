@@ -521,6 +521,27 @@ impl HostLink {
         }
     }
 
+    /// The next time [`HostLink::poll`] has something to do: the next
+    /// heartbeat, retransmission or request for a lost DONE. The shell
+    /// sleeps until then unless a frame or a request comes first.
+    pub fn poll_timeout(&self) -> u64 {
+        let mut next = self.next_heartbeat;
+        let mut due = |p: &Pending| match p.phase {
+            Phase::Sent { at, timeout, .. } => next = next.min(at + timeout),
+            Phase::Acked { asked, .. } => next = next.min(asked + self.config.done_timeout_ms),
+            Phase::Queued => {}
+        };
+        if let Some(p) = &self.inflight {
+            due(p);
+        }
+        for p in &self.stops {
+            if let Phase::Sent { .. } = p.phase {
+                due(p);
+            }
+        }
+        next
+    }
+
     /// The next frame to send.
     pub fn poll_transmit(&mut self) -> Option<HostFrame> {
         self.out.pop_front()

@@ -170,3 +170,40 @@ fn silent_board_gives_up_after_retries() {
     assert_eq!(r.finals(6), [Resolution::Undelivered]);
     assert!(r.executed.is_empty());
 }
+
+#[test]
+fn the_poll_timeout_names_the_next_heartbeat_and_the_next_retransmission() {
+    let mut r = Rig::new();
+    r.run(200);
+    let beat_at = r.host.poll_timeout();
+    assert!(beat_at > r.now && beat_at <= r.now + 100, "{beat_at}");
+    // Nothing is due before it; at it, the heartbeat goes out.
+    while r.host.poll_transmit().is_some() {}
+    r.host.poll(beat_at - 1);
+    assert_eq!(r.host.poll_transmit(), None);
+    r.host.poll(beat_at);
+    assert!(matches!(
+        r.host.poll_transmit(),
+        Some(HostFrame::Heartbeat { .. } | HostFrame::Arm)
+    ));
+    // A command sent and lost is due for its retransmission after the
+    // first timeout, before the next heartbeat if that comes later.
+    r.now = beat_at;
+    r.host.submit(7, Command::Scan, r.now);
+    assert!(matches!(
+        r.host.poll_transmit(),
+        Some(HostFrame::Command { id: 7, .. })
+    ));
+    let config = HostConfig::default();
+    assert!(
+        config.heartbeat_ms < config.retransmit_ms
+            && config.retransmit_ms < 2 * config.heartbeat_ms
+    );
+    r.host.poll(r.now + config.heartbeat_ms);
+    while r.host.poll_transmit().is_some() {}
+    assert_eq!(r.host.poll_timeout(), r.now + config.retransmit_ms);
+    r.host.poll(r.now + config.retransmit_ms);
+    let resent = std::iter::from_fn(|| r.host.poll_transmit())
+        .any(|f| matches!(f, HostFrame::Command { id: 7, .. }));
+    assert!(resent, "retransmitted when the timeout said");
+}

@@ -73,8 +73,7 @@ async fn commands_need_the_token_and_are_published() {
     let commands = Ports::new(&node)
         .operator_commands()
         .unwrap()
-        .subscriber_builder()
-        .create()
+        .receiver()
         .unwrap();
 
     let wrong = "0".repeat(64);
@@ -204,51 +203,14 @@ async fn robot_state_is_mirrored() {
     let h = Harness::start().await;
     let node = h.node();
     let ports = Ports::new(&node);
-    let heartbeats = ports
-        .heartbeats()
-        .unwrap()
-        .subscriber_builder()
-        .create()
-        .unwrap();
-    let pose_pub = ports.pose().unwrap().publisher_builder().create().unwrap();
-    let mission_pub = ports
-        .mission_status()
-        .unwrap()
-        .publisher_builder()
-        .create()
-        .unwrap();
-    let link_pub = ports
-        .link_stats()
-        .unwrap()
-        .publisher_builder()
-        .create()
-        .unwrap();
-    let table_pub = ports
-        .service_table()
-        .unwrap()
-        .publisher_builder()
-        .create()
-        .unwrap();
-    let truth_pub = ports
-        .ground_truth()
-        .unwrap()
-        .publisher_builder()
-        .create()
-        .unwrap();
-    let path_pub = ports
-        .plan_path()
-        .unwrap()
-        .publisher_builder()
-        .initial_max_slice_len(16)
-        .create()
-        .unwrap();
-    let tile_pub = ports
-        .map_tiles()
-        .unwrap()
-        .publisher_builder()
-        .initial_max_slice_len(64 * 64)
-        .create()
-        .unwrap();
+    let heartbeats = ports.heartbeats().unwrap().receiver().unwrap();
+    let pose_pub = ports.pose().unwrap().sender().unwrap();
+    let mission_pub = ports.mission_status().unwrap().sender().unwrap();
+    let link_pub = ports.link_stats().unwrap().sender().unwrap();
+    let table_pub = ports.service_table().unwrap().sender().unwrap();
+    let truth_pub = ports.ground_truth().unwrap().sender().unwrap();
+    let path_pub = ports.plan_path().unwrap().sender(16).unwrap();
+    let tile_pub = ports.map_tiles().unwrap().sender(64 * 64).unwrap();
 
     let mut table = ServiceTable {
         count: 1,
@@ -264,8 +226,7 @@ async fn robot_state_is_mirrored() {
     };
     // A 70 x 10 map in two tiles, sent right tile first.
     let tile = |x0: u32, width: u32, cells: &[u8]| {
-        let mut sample = tile_pub.loan_slice_uninit(cells.len()).unwrap();
-        *sample.user_header_mut() = TileHeader {
+        let header = TileHeader {
             map_width: 70,
             map_height: 10,
             resolution: 0.1,
@@ -277,7 +238,7 @@ async fn robot_state_is_mirrored() {
             height: 10,
             revision: 5,
         };
-        sample.write_from_slice(cells).send().unwrap();
+        tile_pub.send(header, cells).unwrap();
     };
     let mut left = vec![1u8; 64 * 10];
     left[0] = 1 | cell_bits::VISITED; // bottom-left cell mowed
@@ -320,18 +281,20 @@ async fn robot_state_is_mirrored() {
                 ..GroundTruth::default()
             })
             .unwrap();
-        let mut path = path_pub.loan_slice_uninit(3).unwrap();
-        *path.user_header_mut() = PathHeader {
+        let header = PathHeader {
             revision: 2,
             next: 1,
         };
-        path.write_from_slice(&[
-            PathPoint { x: 0.0, y: 0.0 },
-            PathPoint { x: 1.0, y: 0.5 },
-            PathPoint { x: 2.0, y: 0.5 },
-        ])
-        .send()
-        .unwrap();
+        path_pub
+            .send(
+                header,
+                &[
+                    PathPoint { x: 0.0, y: 0.0 },
+                    PathPoint { x: 1.0, y: 0.5 },
+                    PathPoint { x: 2.0, y: 0.5 },
+                ],
+            )
+            .unwrap();
         tile(64, 6, &[2u8; 60]);
         tile(0, 64, &left);
     };
@@ -519,8 +482,7 @@ async fn bad_requests_floods_and_huge_bodies_are_refused() {
     let commands = Ports::new(&node)
         .operator_commands()
         .unwrap()
-        .subscriber_builder()
-        .create()
+        .receiver()
         .unwrap();
     let send_raw = |body: String, content_type: &str| {
         h.http

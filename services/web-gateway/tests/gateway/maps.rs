@@ -332,28 +332,16 @@ async fn layers_record_and_report_follow_the_robot_and_survive_a_restart() {
     let t = Some(h.token.as_str());
     let node = h.node();
     let ports = Ports::new(&node);
-    let tiles = ports
-        .map_tiles()
-        .unwrap()
-        .publisher_builder()
-        .initial_max_slice_len(64 * 64)
-        .create()
-        .unwrap();
-    let poses = ports.pose().unwrap().publisher_builder().create().unwrap();
-    let requests = ports
-        .command_requests()
-        .unwrap()
-        .publisher_builder()
-        .create()
-        .unwrap();
+    let tiles = ports.map_tiles().unwrap().sender(64 * 64).unwrap();
+    let poses = ports.pose().unwrap().sender().unwrap();
+    let requests = ports.command_requests().unwrap().sender().unwrap();
     let send_map = |visited: usize| {
         let mut cells = vec![1u8 | cell_bits::EXPLORED; 20 * 10];
         cells[5] = 2;
         for c in cells.iter_mut().take(visited) {
             *c |= cell_bits::VISITED;
         }
-        let mut sample = tiles.loan_slice_uninit(cells.len()).unwrap();
-        *sample.user_header_mut() = TileHeader {
+        let header = TileHeader {
             map_width: 20,
             map_height: 10,
             resolution: 0.1,
@@ -362,7 +350,7 @@ async fn layers_record_and_report_follow_the_robot_and_survive_a_restart() {
             revision: visited as u64,
             ..TileHeader::default()
         };
-        sample.write_from_slice(&cells).send().unwrap();
+        tiles.send(header, &cells).unwrap();
     };
     send_map(0);
     for (id, kind, value) in [
@@ -577,12 +565,7 @@ async fn layers_record_and_report_follow_the_robot_and_survive_a_restart() {
 async fn live_pushes_changes_at_once_and_at_least_five_times_a_second() {
     let h = Harness::start().await;
     let node = h.node();
-    let poses = Ports::new(&node)
-        .pose()
-        .unwrap()
-        .publisher_builder()
-        .create()
-        .unwrap();
+    let poses = Ports::new(&node).pose().unwrap().sender().unwrap();
     let addr = h.gateway.as_ref().unwrap().local_addr();
     let mut request = format!("ws://{addr}/api/live")
         .into_client_request()
