@@ -36,6 +36,10 @@ pub fn waitset() -> Result<Waits, IpcError> {
 /// Waits until an attachment of `waits` fires, at most `timeout` (`None`:
 /// until something fires), and calls `fired` for each one that did.
 /// Returns `false` when SIGINT or SIGTERM asked the process to end.
+///
+/// Any other signal that interrupts the wait (SIGCHLD when a child stops
+/// or exits, say) only ends this wait early: the caller goes on, and the
+/// next wait notices a termination request that came meanwhile.
 pub fn wait(
     waits: &Waits,
     timeout: Option<Duration>,
@@ -50,10 +54,7 @@ pub fn wait(
             timeout.unwrap_or(Duration::MAX),
         )
         .map_err(|e| IpcError::Wait(format!("{e:?}")))?;
-    Ok(matches!(
-        result,
-        WaitSetRunResult::AllEventsHandled | WaitSetRunResult::StopRequest
-    ))
+    Ok(!matches!(result, WaitSetRunResult::TerminationRequest))
 }
 
 /// A file descriptor that the caller owns (a serial port, a pidfd, a

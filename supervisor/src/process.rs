@@ -33,6 +33,34 @@ pub fn spawn_child(mut cmd: Command) -> std::io::Result<Child> {
     cmd.spawn()
 }
 
+/// Waits until one of the processes `pids` (children of this process)
+/// has exited, at most `timeout`; returns at once when one already has.
+/// Sleeps on the processes' pidfds, so it wakes the moment one ends.
+pub fn wait_for_exit(pids: &[u32], timeout: std::time::Duration) {
+    use std::os::fd::{AsFd, FromRawFd, OwnedFd};
+    let fds: Vec<OwnedFd> = pids
+        .iter()
+        .filter_map(|&pid| {
+            // SAFETY: pidfd_open takes a pid and flags and returns a new
+            // descriptor (or -1), which is owned from here on.
+            let fd = unsafe { libc::syscall(libc::SYS_pidfd_open, pid as libc::pid_t, 0) };
+            (fd >= 0).then(|| unsafe { OwnedFd::from_raw_fd(fd as i32) })
+        })
+        .collect();
+    if fds.len() < pids.len() {
+        return; // one is gone already (or pidfds are not supported)
+    }
+    let mut polled: Vec<nix::poll::PollFd> = fds
+        .iter()
+        .map(|fd| nix::poll::PollFd::new(fd.as_fd(), nix::poll::PollFlags::POLLIN))
+        .collect();
+    let ms = timeout.as_millis().min(i32::MAX as u128) as i32;
+    let _ = nix::poll::poll(
+        &mut polled,
+        nix::poll::PollTimeout::try_from(ms).unwrap_or(nix::poll::PollTimeout::MAX),
+    );
+}
+
 /// Sends `signal` to the process `pid`.
 pub fn signal(pid: u32, signal: Signal) -> nix::Result<()> {
     kill(Pid::from_raw(pid as i32), signal)

@@ -9,7 +9,7 @@ use nix::sys::signal::Signal;
 use tankerino_ipc_types::{FixedText, ServiceEntry, ServiceRunState, ServiceTable};
 
 use crate::policy::{restarted_with, Decision, RestartPolicy, RestartState, RestartType, Strategy};
-use crate::process::{describe_exit, remove_dead_nodes, signal, spawn_child};
+use crate::process::{describe_exit, remove_dead_nodes, signal, spawn_child, wait_for_exit};
 
 /// The last exit of a child killed for missing its heartbeat deadline.
 const HUNG: &str = "missed heartbeat deadline";
@@ -430,7 +430,7 @@ impl Supervisor {
         let deadline = Instant::now() + grace;
         let mut killed = Vec::new();
         loop {
-            let mut running = 0;
+            let mut running = Vec::new();
             for slot in &mut self.slots {
                 if let Some(c) = slot.child.as_mut() {
                     match c.try_wait() {
@@ -438,11 +438,11 @@ impl Supervisor {
                             slot.last_exit = describe_exit(status);
                             slot.child = None;
                         }
-                        _ => running += 1,
+                        _ => running.push(c.id()),
                     }
                 }
             }
-            if running == 0 {
+            if running.is_empty() {
                 break;
             }
             if Instant::now() >= deadline {
@@ -455,7 +455,7 @@ impl Supervisor {
                 }
                 break;
             }
-            std::thread::sleep(Duration::from_millis(10));
+            wait_for_exit(&running, deadline.saturating_duration_since(Instant::now()));
         }
         remove_dead_nodes(&self.iox);
         killed

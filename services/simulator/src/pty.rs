@@ -60,14 +60,20 @@ impl Pty {
     /// because nobody reads (the line's buffer is full).
     pub fn write_frame(&self, frame: &[u8]) -> bool {
         let mut off = 0;
-        let mut spins = 0;
         while off < frame.len() {
             match nix::unistd::write(self.master.as_fd(), &frame[off..]) {
                 Ok(n) => off += n,
-                Err(nix::errno::Errno::EAGAIN) if off > 0 && spins < 100 => {
-                    // Never leave half a frame on the line if it can be helped.
-                    spins += 1;
-                    std::thread::sleep(std::time::Duration::from_micros(200));
+                Err(nix::errno::Errno::EAGAIN) if off > 0 => {
+                    // Never leave half a frame on the line if it can be
+                    // helped: wait (briefly) until the host has read some.
+                    let mut fd = [nix::poll::PollFd::new(
+                        self.master.as_fd(),
+                        nix::poll::PollFlags::POLLOUT,
+                    )];
+                    match nix::poll::poll(&mut fd, HALF_FRAME_WAIT_MS) {
+                        Ok(n) if n > 0 => {}
+                        _ => return false,
+                    }
                 }
                 Err(_) => return false,
             }
@@ -80,6 +86,9 @@ impl Pty {
         self.master.as_raw_fd()
     }
 }
+
+/// How long the rest of a frame half written waits for room on the line.
+const HALF_FRAME_WAIT_MS: u16 = 20;
 
 impl Drop for Pty {
     fn drop(&mut self) {
