@@ -191,33 +191,9 @@ pub fn parse_duration_ms(s: &str) -> Result<u64, String> {
 }
 
 /// Writes `bytes` to `path` so that a crash leaves either the old or the
-/// new content: write a temporary file of its own (a fresh name in the same
-/// folder, so two writes at once never share it), fsync it, rename it over
-/// `path`, fsync the folder. The file gets the permissions
-/// `std::fs::File::create` would give it.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    use std::io::Write;
-    use std::os::unix::fs::PermissionsExt;
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d,
-        _ => Path::new("."),
-    };
-    let mut prefix = std::ffi::OsString::from(".");
-    prefix.push(path.file_name().unwrap_or_default());
-    prefix.push(".");
-    let mut tmp = tempfile::Builder::new()
-        .prefix(&prefix)
-        .suffix(".tmp")
-        .permissions(std::fs::Permissions::from_mode(0o666))
-        .tempfile_in(dir)?;
-    tmp.write_all(bytes)?;
-    tmp.as_file().sync_all()?;
-    tmp.persist(path).map_err(|e| e.error)?;
-    if let Ok(d) = std::fs::File::open(dir) {
-        let _ = d.sync_all();
-    }
-    Ok(())
-}
+/// new content (a temporary file of its own, fsync, rename, fsync the
+/// folder): [`tankerino_map::write_atomic`], re-exported for the services.
+pub use tankerino_map::write_atomic;
 
 #[cfg(test)]
 mod tests {
@@ -235,53 +211,6 @@ mod tests {
         assert!(parse_duration_ms("s").is_err());
         assert!(parse_duration_ms("-1s").is_err());
         assert!(parse_duration_ms("1e300m").is_err());
-    }
-
-    #[test]
-    fn atomic_writes_of_files_with_one_stem_do_not_share_a_temporary() {
-        let dir = std::env::temp_dir().join(format!("tk-config-stem-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        // Two writers in one process, as the web gateway's PNG and JSON
-        // writers are: each file must only ever hold its own bytes.
-        let writer = |name: &'static str, byte: u8| {
-            let path = dir.join(name);
-            std::thread::spawn(move || -> Result<(), String> {
-                let bytes = vec![byte; 64 * 1024];
-                for i in 0..300 {
-                    write_atomic(&path, &bytes).map_err(|e| format!("{name} #{i}: {e}"))?;
-                    let back = std::fs::read(&path).map_err(|e| format!("{name} #{i}: {e}"))?;
-                    if back != bytes {
-                        return Err(format!("{name} #{i} holds other bytes"));
-                    }
-                }
-                Ok(())
-            })
-        };
-        let (json, png) = (writer("a.json", b'j'), writer("a.png", b'p'));
-        let results = [json.join().unwrap(), png.join().unwrap()];
-        let mut left: Vec<String> = std::fs::read_dir(&dir)
-            .unwrap()
-            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-            .collect();
-        left.sort_unstable();
-        std::fs::remove_dir_all(&dir).unwrap();
-        assert_eq!(results, [Ok(()), Ok(())]);
-        assert_eq!(left, ["a.json", "a.png"]);
-    }
-
-    #[test]
-    fn atomic_write_replaces_the_content_and_needs_the_folder() {
-        let dir = std::env::temp_dir().join(format!("tk-config-replace-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        let path = dir.join("state.json");
-        write_atomic(&path, b"old, and longer").unwrap();
-        write_atomic(&path, b"new").unwrap();
-        assert_eq!(std::fs::read(&path).unwrap(), b"new");
-        assert!(write_atomic(&dir.join("missing").join("x.json"), b"x").is_err());
-        assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 1);
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

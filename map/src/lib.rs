@@ -1,18 +1,21 @@
 //! Occupancy grid maps of a lawn: the grid type, loading from PNG or ROS
 //! map_server YAML with validation, and the distance transform that planners
-//! and the simulator use for clearance.
+//! and the simulator use for clearance; and [`write_atomic`], the one way
+//! every crate replaces a file.
 //!
 //! Frame (ROS REP 103): x right, y up, metres. Cell `(0, 0)` is the
 //! bottom-left cell; its lower-left corner sits at [`GridMap::origin`].
 //! A PNG's top row is therefore the grid's last row.
 
 mod distance;
+mod files;
 mod load;
 pub mod manage;
 pub mod reach;
 pub mod safety;
 
 pub use distance::{distance_to_blocked, distance_to_mask};
+pub use files::write_atomic;
 pub use load::{encode_png, load_map, parse_png, LoadLimits, MapError, MapYaml};
 
 /// What a cell of the lawn is known to be.

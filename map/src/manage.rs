@@ -10,10 +10,9 @@
 //!   pixel is decoded, with CONTRACT.md's pixel rules
 //!   ([`crate::parse_png`]); a map without a free cell is refused.
 //! - [`save`] / [`load`]: `DIR/NAME.yaml` names `DIR/NAME.<crc>.png`; the
-//!   image is written first under a new name, the YAML last (write, fsync,
-//!   rename), so a crash or a refused upload leaves what was saved intact.
+//!   image is written first under a new name, the YAML last (each with
+//!   [`crate::write_atomic`]), so a crash or a refused upload leaves what was saved intact.
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use crate::{encode_png, load_map, parse_png, Cell, GridMap, LoadLimits, MapError, MapYaml};
@@ -169,22 +168,10 @@ pub fn check_name(name: &str) -> Result<(), ManageError> {
 }
 
 fn write_synced(path: &Path, bytes: &[u8]) -> Result<(), ManageError> {
-    let io = |source| ManageError::Io {
+    crate::write_atomic(path, bytes).map_err(|source| ManageError::Io {
         path: path.to_path_buf(),
         source,
-    };
-    let tmp = path.with_extension(format!("tmp{}", std::process::id()));
-    let mut f = std::fs::File::create(&tmp).map_err(io)?;
-    f.write_all(bytes).map_err(io)?;
-    f.sync_all().map_err(io)?;
-    drop(f);
-    std::fs::rename(&tmp, path).map_err(io)?;
-    if let Some(dir) = path.parent() {
-        if let Ok(d) = std::fs::File::open(dir) {
-            let _ = d.sync_all();
-        }
-    }
-    Ok(())
+    })
 }
 
 /// Saves `map` as `dir/NAME.yaml` with its image, replacing a map of that

@@ -4,22 +4,23 @@
 //! Each map is a folder `DATA_DIR/maps/NAME/` holding a ROS map_server pair
 //! (`map.yaml` naming `map.png`, which `tankerino sim --map` reads) and
 //! `meta.json` for the listing. A map is written into a hidden temporary
-//! folder first (every file fsynced) and renamed into place in one step, so
-//! a crash or a refused upload leaves the saved maps as they were; a name
-//! that exists is never overwritten.
+//! folder first (each file with [`write_atomic`]) and renamed into place in
+//! one step, so a crash or a refused upload leaves the saved maps as they
+//! were; a name that exists is never overwritten.
 //!
 //! Uploads are decoded with [`tankerino_map::parse_png`] and
 //! [`MapYaml::parse`] under [`upload_limits`], with CONTRACT.md's pixel
 //! rules, and stored re-encoded ([`tankerino_map::encode_png`]: free 254,
 //! occupied 0, unknown 205), so what is saved is exactly what was checked.
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{SystemTime, UNIX_EPOCH};
 
 use serde::{Deserialize, Serialize};
-use tankerino_map::{encode_png, parse_png, Cell, GridMap, LoadLimits, MapError, MapYaml};
+use tankerino_map::{
+    encode_png, parse_png, write_atomic, Cell, GridMap, LoadLimits, MapError, MapYaml,
+};
 
 /// The saved maps' folder inside the data directory.
 pub const MAPS_DIR: &str = "maps";
@@ -265,12 +266,6 @@ pub struct MapStore {
 /// Tells temporary folders of one process apart.
 static NEXT_TMP: AtomicU64 = AtomicU64::new(0);
 
-fn write_synced(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    let mut f = std::fs::File::create(path)?;
-    f.write_all(bytes)?;
-    f.sync_all()
-}
-
 fn sync_dir(path: &Path) {
     if let Ok(d) = std::fs::File::open(path) {
         let _ = d.sync_all();
@@ -312,12 +307,11 @@ impl MapStore {
         ));
         let written = (|| -> Result<(), StoreError> {
             std::fs::create_dir(&tmp)?;
-            write_synced(&tmp.join("map.png"), &encode_png(map))?;
-            write_synced(&tmp.join("map.yaml"), yaml_text(map).as_bytes())?;
+            write_atomic(&tmp.join("map.png"), &encode_png(map))?;
+            write_atomic(&tmp.join("map.yaml"), yaml_text(map).as_bytes())?;
             let json = serde_json::to_vec_pretty(&meta)
                 .map_err(|e| StoreError::Io(std::io::Error::other(e)))?;
-            write_synced(&tmp.join("meta.json"), &json)?;
-            sync_dir(&tmp);
+            write_atomic(&tmp.join("meta.json"), &json)?;
             // rename(2) of a folder onto an existing, non-empty one fails:
             // a map saved meanwhile under the same name is kept.
             std::fs::rename(&tmp, &target).map_err(|e| {
