@@ -1,7 +1,8 @@
 //! Occupancy grid maps of a lawn: the grid type, loading from PNG or ROS
 //! map_server YAML with validation, and the distance transform that planners
-//! and the simulator use for clearance; and [`write_atomic`], the one way
-//! every crate replaces a file.
+//! and the simulator use for clearance; the PNG encoders every crate draws
+//! with ([`encode_gray8`], [`encode_gray16`], [`encode_indexed`]); and
+//! [`write_atomic`], the one way every crate replaces a file.
 //!
 //! Frame (ROS REP 103): x right, y up, metres. Cell `(0, 0)` is the
 //! bottom-left cell; its lower-left corner sits at [`GridMap::origin`].
@@ -9,6 +10,7 @@
 
 mod distance;
 mod files;
+mod image;
 mod load;
 pub mod manage;
 pub mod reach;
@@ -16,7 +18,8 @@ pub mod safety;
 
 pub use distance::{distance_to_blocked, distance_to_mask};
 pub use files::write_atomic;
-pub use load::{encode_png, load_map, parse_png, LoadLimits, MapError, MapYaml};
+pub use image::{encode_gray16, encode_gray8, encode_indexed, encode_png};
+pub use load::{load_map, parse_png, LoadLimits, MapError, MapYaml};
 
 /// What a cell of the lawn is known to be.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]

@@ -75,7 +75,61 @@ pub struct MapYaml {
     pub free_thresh: f64,
 }
 
+/// map_server's default `occupied_thresh`.
+const OCCUPIED_THRESH: f64 = 0.65;
+/// map_server's default `free_thresh`.
+const FREE_THRESH: f64 = 0.196;
+
 impl MapYaml {
+    /// The description of a bare PNG `image` at `resolution` metres per
+    /// pixel: origin (0, 0), not negated, map_server's default thresholds.
+    pub fn for_png(image: impl Into<PathBuf>, resolution: f64) -> MapYaml {
+        MapYaml {
+            image: image.into(),
+            resolution,
+            origin: [0.0; 3],
+            negate: false,
+            occupied_thresh: OCCUPIED_THRESH,
+            free_thresh: FREE_THRESH,
+        }
+    }
+
+    /// The description of `map` drawn as `image` by [`crate::encode_png`]:
+    /// its resolution and origin (no yaw), not negated, map_server's default
+    /// thresholds (which read 254 as free, 0 as occupied and 205 as
+    /// unknown).
+    pub fn for_map(map: &GridMap, image: impl Into<PathBuf>) -> MapYaml {
+        let (x, y) = map.origin();
+        MapYaml {
+            origin: [x, y, 0.0],
+            ..MapYaml::for_png(image, map.resolution())
+        }
+    }
+
+    /// The YAML text map_server (and [`MapYaml::parse`]) reads: one
+    /// `key: value` line per field. An image path that YAML would not read
+    /// back as a plain value is single-quoted.
+    pub fn to_text(&self) -> String {
+        let image = self.image.to_string_lossy();
+        let plain = !image.is_empty()
+            && image.trim() == image
+            && !image.contains(['#', '\'', '"', ':', '\n', '\r'])
+            && !image.starts_with(['[', '{', '&', '*', '!', '|', '>', '%', '@', '`', '-', '?']);
+        let image = if plain {
+            image.into_owned()
+        } else {
+            format!("'{}'", image.replace('\'', "''"))
+        };
+        let [x, y, yaw] = self.origin;
+        format!(
+            "image: {image}\nresolution: {}\norigin: [{x}, {y}, {yaw:?}]\nnegate: {}\noccupied_thresh: {}\nfree_thresh: {}\n",
+            self.resolution,
+            u8::from(self.negate),
+            self.occupied_thresh,
+            self.free_thresh,
+        )
+    }
+
     /// Parses the map_server subset of YAML: one `key: value` per line,
     /// `#` comments, plain or single- or double-quoted values (a `#` inside
     /// quotes is part of the value), `origin` as a flow list. Unknown keys
@@ -85,8 +139,8 @@ impl MapYaml {
         let mut resolution = None;
         let mut origin = [0.0; 3];
         let mut negate = false;
-        let mut occupied_thresh = 0.65;
-        let mut free_thresh = 0.196;
+        let mut occupied_thresh = OCCUPIED_THRESH;
+        let mut free_thresh = FREE_THRESH;
         let bad = |m: String| MapError::BadYaml(m);
         for (n, raw) in text.lines().enumerate() {
             let line = raw.trim();
@@ -251,14 +305,7 @@ pub fn load_map(
 ) -> Result<GridMap, MapError> {
     let bytes = read_limited(path, limits)?;
     if bytes.starts_with(b"\x89PNG\r\n\x1a\n") {
-        let yaml = MapYaml {
-            image: path.to_path_buf(),
-            resolution: png_resolution,
-            origin: [0.0; 3],
-            negate: false,
-            occupied_thresh: 0.65,
-            free_thresh: 0.196,
-        };
+        let yaml = MapYaml::for_png(path, png_resolution);
         return parse_png(&bytes, &yaml, limits);
     }
     let text =
@@ -371,35 +418,10 @@ impl fmt::Display for Cell {
     }
 }
 
-/// Encodes a grid as an 8-bit grayscale PNG with map_server's colours:
-/// free white (254), occupied black (0), unknown grey (205).
-pub fn encode_png(map: &GridMap) -> Vec<u8> {
-    let mut out = Vec::new();
-    {
-        let mut enc = png::Encoder::new(&mut out, map.width() as u32, map.height() as u32);
-        enc.set_color(png::ColorType::Grayscale);
-        enc.set_depth(png::BitDepth::Eight);
-        let mut writer = enc.write_header().expect("writing to a Vec cannot fail");
-        let mut data = Vec::with_capacity(map.width() * map.height());
-        for row in (0..map.height()).rev() {
-            for col in 0..map.width() {
-                data.push(match map.cells()[map.index(col, row)] {
-                    Cell::Free => 254,
-                    Cell::Occupied => 0,
-                    Cell::Unknown => 205,
-                });
-            }
-        }
-        writer
-            .write_image_data(&data)
-            .expect("writing to a Vec cannot fail");
-    }
-    out
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::encode_png;
 
     #[test]
     fn yaml_parses_map_server_fields() {
@@ -433,6 +455,26 @@ mod tests {
     }
 
     #[test]
+    fn yaml_of_a_map_is_map_servers_text_and_parses_back() {
+        let m = GridMap::new(4, 3, 0.05, (1.5, -2.0), Cell::Free);
+        let y = MapYaml::for_map(&m, "home.png");
+        assert_eq!(
+            y.to_text(),
+            "image: home.png\nresolution: 0.05\norigin: [1.5, -2, 0.0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n"
+        );
+        assert_eq!(MapYaml::parse(&y.to_text()).unwrap(), y);
+        let odd = MapYaml {
+            image: "it's a #1: map.png".into(),
+            negate: true,
+            origin: [0.0, 0.0, 1e-7],
+            ..MapYaml::for_png("x", 0.1)
+        };
+        assert_eq!(MapYaml::parse(&odd.to_text()).unwrap(), odd);
+        let png = MapYaml::for_png("g.png", 0.1);
+        assert_eq!(MapYaml::parse(&png.to_text()).unwrap(), png);
+    }
+
+    #[test]
     fn yaml_errors_are_clear() {
         assert!(matches!(
             MapYaml::parse("resolution: 0.1\n"),
@@ -449,28 +491,14 @@ mod tests {
         m.set(0, 0, Cell::Occupied);
         m.set(3, 2, Cell::Unknown);
         let bytes = encode_png(&m);
-        let yaml = MapYaml {
-            image: "x".into(),
-            resolution: 0.1,
-            origin: [0.0; 3],
-            negate: false,
-            occupied_thresh: 0.65,
-            free_thresh: 0.196,
-        };
+        let yaml = MapYaml::for_png("x", 0.1);
         let back = parse_png(&bytes, &yaml, &LoadLimits::default()).unwrap();
         assert_eq!(back, m);
     }
 
     #[test]
     fn refuses_garbage_huge_and_empty_maps() {
-        let yaml = MapYaml {
-            image: "x".into(),
-            resolution: 0.1,
-            origin: [0.0; 3],
-            negate: false,
-            occupied_thresh: 0.65,
-            free_thresh: 0.196,
-        };
+        let yaml = MapYaml::for_png("x", 0.1);
         assert!(matches!(
             parse_png(
                 b"\x89PNG\r\n\x1a\nnot really",

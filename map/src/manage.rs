@@ -121,17 +121,7 @@ pub fn validate_upload(upload: Upload<'_>, limits: &LoadLimits) -> Result<GridMa
                     "resolution {resolution_m} m must be in (0, 10]"
                 )));
             }
-            (
-                MapYaml {
-                    image: PathBuf::from("upload.png"),
-                    resolution: resolution_m,
-                    origin: [0.0; 3],
-                    negate: false,
-                    occupied_thresh: 0.65,
-                    free_thresh: 0.196,
-                },
-                bytes,
-            )
+            (MapYaml::for_png("upload.png", resolution_m), bytes)
         }
         Upload::Yaml { yaml, image } => {
             if yaml.len() as u64 > limits.max_file_bytes {
@@ -187,11 +177,7 @@ pub fn save(dir: &Path, name: &str, map: &GridMap) -> Result<PathBuf, ManageErro
     let crc = crc32(&png);
     let image = format!("{name}.{crc:08x}.png");
     write_synced(&dir.join(&image), &png)?;
-    let (ox, oy) = map.origin();
-    let yaml = format!(
-        "image: {image}\nresolution: {}\norigin: [{ox}, {oy}, 0.0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n",
-        map.resolution()
-    );
+    let yaml = MapYaml::for_map(map, &image).to_text();
     let yaml_path = dir.join(format!("{name}.yaml"));
     let previous = std::fs::read_to_string(&yaml_path)
         .ok()

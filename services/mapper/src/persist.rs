@@ -21,7 +21,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 use tankerino_firmware::link::crc32;
-use tankerino_map::{encode_png, GridMap};
+use tankerino_map::{encode_gray16, encode_gray8, encode_png, GridMap, MapYaml};
 
 use crate::grid::{Geometry, Layers, Progress, CLAMP};
 
@@ -107,31 +107,12 @@ fn corrupt(m: impl Into<String>) -> PersistError {
 
 /// Encodes 8-bit grey pixels, `width` per row, rows top-down.
 fn png8(width: usize, height: usize, pixels: &[u8]) -> Vec<u8> {
-    let mut out = Vec::new();
-    {
-        let mut enc = png::Encoder::new(&mut out, width as u32, height as u32);
-        enc.set_color(png::ColorType::Grayscale);
-        enc.set_depth(png::BitDepth::Eight);
-        let mut w = enc.write_header().expect("writing to a Vec cannot fail");
-        w.write_image_data(pixels)
-            .expect("writing to a Vec cannot fail");
-    }
-    out
+    encode_gray8(width as u32, height as u32, pixels).expect("a layer of the grid's size encodes")
 }
 
 /// Encodes 16-bit grey pixels, rows top-down.
 fn png16(width: usize, height: usize, pixels: &[u16]) -> Vec<u8> {
-    let bytes: Vec<u8> = pixels.iter().flat_map(|v| v.to_be_bytes()).collect();
-    let mut out = Vec::new();
-    {
-        let mut enc = png::Encoder::new(&mut out, width as u32, height as u32);
-        enc.set_color(png::ColorType::Grayscale);
-        enc.set_depth(png::BitDepth::Sixteen);
-        let mut w = enc.write_header().expect("writing to a Vec cannot fail");
-        w.write_image_data(&bytes)
-            .expect("writing to a Vec cannot fail");
-    }
-    out
+    encode_gray16(width as u32, height as u32, pixels).expect("a layer of the grid's size encodes")
 }
 
 /// Decodes a grey PNG of exactly `width` x `height` pixels into samples
@@ -225,7 +206,8 @@ pub fn save(meta: &Path, l: &Layers) -> Result<u64, PersistError> {
             .map(|k| if layer[grid_index(k, w, h)] { 255 } else { 0 })
             .collect()
     };
-    let occupancy = encode_png(&l.occupancy());
+    let occupancy_map = l.occupancy();
+    let occupancy = encode_png(&occupancy_map);
     let log_odds = png16(
         w,
         h,
@@ -251,13 +233,7 @@ pub fn save(meta: &Path, l: &Layers) -> Result<u64, PersistError> {
         explored: file("explored", &explored)?,
     };
     let yaml_name = format!("{stem}.occupancy.yaml");
-    let yaml = format!(
-        "image: {}\nresolution: {}\norigin: [{}, {}, 0.0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n",
-        layers.occupancy.file,
-        l.resolution(),
-        l.origin().0,
-        l.origin().1
-    );
+    let yaml = MapYaml::for_map(&occupancy_map, &layers.occupancy.file).to_text();
     let yaml_path = dir.join(&yaml_name);
     tankerino_config::write_atomic(&yaml_path, yaml.as_bytes()).map_err(io(&yaml_path))?;
     let m = Meta {

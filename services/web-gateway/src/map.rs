@@ -256,11 +256,10 @@ impl MapGrid {
     /// per cell (see [`Layer`] for the colours).
     pub fn layer_png(&self, layer: Layer) -> Result<Vec<u8>, png::EncodingError> {
         let pixels = self.rows_north_up(|c| layer.index(c));
-        encode(
+        tankerino_map::encode_indexed(
             self.geometry.width,
             self.geometry.height,
-            png::ColorType::Indexed,
-            Some(layer.palette()),
+            layer.palette(),
             &pixels,
         )
     }
@@ -270,13 +269,7 @@ impl MapGrid {
     /// reads it back. Map snapshots are kept in this form.
     pub fn to_cells_png(&self) -> Result<Vec<u8>, png::EncodingError> {
         let pixels = self.rows_north_up(|c| c);
-        encode(
-            self.geometry.width,
-            self.geometry.height,
-            png::ColorType::Grayscale,
-            None,
-            &pixels,
-        )
+        tankerino_map::encode_gray8(self.geometry.width, self.geometry.height, &pixels)
     }
 
     /// The occupancy as a [`tankerino_map::GridMap`] (visited and explored
@@ -360,28 +353,6 @@ pub enum CellsError {
     /// The image is not an 8-bit grayscale image of the map's size.
     #[error("the cells image does not match the map's size")]
     Shape,
-}
-
-/// Encodes `pixels` (rows top-down) as a PNG.
-fn encode(
-    w: u32,
-    h: u32,
-    color: png::ColorType,
-    palette: Option<&[u8]>,
-    pixels: &[u8],
-) -> Result<Vec<u8>, png::EncodingError> {
-    let mut out = Vec::new();
-    let mut encoder = png::Encoder::new(&mut out, w, h);
-    encoder.set_color(color);
-    encoder.set_depth(png::BitDepth::Eight);
-    if let Some(p) = palette {
-        encoder.set_palette(p);
-    }
-    encoder.set_compression(png::Compression::Fast);
-    let mut writer = encoder.write_header()?;
-    writer.write_image_data(pixels)?;
-    writer.finish()?;
-    Ok(out)
 }
 
 /// One view of the map, drawn as its own image.

@@ -213,14 +213,7 @@ pub fn decode_upload(upload: &Upload) -> Result<GridMap, StoreError> {
                 "resolution must be between 1 and 100 cm per pixel".into(),
             ));
         }
-        let yaml = MapYaml {
-            image: PathBuf::from("upload.png"),
-            resolution: resolution_cm / 100.0,
-            origin: [0.0; 3],
-            negate: false,
-            occupied_thresh: 0.65,
-            free_thresh: 0.196,
-        };
+        let yaml = MapYaml::for_png("upload.png", resolution_cm / 100.0);
         return Ok(parse_png(&upload.map, &yaml, &limits)?);
     }
     let text = std::str::from_utf8(&upload.map)
@@ -246,15 +239,6 @@ pub fn decode_upload(upload: &Upload) -> Result<GridMap, StoreError> {
         )));
     }
     Ok(parse_png(image, &yaml, &limits)?)
-}
-
-/// The map_server YAML of a stored map.
-fn yaml_text(map: &GridMap) -> String {
-    let (ox, oy) = map.origin();
-    format!(
-        "image: map.png\nresolution: {}\norigin: [{ox}, {oy}, 0.0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n",
-        map.resolution()
-    )
 }
 
 /// The saved maps in `DATA_DIR/maps/`.
@@ -308,7 +292,10 @@ impl MapStore {
         let written = (|| -> Result<(), StoreError> {
             std::fs::create_dir(&tmp)?;
             write_atomic(&tmp.join("map.png"), &encode_png(map))?;
-            write_atomic(&tmp.join("map.yaml"), yaml_text(map).as_bytes())?;
+            write_atomic(
+                &tmp.join("map.yaml"),
+                MapYaml::for_map(map, "map.png").to_text().as_bytes(),
+            )?;
             let json = serde_json::to_vec_pretty(&meta)
                 .map_err(|e| StoreError::Io(std::io::Error::other(e)))?;
             write_atomic(&tmp.join("meta.json"), &json)?;
@@ -383,14 +370,7 @@ mod tests {
     use super::*;
 
     fn gray_png(w: u32, h: u32, pixels: &[u8]) -> Vec<u8> {
-        let mut out = Vec::new();
-        let mut enc = png::Encoder::new(&mut out, w, h);
-        enc.set_color(png::ColorType::Grayscale);
-        enc.set_depth(png::BitDepth::Eight);
-        let mut writer = enc.write_header().unwrap();
-        writer.write_image_data(pixels).unwrap();
-        writer.finish().unwrap();
-        out
+        tankerino_map::encode_gray8(w, h, pixels).unwrap()
     }
 
     /// CRC-32 (IEEE), for patching a PNG chunk.

@@ -20,14 +20,7 @@ use crate::{eventually, web_config, Harness};
 
 /// A grayscale PNG, rows top-down.
 fn gray_png(w: u32, h: u32, pixels: &[u8]) -> Vec<u8> {
-    let mut out = Vec::new();
-    let mut enc = png::Encoder::new(&mut out, w, h);
-    enc.set_color(png::ColorType::Grayscale);
-    enc.set_depth(png::BitDepth::Eight);
-    let mut writer = enc.write_header().unwrap();
-    writer.write_image_data(pixels).unwrap();
-    writer.finish().unwrap();
-    out
+    tankerino_map::encode_gray8(w, h, pixels).unwrap()
 }
 
 /// Width and height of a PNG.
