@@ -7,6 +7,12 @@
 //! and two gateways (two missions) may run on one machine. A request with an
 //! `Origin` header (every browser POST and WebSocket handshake has one) must
 //! come from the gateway's own host and port, or it is refused with 403.
+//!
+//! Every request, reads too, must name the gateway in its `Host` header: an
+//! IP address, `localhost`, or this machine's host name (bare or `.local`),
+//! on the gateway's port. A page of another site whose name an attacker
+//! points at the gateway's address (DNS rebinding) sends its own name and
+//! is refused with 421, so it cannot read the open endpoints either.
 
 use std::sync::Arc;
 
@@ -28,6 +34,8 @@ pub struct Auth {
     token: Token,
     port: u16,
     cookie: String,
+    /// Host names (lower case) besides IP addresses and `localhost`.
+    names: Vec<String>,
 }
 
 /// Shared between the middleware and the handlers.
@@ -36,11 +44,45 @@ pub type SharedAuth = Arc<Auth>;
 impl Auth {
     /// The check for `token` on a gateway listening on `port`.
     pub fn new(token: Token, port: u16) -> Self {
+        let names = std::fs::read_to_string("/proc/sys/kernel/hostname")
+            .map(|h| h.trim().to_ascii_lowercase())
+            .ok()
+            .filter(|h| !h.is_empty())
+            .map(|h| vec![format!("{h}.local"), h])
+            .unwrap_or_default();
+        Self::with_names(token, port, names)
+    }
+
+    /// The check for `token` on `port`, reachable by the host `names` (and
+    /// by any IP address and `localhost`).
+    pub fn with_names(token: Token, port: u16, names: Vec<String>) -> Self {
         Self {
             token,
             port,
             cookie: format!("tankerino_token_{port}"),
+            names,
         }
+    }
+
+    /// Whether the request's `Host` names this gateway: an IP address,
+    /// `localhost` or one of its host names, on its port.
+    pub fn host_allowed(&self, headers: &HeaderMap) -> bool {
+        let Some(Ok(host)) = headers.get(header::HOST).map(|h| h.to_str()) else {
+            return false;
+        };
+        let host = host.trim();
+        if authority_port(host, 80) != Some(self.port) {
+            return false;
+        }
+        let name = match host.rsplit_once(':') {
+            Some((name, port)) if !port.contains(']') => name,
+            _ => host,
+        };
+        let name = name.to_ascii_lowercase();
+        let bare = name.trim_start_matches('[').trim_end_matches(']');
+        bare.parse::<std::net::IpAddr>().is_ok()
+            || name == "localhost"
+            || self.names.iter().any(|n| *n == name)
     }
 
     /// Whether `candidate` is the token.
@@ -112,6 +154,20 @@ fn authority_port(authority: &str, default_port: u16) -> Option<u16> {
     }
 }
 
+/// Middleware: 421 for a request that names another host (see the module
+/// documentation).
+pub async fn known_host(State(auth): State<SharedAuth>, request: Request, next: Next) -> Response {
+    if auth.host_allowed(request.headers()) {
+        next.run(request).await
+    } else {
+        ApiError::new(
+            StatusCode::MISDIRECTED_REQUEST,
+            "the Host header does not name this gateway",
+        )
+        .into_response()
+    }
+}
+
 /// Middleware: 403 for a request from another origin.
 pub async fn same_origin(State(auth): State<SharedAuth>, request: Request, next: Next) -> Response {
     if auth.origin_allowed(request.headers()) {
@@ -178,6 +234,27 @@ mod tests {
         let c = auth().login_cookie();
         assert!(c.starts_with("tankerino_token_8080="));
         assert!(c.contains("HttpOnly") && c.contains("SameSite=Strict") && c.contains("Path=/"));
+    }
+
+    #[test]
+    fn host_must_name_the_gateway_on_its_port() {
+        let a = Auth::with_names(
+            Token::parse(&"ab".repeat(32)).unwrap(),
+            8080,
+            vec!["mower".into(), "mower.local".into()],
+        );
+        let ok = |host: &str| a.host_allowed(&headers(&[(header::HOST, host)]));
+        assert!(ok("127.0.0.1:8080"));
+        assert!(ok("192.168.1.20:8080"));
+        assert!(ok("[::1]:8080"));
+        assert!(ok("localhost:8080"));
+        assert!(ok("Mower.local:8080"));
+        assert!(ok("mower:8080"));
+        assert!(!ok("evil.example:8080"), "a rebound name");
+        assert!(!ok("mower.evil.example:8080"));
+        assert!(!ok("127.0.0.1:9090"), "another port");
+        assert!(!ok("127.0.0.1"), "the default port 80");
+        assert!(!a.host_allowed(&HeaderMap::new()), "no Host at all");
     }
 
     #[test]

@@ -64,6 +64,7 @@ mod record_routes;
 mod recording;
 mod report;
 mod routes;
+mod serve;
 mod server;
 mod store;
 mod token;

@@ -1,11 +1,13 @@
-//! The pages, each one self-contained HTML file (inline CSS and JS, no
-//! build step, nothing from a CDN): `GET /` the dashboard, `GET /maps` the
-//! New Map page, `GET /report` the mission report; and the login link
-//! `/?token=TOKEN`, which sets the login cookie and redirects to `/` so the
-//! token leaves the address bar.
+//! The pages, each one HTML file with inline CSS and its script served
+//! beside it from `/assets/` (no build step, nothing from a CDN): `GET /`
+//! the dashboard, `GET /maps` the New Map page, `GET /report` the mission
+//! report; and the login link `/?token=TOKEN`, which sets the login cookie
+//! and redirects to `/` so the token leaves the address bar. The content
+//! security policy runs scripts from this gateway only, never inline ones,
+//! so an injected `<script>` or event attribute does not run.
 
 use axum::extract::rejection::QueryRejection;
-use axum::extract::{Query, State};
+use axum::extract::{Path, Query, State};
 use axum::http::{header, HeaderValue, StatusCode};
 use axum::response::{Html, IntoResponse, Response};
 use serde::Deserialize;
@@ -16,9 +18,15 @@ use crate::routes::AppState;
 pub const DASHBOARD: &str = include_str!("dashboard.html");
 /// The New Map page.
 pub const MAPS: &str = include_str!("maps.html");
+/// The scripts of the pages, by file name under `/assets/`.
+const SCRIPTS: [(&str, &str); 3] = [
+    ("dashboard.js", include_str!("dashboard.js")),
+    ("maps.js", include_str!("maps.js")),
+    ("report.js", crate::report::REPORT_SCRIPT),
+];
 
 /// What the page may load and run: only itself and this gateway.
-const CONTENT_SECURITY_POLICY: &str = "default-src 'none'; script-src 'unsafe-inline'; \
+const CONTENT_SECURITY_POLICY: &str = "default-src 'none'; script-src 'self'; \
      style-src 'unsafe-inline'; img-src 'self' blob: data:; connect-src 'self' ws: wss:; \
      base-uri 'none'; form-action 'none'; frame-ancestors 'none'";
 
@@ -37,6 +45,24 @@ fn html(page: String) -> Response {
         HeaderValue::from_static(CONTENT_SECURITY_POLICY),
     );
     response
+}
+
+/// `GET /assets/{file}`: a page's script.
+pub async fn asset(Path(file): Path<String>) -> Response {
+    match SCRIPTS.iter().find(|(name, _)| *name == file) {
+        Some((_, script)) => (
+            [(
+                header::CONTENT_TYPE,
+                HeaderValue::from_static("text/javascript; charset=utf-8"),
+            )],
+            *script,
+        )
+            .into_response(),
+        None => {
+            crate::error::ApiError::new(StatusCode::NOT_FOUND, format!("no such asset: {file}"))
+                .into_response()
+        }
+    }
 }
 
 /// `GET /maps`: the New Map page.

@@ -26,10 +26,17 @@ use crate::map::{Layer, MapGeometry, MapGrid};
 use crate::record::{CommandCounts, LinkTotals, Record};
 use crate::recording::{load_record, read_snapshot, RECORD_DIR};
 
-/// The report page; the offline form replaces [`DATA_SLOT`] with the document.
+/// The report page; the offline form replaces [`DATA_SLOT`] with the
+/// document and [`SCRIPT_TAG`] with the script itself.
 pub const REPORT_PAGE: &str = include_str!("report.html");
-/// Where the document goes in [`REPORT_PAGE`] (`null` for the live page).
-pub const DATA_SLOT: &str = "/*REPORT_DATA*/null";
+/// The report page's script, served as `/assets/report.js` (the live
+/// page) or written into the offline page.
+pub const REPORT_SCRIPT: &str = include_str!("report.js");
+/// Where the document goes in [`REPORT_PAGE`] (`null` for the live page,
+/// which fetches it): a JSON data block, which no policy runs as a script.
+pub const DATA_SLOT: &str = r#"<script type="application/json" id="report-data">null</script>"#;
+/// The element that loads the script in [`REPORT_PAGE`].
+pub const SCRIPT_TAG: &str = r#"<script src="/assets/report.js"></script>"#;
 
 /// Counters of the thesis' messages overview that no service publishes.
 pub const NOT_PUBLISHED: [(&str, &str); 3] = [
@@ -194,11 +201,23 @@ impl ReportData {
     }
 }
 
-/// Puts `document` into the report page. The JSON is made safe inside a
-/// `<script>` element (every `<` is written `\u003c`).
+/// Puts `document` and the script into the report page, which then needs
+/// nothing else. The JSON is made safe inside a `<script>` element (every
+/// `<` is written `\u003c`), and so is the script (it holds no `</script>`:
+/// a unit test checks).
 pub fn page_with(document: &Value) -> String {
     let json = document.to_string().replace('<', "\\u003c");
-    REPORT_PAGE.replacen(DATA_SLOT, &json, 1)
+    REPORT_PAGE
+        .replacen(
+            DATA_SLOT,
+            &format!(r#"<script type="application/json" id="report-data">{json}</script>"#),
+            1,
+        )
+        .replacen(
+            SCRIPT_TAG,
+            &format!("<script>\n{REPORT_SCRIPT}</script>"),
+            1,
+        )
 }
 
 /// The offline report: a self-contained HTML page (inline CSS, JS and
@@ -284,6 +303,10 @@ mod tests {
         let html = report_html(&report, &data);
         assert!(html.starts_with("<!doctype html>"));
         assert!(!html.contains(DATA_SLOT), "the document is in");
+        assert!(
+            !REPORT_SCRIPT.contains("</script"),
+            "the script can be inlined"
+        );
         assert_eq!(
             html.matches("</script>").count(),
             REPORT_PAGE.matches("</script>").count()

@@ -5,6 +5,7 @@
 //! |-----------------------|-------|-----------------------------------------|
 //! | `GET /`               | no    | the dashboard; `?token=` logs in        |
 //! | `GET /maps`, `/report`| no    | the New Map page, the report page       |
+//! | `GET /assets/{file}`  | no    | the pages' scripts                      |
 //! | `GET /api/state`      | no    | [`crate::view::StateView`]              |
 //! | `GET /api/map`        | no    | the map as a PNG, 404 before the first  |
 //! | `GET /api/path`       | no    | [`crate::view::PathView`]               |
@@ -16,7 +17,8 @@
 //! The layer, trajectory, history and report endpoints are in
 //! [`crate::record_routes`], the saved maps' in [`crate::map_routes`].
 //!
-//! Every request passes the rate limiter (429) and the body limit (413);
+//! Every request passes the rate limiter (429), the host check (421, see
+//! [`crate::auth`]) and the body limit (413);
 //! the routes that change something, and the WebSocket, pass the origin
 //! check (403) and the token check (401) before their handler runs.
 
@@ -120,6 +122,7 @@ pub fn router(state: AppState, limiter: SharedLimiter) -> Router {
         .route("/", get(page::index))
         .route("/maps", get(page::maps))
         .route("/report", get(page::report))
+        .route("/assets/{file}", get(page::asset))
         .route("/api/state", get(state_handler))
         .route("/api/map", get(record_routes::map_png))
         .route("/api/map/{file}", get(record_routes::map_layer))
@@ -138,8 +141,13 @@ pub fn router(state: AppState, limiter: SharedLimiter) -> Router {
         .fallback(not_found)
         .layer(DefaultBodyLimit::max(BODY_LIMIT))
         .layer(middleware::from_fn(body_limit))
-        .layer(middleware::map_response(security_headers))
+        .layer(middleware::from_fn_with_state(
+            state.auth.clone(),
+            auth::known_host,
+        ))
         .layer(middleware::from_fn_with_state(limiter, rate_limit::limit))
+        // Outermost, so that every answer has them, 429 and 421 too.
+        .layer(middleware::map_response(security_headers))
         .with_state(state)
 }
 
@@ -288,11 +296,26 @@ async fn autopilot(
     publish(&state.commander, action).await
 }
 
+/// `POST /api/drive`: manual mode only, but for `stop`, which stops the
+/// robot in either mode. In automatic mode the planner would ignore a
+/// drive command, so it is refused (409) with the reason.
 async fn drive(
     State(state): State<AppState>,
     body: Result<Json<DriveBody>, JsonRejection>,
 ) -> Result<Json<CommandAck>, ApiError> {
     let Json(body) = body?;
+    let automatic = state
+        .snapshots
+        .borrow()
+        .mission
+        .as_ref()
+        .is_some_and(|m| m.value.autopilot);
+    if automatic && !matches!(body.command, DriveCommand::Stop) {
+        return Err(ApiError::new(
+            StatusCode::CONFLICT,
+            "manual drive needs manual mode: switch the autopilot off first",
+        ));
+    }
     publish(&state.commander, body.command.into()).await
 }
 

@@ -14,7 +14,6 @@ use tokio::task::JoinHandle;
 
 use crate::auth::Auth;
 use crate::bridge::{Bridge, BridgeError, BridgeExit};
-use crate::map_routes;
 use crate::rate_limit::{RateLimiter, BURST, RATE_PER_S};
 use crate::recording::SharedRecorder;
 use crate::routes::{self, AppState};
@@ -22,6 +21,7 @@ use crate::store::MapStore;
 use crate::token::{Token, TokenError};
 use crate::view::ServerInfo;
 use crate::{live, WebConfig};
+use crate::{map_routes, serve};
 
 /// How long a shutdown waits for open HTTP requests to finish.
 const DRAIN_TIMEOUT: Duration = Duration::from_secs(5);
@@ -126,14 +126,10 @@ pub async fn start(config: WebConfig) -> Result<Gateway, StartError> {
     };
     let recording = tokio::spawn(recorder.run(bridge.snapshots(), shutdown_rx.clone()));
     let limiter = Arc::new(StdMutex::new(RateLimiter::new(RATE_PER_S, BURST)));
-    let app = routes::router(state, limiter).into_make_service_with_connect_info::<SocketAddr>();
-    let mut down = shutdown_rx;
+    let app = routes::router(state, limiter);
     let server = tokio::spawn(async move {
-        axum::serve(listener, app)
-            .with_graceful_shutdown(async move {
-                let _ = down.wait_for(|d| *d).await;
-            })
-            .await
+        serve::serve(listener, app, shutdown_rx).await;
+        Ok(())
     });
     tracing::info!(%addr, "web gateway listening");
     Ok(Gateway {

@@ -553,6 +553,8 @@ async fn bad_requests_floods_and_huge_bodies_are_refused() {
     }
     let limited = limited.expect("a flood gets 429");
     assert!(limited.headers().contains_key("retry-after"));
+    assert_eq!(limited.headers()["x-content-type-options"], "nosniff");
+    assert_eq!(limited.headers()["x-frame-options"], "DENY");
     assert!(passed >= 100, "the burst passes first ({passed})");
     drop(commands);
     drop(node);
@@ -596,4 +598,158 @@ async fn token_file_is_private_and_reused() {
     bad.mode = "teleport".into();
     assert!(start(bad).await.is_err());
     assert_no_iceoryx_leftovers(&instance, &iox);
+}
+
+#[tokio::test]
+async fn manual_drive_in_automatic_mode_is_refused_but_stop_is_not() {
+    let h = Harness::start().await;
+    let node = h.node();
+    let ports = Ports::new(&node);
+    let mission_pub = ports.mission_status().unwrap().sender().unwrap();
+    let commands = ports.operator_commands().unwrap().receiver().unwrap();
+    mission_pub
+        .send_copy(MissionStatus {
+            state: 1,
+            autopilot: true,
+            ..MissionStatus::default()
+        })
+        .unwrap();
+    eventually(Duration::from_secs(5), || async {
+        (h.state().await["mode"] == "automatic").then_some(())
+    })
+    .await
+    .expect("the gateway sees the automatic mode");
+    let r = h
+        .post("/api/drive", json!({"command": "forward"}), Some(&h.token))
+        .await;
+    assert_eq!(r.status(), StatusCode::CONFLICT);
+    let reason = r.json::<Value>().await.unwrap()["error"].clone();
+    assert!(reason.as_str().unwrap().contains("manual mode"), "{reason}");
+    assert_eq!(h.state().await["operator"]["commands_sent"], 0);
+    let r = h
+        .post("/api/drive", json!({"command": "stop"}), Some(&h.token))
+        .await;
+    assert_eq!(r.status(), StatusCode::OK);
+    let stop: OperatorCommand = eventually(Duration::from_secs(3), || async {
+        commands.receive().unwrap().map(|s| *s)
+    })
+    .await
+    .expect("the stop is published");
+    assert_eq!(stop.action, OperatorAction::Stop as u8);
+    drop((mission_pub, commands));
+    drop(node);
+    h.finish().await;
+}
+
+#[tokio::test]
+async fn a_request_naming_another_host_is_refused_with_the_security_headers() {
+    let h = Harness::start().await;
+    // What a page of a rebound name sends: its own name, the gateway's port.
+    let port = h.base.rsplit(':').next().unwrap().to_owned();
+    for path in ["/api/state", "/api/maps", "/"] {
+        let r = h
+            .http
+            .get(h.url(path))
+            .header("host", format!("evil.example:{port}"))
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(r.status(), StatusCode::MISDIRECTED_REQUEST, "{path}");
+        assert_eq!(r.headers()["x-frame-options"], "DENY");
+    }
+    let ok = h
+        .http
+        .get(h.url("/api/state"))
+        .header("host", format!("localhost:{port}"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(ok.status(), StatusCode::OK);
+    h.finish().await;
+}
+
+/// Reads from `stream` until the server closes it; false if it is still
+/// open after `limit`.
+async fn closed_within(stream: &mut tokio::net::TcpStream, limit: Duration) -> bool {
+    use tokio::io::AsyncReadExt;
+    let mut buf = [0u8; 1024];
+    let deadline = tokio::time::Instant::now() + limit;
+    loop {
+        match tokio::time::timeout_at(deadline, stream.read(&mut buf)).await {
+            Err(_) => return false,
+            Ok(Ok(0)) | Ok(Err(_)) => return true,
+            Ok(Ok(_)) => {}
+        }
+    }
+}
+
+#[tokio::test]
+async fn a_client_that_trickles_its_headers_is_disconnected() {
+    use tokio::io::AsyncWriteExt;
+    let h = Harness::start().await;
+    let addr = h.base.trim_start_matches("http://").to_owned();
+    let mut slow = tokio::net::TcpStream::connect(&addr).await.unwrap();
+    slow.write_all(b"GET /api/state HTTP/1.1\r\nHost: ")
+        .await
+        .unwrap();
+    // The header timeout is 10 s: the connection is closed after it, long
+    // before this bound, without the request ever completing.
+    assert!(closed_within(&mut slow, Duration::from_secs(40)).await);
+    h.finish().await;
+}
+
+#[tokio::test]
+async fn connections_past_the_cap_are_closed_and_the_gateway_serves_again_after() {
+    let h = Harness::start().await;
+    let addr = h.base.trim_start_matches("http://").to_owned();
+    let mut open = Vec::new();
+    for _ in 0..128 {
+        open.push(tokio::net::TcpStream::connect(&addr).await.unwrap());
+    }
+    // The gateway has accepted them all once one past the cap is closed.
+    let mut extra = tokio::net::TcpStream::connect(&addr).await.unwrap();
+    assert!(closed_within(&mut extra, Duration::from_secs(20)).await);
+    drop(open);
+    let served = eventually(Duration::from_secs(20), || async {
+        let r = h.http.get(h.url("/api/state")).send().await.ok()?;
+        (r.status() == StatusCode::OK).then_some(())
+    })
+    .await;
+    assert!(served.is_some(), "served again once the connections closed");
+    h.finish().await;
+}
+
+#[tokio::test]
+async fn pages_run_only_the_scripts_served_beside_them() {
+    let h = Harness::start().await;
+    for (page, script) in [
+        ("/", "/assets/dashboard.js"),
+        ("/maps", "/assets/maps.js"),
+        ("/report", "/assets/report.js"),
+    ] {
+        let r = h.http.get(h.url(page)).send().await.unwrap();
+        assert_eq!(r.status(), StatusCode::OK);
+        let csp = r.headers()["content-security-policy"]
+            .to_str()
+            .unwrap()
+            .to_owned();
+        let scripts = csp
+            .split(';')
+            .find(|d| d.trim().starts_with("script-src"))
+            .unwrap();
+        assert_eq!(scripts.trim(), "script-src 'self'", "{page}: {csp}");
+        let html = r.text().await.unwrap();
+        assert!(html.contains(&format!("<script src=\"{script}\"></script>")));
+        assert!(!html.contains("<script>"), "{page} has no inline script");
+        let js = h.http.get(h.url(script)).send().await.unwrap();
+        assert_eq!(js.status(), StatusCode::OK);
+        assert!(js.headers()["content-type"]
+            .to_str()
+            .unwrap()
+            .starts_with("text/javascript"));
+        assert!(js.text().await.unwrap().contains("\"use strict\""));
+    }
+    let missing = h.http.get(h.url("/assets/nope.js")).send().await.unwrap();
+    assert_eq!(missing.status(), StatusCode::NOT_FOUND);
+    h.finish().await;
 }

@@ -1,0 +1,398 @@
+"use strict";
+const $ = (id) => document.getElementById(id);
+const LAYERS = { trajectory: "combined", obstacles: "obstacles", visited: "visited", explored: "explored" };
+let state = null, authorized = false, socket = null, pollTimer = null, retryMs = 1000;
+const images = {};           // layer -> { key, img }
+let loadingKey = {};
+let path = { revision: -1, next: 0, points: [] }, pathLoading = false;
+let track = { generation: -1, points: [] }, trackLoading = false;
+let history = [], historyCount = -1, historyLoading = false;
+let viewing = null;          // null: live; else an index into history
+
+function fmt(v, digits) {
+  if (v === null || v === undefined || (typeof v === "number" && !isFinite(v))) return "-";
+  if (typeof v === "number") return digits === undefined ? String(v) : v.toFixed(digits);
+  return String(v);
+}
+function clock(s) {
+  if (typeof s !== "number" || !isFinite(s)) return "-";
+  s = Math.max(0, Math.round(s));
+  const h = Math.floor(s / 3600), m = Math.floor(s / 60) % 60, ss = s % 60;
+  return String(h).padStart(2, "0") + ":" + String(m).padStart(2, "0") + ":" + String(ss).padStart(2, "0");
+}
+
+// Fills a two-column table; rows with the same keys are updated in place,
+// so the page does not flicker and a selection survives the updates.
+function fillTable(table, rows) {
+  const keys = rows.map((r) => r[0]).join(",");
+  if (table.dataset.keys !== keys) {
+    table.replaceChildren(...rows.map(([key, name]) => {
+      const tr = document.createElement("tr");
+      const th = document.createElement("th"); th.textContent = name;
+      const td = document.createElement("td"); td.id = "st-" + key;
+      tr.append(th, td);
+      return tr;
+    }));
+    table.dataset.keys = keys;
+  }
+  rows.forEach(([key, , value, cls]) => {
+    const td = document.getElementById("st-" + key);
+    if (td.textContent !== String(value)) td.textContent = value;
+    td.className = cls || "";
+  });
+}
+
+function say(el, text, bad) { el.textContent = text; el.className = bad ? "bad-text" : ""; }
+
+async function post(url, body) {
+  try {
+    const r = await fetch(url, {
+      method: "POST", credentials: "same-origin",
+      headers: { "Content-Type": "application/json" }, body: JSON.stringify(body),
+    });
+    const answer = await r.json().catch(() => ({}));
+    return { ok: r.ok, status: r.status, answer };
+  } catch (e) {
+    return { ok: false, status: 0, answer: { error: "cannot reach the gateway: " + e } };
+  }
+}
+async function command(url, body) {
+  const r = await post(url, body);
+  if (r.ok) say($("message"), "sent " + r.answer.action + " (#" + r.answer.seq + ")");
+  else say($("message"), r.status + ": " + (r.answer.error || "failed"), true);
+}
+
+document.querySelectorAll("[data-drive]").forEach((b) =>
+  b.addEventListener("click", () => command("/api/drive", { command: b.dataset.drive })));
+document.querySelectorAll("[data-autopilot]").forEach((b) =>
+  b.addEventListener("click", () => command("/api/autopilot", { on: b.dataset.autopilot === "true" })));
+document.addEventListener("keydown", (e) => {
+  if (!authorized || e.target.tagName === "INPUT") return;
+  const keys = { ArrowUp: "forward", ArrowDown: "backward", ArrowLeft: "left", ArrowRight: "right", " ": "stop", s: "scan" };
+  const c = keys[e.key];
+  if (c) { e.preventDefault(); command("/api/drive", { command: c }); }
+});
+$("save-map").addEventListener("click", async () => {
+  const name = $("save-name").value.trim();
+  const r = await post("/api/maps/save-current", { name });
+  if (r.ok) say($("save-message"), "saved as " + r.answer.name + " (" + r.answer.width + " x " + r.answer.height + " cells); see New Map");
+  else say($("save-message"), r.status + ": " + (r.answer.error || "failed"), true);
+});
+
+// A command's value with its unit: millimetres of a move, degrees of a turn.
+function commandValue(c) {
+  if (c.kind === "forward" || c.kind === "backward") return c.value + " mm";
+  if (c.kind === "left" || c.kind === "right") return fmt(c.value / 1000, 1) + " deg";
+  return String(c.value);
+}
+
+function render(s) {
+  state = s;
+  $("robot").textContent = "robot: " + (s.connected ? "connected" : "not connected");
+  $("robot").className = "pill" + (s.connected ? "" : " bad");
+  $("modepill").textContent = s.mode + (s.safe_stopped ? " - SAFE STOP" : "");
+  $("modepill").className = "pill" + (s.safe_stopped ? " bad" : s.autopilot ? "" : " off");
+  $("mode-simulation").className = s.run_mode === "simulation" ? "sel" : "";
+  $("mode-arduino").className = s.run_mode === "arduino" ? "sel" : "";
+  $("ap-on").classList.toggle("active", s.autopilot);
+  $("ap-off").classList.toggle("active", !s.autopilot);
+  renderBanner(s);
+  const m = s.mission, op = s.operator.last_command, pc = m.last_command, p = s.pose, cov = s.coverage, t = s.truth;
+  const rows = [
+    ["connected", "Connected", s.connected ? "YES" : "NO"],
+    ["server", "Server status", s.server_status.toUpperCase()],
+    ["address", "Address", s.address],
+    ["sent", "Command sent", op ? op.action.toUpperCase() + " (#" + op.seq + ")" : "-"],
+    ["planner-command", "Planner command", pc ? pc.id + ") " + pc.kind.toUpperCase() + ": " + commandValue(pc) : "-"],
+    ["mower-mode", "Lawn mower mode", s.mode.toUpperCase()],
+    ["strategy", "Plan strategy", m.planner || "-"],
+    ["map", "Map", s.map_name],
+    ["mission", "Mission", m.state + ", " + m.waypoints_done + "/" + m.waypoints_total + " waypoints (" + fmt(m.progress_pct, 1) + " %)"],
+    ["time", "Mission time", s.record ? clock(s.record.mission_time_s) : "-"],
+    ["pose", "Pose", p.age_ms === null ? "-" : "x " + fmt(p.x, 2) + " m, y " + fmt(p.y, 2) + " m, " + fmt(p.theta_deg, 0) + " deg"],
+    ["pose-std", "Pose std", p.age_ms === null ? "-" : fmt(p.std_x_m, 2) + " / " + fmt(p.std_y_m, 2) + " m, " + fmt(p.std_theta_deg, 1) + " deg"],
+    ["visited", "Visited", cov ? fmt(cov.visited_pct, 1) + " % (" + cov.visited_cells + " of " + cov.free_cells + " free cells)" : "-"],
+    ["explored", "Explored", cov ? fmt(cov.explored_pct, 1) + " % of the map" : "-"],
+  ];
+  if (t) {
+    rows.push(["truth-coverage", "True coverage", fmt(t.coverage_pct, 1) + " % (" + t.mowed_cells + "/" + t.reachable_cells + ")"]);
+    rows.push(["safety", "Collisions / outside", t.collisions + " / " + t.outside_area_cells]);
+    rows.push(["pose-error", "Pose error", "rms " + fmt(t.pose_rms_error_m, 3) + " m, max " + fmt(t.pose_max_error_m, 3) + " m"]);
+  }
+  if (s.sensors) rows.push(["ultrasonic", "Ultrasonic (mm)", s.sensors.ultrasonic_mm.join(" ")]);
+  fillTable($("status"), rows);
+  const l = s.link, c = s.commands;
+  const msg = l ? [
+    ["link", "Link", (l.connected ? "up" : "down") + ", epoch " + l.epoch],
+    ["frames", "Sent / received", l.sent + " / " + l.received],
+    ["answers", "Reports / ACK / NAK", l.reports + " / " + l.acks + " / " + l.naks],
+    ["done", "Done / retransmits", l.done + " / " + l.retransmits],
+    ["errors", "Bad frames / undelivered", l.bad_frames + " / " + l.undelivered],
+  ] : [["link", "Link", "no counters yet"]];
+  msg.push(["turns", "Turns (left / right)", (c.left + c.right) + " (" + c.left + " / " + c.right + ")"]);
+  msg.push(["forward", "Forward", c.forward + " (" + fmt(c.forward_mm / 1000, 1) + " m)"]);
+  msg.push(["backward", "Backward", c.backward + " (" + fmt(c.backward_mm / 1000, 1) + " m)"]);
+  msg.push(["stops-scans", "Stops / scans", c.stops + " / " + c.scans]);
+  fillTable($("messages"), msg);
+  renderServices(s.services);
+  if (s.path.revision !== path.revision) loadPath(); else path.next = s.path.next;
+  if (s.record) {
+    if (s.record.track_generation !== track.generation || s.record.track_points > track.points.length) later.track();
+    if (s.record.snapshots !== historyCount) loadHistory();
+  }
+  if (viewing === null) later.layers();
+  draw();
+}
+
+function renderBanner(s) {
+  const b = $("banner");
+  if (!s.safe_stopped) { b.style.display = "none"; return; }
+  const failed = s.services.filter((x) => x.state === "failed").map((x) => x.name + (x.last_exit ? " (" + x.last_exit + ")" : ""));
+  b.replaceChildren();
+  b.append("The robot was stopped safely: motors stopped, autopilot off.");
+  const small = document.createElement("small");
+  small.textContent = failed.length ? "Restarting too often, given up: " + failed.join(", ") + ". The other services keep running." : "The supervisor or the planner stopped the mission.";
+  b.append(small);
+  b.style.display = "block";
+}
+
+function renderServices(services) {
+  const head = document.createElement("tr");
+  ["Service", "State", "PID", "Uptime", "Restarts", "Last exit"].forEach((h) => {
+    const th = document.createElement("th"); th.textContent = h; head.append(th);
+  });
+  const rows = services.map((sv) => {
+    const tr = document.createElement("tr");
+    [sv.name, sv.state, sv.pid || "-", clock(sv.uptime_s), sv.restarts, sv.last_exit || "-"].forEach((c, i) => {
+      const td = document.createElement("td"); td.textContent = c;
+      if (i === 1) td.className = "state-" + sv.state;
+      if (i >= 2 && i <= 4) td.className = "num";
+      tr.append(td);
+    });
+    return tr;
+  });
+  if (rows.length === 0) {
+    const tr = document.createElement("tr"); const td = document.createElement("td");
+    td.colSpan = 6; td.textContent = "no service table from the supervisor yet"; tr.append(td); rows.push(tr);
+  }
+  $("services").replaceChildren(head, ...rows);
+}
+
+// Runs `f` at most every `ms` milliseconds, and once more after the last
+// call, so the images and the trajectory follow the state without
+// flooding the gateway (which limits each client's request rate).
+function throttle(f, ms) {
+  let last = 0, timer = null;
+  return () => {
+    const wait = last + ms - Date.now();
+    if (wait <= 0) { last = Date.now(); f(); }
+    else if (!timer) timer = setTimeout(() => { timer = null; last = Date.now(); f(); }, wait);
+  };
+}
+const later = { layers: throttle(() => loadLayers(), 500), track: throttle(() => loadTrack(), 500) };
+
+function loadImage(url) {
+  return new Promise((ok, fail) => { const img = new Image(); img.onload = () => ok(img); img.onerror = fail; img.src = url; });
+}
+
+async function loadLayerSet(keyOf, urlOf) {
+  await Promise.all(Object.entries(LAYERS).map(async ([canvas, layer]) => {
+    const key = keyOf(layer);
+    if ((images[canvas] && images[canvas].key === key) || loadingKey[canvas] === key) return;
+    loadingKey[canvas] = key;
+    try {
+      const img = await loadImage(urlOf(layer));
+      if (loadingKey[canvas] === key) images[canvas] = { key, img };
+    } catch (e) { /* the next state retries */ }
+    if (loadingKey[canvas] === key) loadingKey[canvas] = null;
+    draw();
+  }));
+}
+
+function loadLayers() {
+  if (!state || !state.map) return;
+  const v = state.map.version;
+  loadLayerSet((layer) => "live:" + layer + ":" + v, (layer) => "/api/map/" + layer + ".png?v=" + v);
+}
+
+function loadSnapshot() {
+  const snap = history[viewing];
+  if (!snap) return;
+  loadLayerSet((layer) => "snap:" + layer + ":" + snap.id, (layer) => "/api/history/" + snap.id + "/" + layer + ".png");
+}
+
+async function getJson(url) {
+  const r = await fetch(url, { cache: "no-store" });
+  if (!r.ok) throw new Error(r.status);
+  return r.json();
+}
+async function loadPath() {
+  if (pathLoading) return;
+  pathLoading = true;
+  try { path = await getJson("/api/path"); } catch (e) { /* retried */ }
+  pathLoading = false; draw();
+}
+async function loadTrack() {
+  if (trackLoading) return;
+  trackLoading = true;
+  try {
+    const fresh = state.record.track_generation !== track.generation;
+    const t = await getJson("/api/trajectory?from=" + (fresh ? 0 : track.points.length));
+    if (t.generation !== track.generation || t.from === 0) track = { generation: t.generation, points: t.points };
+    else if (t.from === track.points.length) track.points = track.points.concat(t.points);
+  } catch (e) { /* retried */ }
+  trackLoading = false; draw();
+}
+async function loadHistory() {
+  if (historyLoading) return;
+  historyLoading = true;
+  try {
+    const h = await getJson("/api/history");
+    history = h.snapshots;
+    historyCount = history.length;
+  } catch (e) { /* retried */ }
+  historyLoading = false;
+  navText();
+}
+
+function navText() {
+  const n = history.length;
+  $("h-where").textContent = viewing === null ? "live" + (n ? " (" + n + (n === 1 ? " snapshot)" : " snapshots)") : "") :
+    "map " + (viewing + 1) + " of " + n + " - " + clock(history[viewing].t_s);
+  $("h-live").classList.toggle("active", viewing === null);
+  $("h-first").disabled = $("h-prev").disabled = n === 0 || viewing === 0;
+  $("h-next").disabled = $("h-last").disabled = viewing === null;
+}
+function go(i) {
+  if (history.length === 0) return;
+  viewing = i === null ? null : Math.max(0, Math.min(history.length - 1, i));
+  if (viewing === null) loadLayers(); else loadSnapshot();
+  navText(); draw();
+}
+$("h-first").addEventListener("click", () => go(0));
+$("h-prev").addEventListener("click", () => go(viewing === null ? history.length - 1 : viewing - 1));
+$("h-next").addEventListener("click", () => go(viewing === null ? null : viewing + 1 >= history.length ? null : viewing + 1));
+$("h-last").addEventListener("click", () => go(history.length - 1));
+$("h-live").addEventListener("click", () => go(null));
+
+function draw() {
+  const snap = viewing === null ? null : history[viewing];
+  const g = state && state.map;
+  $("maptime").textContent = snap ? "snapshot at " + clock(snap.t_s) : state && state.record ? clock(state.record.mission_time_s) : "";
+  for (const canvas of Object.keys(LAYERS)) drawOne(canvas, g, snap);
+}
+
+function drawOne(name, g, snap) {
+  const canvas = $("cv-" + name);
+  const dpr = window.devicePixelRatio || 1;
+  const w = Math.max(1, Math.round(canvas.clientWidth * dpr)), h = Math.max(1, Math.round(canvas.clientHeight * dpr));
+  if (canvas.width !== w || canvas.height !== h) { canvas.width = w; canvas.height = h; }
+  const ctx = canvas.getContext("2d");
+  ctx.setTransform(1, 0, 0, 1, 0, 0);
+  ctx.fillStyle = "#b0b6ad";
+  ctx.fillRect(0, 0, w, h);
+  const entry = images[name];
+  if (!g || !entry) {
+    ctx.fillStyle = "#fff";
+    ctx.font = (15 * dpr) + "px system-ui";
+    ctx.fillText(state ? "waiting for the map..." : "waiting for the gateway...", 14 * dpr, 26 * dpr);
+    return;
+  }
+  const img = entry.img;
+  const scale = Math.min(w / img.width, h / img.height);
+  const ox = (w - img.width * scale) / 2, oy = (h - img.height * scale) / 2;
+  ctx.imageSmoothingEnabled = false;
+  ctx.drawImage(img, ox, oy, img.width * scale, img.height * scale);
+  const px = (x) => ox + ((x - g.origin_x) / g.resolution_m) * scale;
+  const py = (y) => oy + (img.height - (y - g.origin_y) / g.resolution_m) * scale;
+  const line = (pts, color, width) => {
+    if (pts.length < 2) return;
+    ctx.lineWidth = width; ctx.strokeStyle = color; ctx.lineJoin = "round"; ctx.beginPath();
+    pts.forEach(([x, y], i) => (i ? ctx.lineTo(px(x), py(y)) : ctx.moveTo(px(x), py(y))));
+    ctx.stroke();
+  };
+  // The mower's body is a disk of about 0.25 m; the marker is as long.
+  const size = Math.max((name === "trajectory" ? 7 : 5) * dpr, (0.16 / g.resolution_m) * scale);
+  if (name === "trajectory") {
+    if (!snap) {
+      const pts = path.points || [];
+      line(pts, "rgba(21,101,192,.3)", Math.max(1, dpr));
+      const from = Math.min(Math.max(path.next - 1, 0), Math.max(pts.length - 1, 0));
+      line(pts.slice(from), "#1565c0", Math.max(1.5, 1.5 * dpr));
+    }
+    const driven = snap ? track.points.slice(0, snap.track_len) : track.points;
+    line(driven, "#ff8f00", Math.max(2, 2.5 * dpr));
+  }
+  if (snap) {
+    triangle(ctx, px(snap.pose[0]), py(snap.pose[1]), snap.pose[2], size, "#d32f2f", true);
+    return;
+  }
+  if (state.truth) triangle(ctx, px(state.truth.x), py(state.truth.y), state.truth.theta, size, "#6a1b9a", false);
+  if (state.pose.age_ms !== null) triangle(ctx, px(state.pose.x), py(state.pose.y), state.pose.theta, size, "#d32f2f", true);
+}
+
+function triangle(ctx, x, y, theta, size, color, filled) {
+  ctx.save();
+  ctx.translate(x, y);
+  ctx.rotate(-theta); // world yaw is counter-clockwise; canvas y points down
+  ctx.beginPath();
+  ctx.moveTo(size, 0);
+  ctx.lineTo(-size * 0.6, size * 0.55);
+  ctx.lineTo(-size * 0.6, -size * 0.55);
+  ctx.closePath();
+  ctx.lineWidth = 2;
+  ctx.strokeStyle = filled ? "#fff" : color;
+  if (filled) { ctx.fillStyle = color; ctx.fill(); }
+  ctx.stroke();
+  ctx.restore();
+}
+
+function setLive(text, ok) {
+  $("live").textContent = text;
+  $("live").className = "pill" + (ok ? "" : " bad");
+}
+
+function setAuthorized(yes) {
+  authorized = yes;
+  $("login").style.display = yes ? "none" : "block";
+  document.querySelectorAll("[data-drive], [data-autopilot], #save-map").forEach((b) => (b.disabled = !yes));
+}
+
+async function poll() {
+  try {
+    const r = await fetch("/api/state", { cache: "no-store" });
+    if (r.ok) { render(await r.json()); setLive("read-only (polling)", true); }
+    else setLive("offline", false);
+  } catch (e) { setLive("offline", false); }
+}
+
+async function connect() {
+  let yes = false;
+  try {
+    const r = await fetch("/api/session", { cache: "no-store" });
+    yes = r.ok && (await r.json()).authorized === true;
+  } catch (e) { setLive("offline", false); }
+  setAuthorized(yes);
+  if (!yes) {
+    if (!pollTimer) pollTimer = setInterval(poll, 1000);
+    poll();
+    setTimeout(connect, 10000);
+    return;
+  }
+  if (pollTimer) { clearInterval(pollTimer); pollTimer = null; }
+  const scheme = location.protocol === "https:" ? "wss://" : "ws://";
+  socket = new WebSocket(scheme + location.host + "/api/live");
+  socket.onopen = () => { retryMs = 1000; setLive("live", true); };
+  socket.onmessage = (e) => { try { render(JSON.parse(e.data)); } catch (err) { /* skip a bad message */ } };
+  socket.onclose = () => {
+    setLive("reconnecting...", false);
+    socket = null;
+    setTimeout(connect, retryMs);
+    retryMs = Math.min(retryMs * 2, 10000);
+  };
+}
+
+window.addEventListener("resize", draw);
+navText();
+draw();
+connect();
