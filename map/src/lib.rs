@@ -2,7 +2,8 @@
 //! map_server YAML with validation, and the distance transform that planners
 //! and the simulator use for clearance; the PNG encoders every crate draws
 //! with ([`encode_gray8`], [`encode_gray16`], [`encode_indexed`]); and
-//! [`write_atomic`], the one way every crate replaces a file.
+//! [`write_atomic`], the one way every crate replaces a file. [`tiles`]
+//! assembles a map sent in tiles, under the one size limit [`MAX_CELLS`].
 //!
 //! Frame (ROS REP 103): x right, y up, metres. Cell `(0, 0)` is the
 //! bottom-left cell; its lower-left corner sits at [`GridMap::origin`].
@@ -15,11 +16,18 @@ mod load;
 pub mod manage;
 pub mod reach;
 pub mod safety;
+pub mod tiles;
 
 pub use distance::{distance_to_blocked, distance_to_mask};
 pub use files::write_atomic;
 pub use image::{encode_gray16, encode_gray8, encode_indexed, encode_png};
 pub use load::{load_map, parse_png, LoadLimits, MapError, MapYaml};
+
+/// The largest map anywhere in the system, in cells (a 600 m x 600 m lawn
+/// at 10 cm): the loader's default limit ([`LoadLimits`]), and the limit of
+/// every receiver of the mapper's tiles ([`tiles`]: the planner, the web
+/// gateway), so a map that loads is never refused further on.
+pub const MAX_CELLS: u64 = 36_000_000;
 
 /// What a cell of the lawn is known to be.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]

@@ -21,11 +21,12 @@ pub struct LoadLimits {
 }
 
 impl Default for LoadLimits {
-    /// 64 MiB files and 36 million cells (a 600 m x 600 m lawn at 10 cm).
+    /// 64 MiB files and [`crate::MAX_CELLS`] cells (36 million: a 600 m x
+    /// 600 m lawn at 10 cm).
     fn default() -> Self {
         Self {
             max_file_bytes: 64 << 20,
-            max_cells: 36_000_000,
+            max_cells: crate::MAX_CELLS,
         }
     }
 }

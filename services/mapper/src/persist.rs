@@ -33,8 +33,8 @@ const VERSION: u32 = 2;
 const MAX_META_BYTES: u64 = 16 << 20;
 /// Largest layer image read, bytes.
 const MAX_IMAGE_BYTES: u64 = 256 << 20;
-/// Largest grid accepted, cells.
-const MAX_CELLS: usize = 36_000_000;
+/// Largest grid accepted, cells: the one map size limit.
+const MAX_CELLS: usize = tankerino_map::MAX_CELLS as usize;
 
 /// Why saved layers could not be read or written.
 #[derive(Debug, thiserror::Error)]

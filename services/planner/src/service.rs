@@ -2,7 +2,7 @@
 //! operator commands in; command requests, the plan and the mission status
 //! out; the plan, its progress and the command IDs persisted.
 
-use std::collections::{BTreeMap, HashSet};
+use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -13,10 +13,11 @@ use tankerino_config::{write_atomic, MissionConfig};
 use tankerino_ipc_types::open::{create_node, Heartbeats, Ports, HEARTBEAT_PERIOD};
 use tankerino_ipc_types::wake::{wait, waitset, wake_pair};
 use tankerino_ipc_types::{
-    cell_bits, CommandRequest, FixedText, MissionState, MissionStatus, OperatorAction, PathHeader,
-    PathPoint, MAX_PATH_POINTS,
+    CommandRequest, FixedText, MissionState, MissionStatus, OperatorAction, PathHeader, PathPoint,
+    MAX_PATH_POINTS,
 };
-use tankerino_map::{Cell, GridMap};
+use tankerino_map::tiles::{GridAssembler, MapGeometry, TileRect};
+use tankerino_map::GridMap;
 
 use crate::coverage::mission_planner_by_name;
 use crate::mission::{IdSource, Mission, Output, Phase};
@@ -80,78 +81,37 @@ struct SavedPlan {
     next: usize,
 }
 
-/// Assembles tiles into a map; ready once every tile was seen.
-struct MapAssembler {
-    map: Option<GridMap>,
-    seen: HashSet<(u32, u32)>,
-    tiles: usize,
-    changed: bool,
-}
+/// Assembles the mapper's tiles into the map the mission plans on, with
+/// the rules every tile receiver applies ([`GridAssembler`]: one size limit,
+/// tiles checked against the map, ready once every tile was seen).
+struct MapAssembler(GridAssembler);
 
 impl MapAssembler {
     fn new() -> Self {
-        Self {
-            map: None,
-            seen: HashSet::new(),
-            tiles: 0,
-            changed: false,
-        }
+        Self(GridAssembler::new(tankerino_ipc_types::TILE_SIZE))
     }
 
     fn add(&mut self, h: &tankerino_ipc_types::TileHeader, bytes: &[u8]) {
-        let fits = self.map.as_ref().is_some_and(|m| {
-            m.width() == h.map_width as usize
-                && m.height() == h.map_height as usize
-                && m.resolution() == h.resolution
-        });
-        if !fits {
-            if h.map_width == 0
-                || h.map_height == 0
-                || (h.map_width as u64 * h.map_height as u64) > 100_000_000
-            {
-                return;
-            }
-            self.map = Some(GridMap::new(
-                h.map_width as usize,
-                h.map_height as usize,
-                h.resolution,
-                (h.origin_x, h.origin_y),
-                Cell::Unknown,
-            ));
-            self.seen.clear();
-            let t = tankerino_ipc_types::TILE_SIZE;
-            self.tiles = (h.map_width.div_ceil(t) * h.map_height.div_ceil(t)) as usize;
-        }
-        let Some(map) = self.map.as_mut() else { return };
-        if h.x0 + h.width > h.map_width
-            || h.y0 + h.height > h.map_height
-            || bytes.len() != (h.width * h.height) as usize
-        {
-            return;
-        }
-        for row in 0..h.height {
-            for col in 0..h.width {
-                let b = bytes[(row * h.width + col) as usize];
-                let (x, y) = ((h.x0 + col) as usize, (h.y0 + row) as usize);
-                let c = Cell::from_u8(b & cell_bits::OCCUPANCY);
-                if map.cells()[map.index(x, y)] != c {
-                    map.set(x, y, c);
-                    self.changed = true;
-                }
-            }
-        }
-        let t = tankerino_ipc_types::TILE_SIZE;
-        if self.seen.insert((h.x0 / t, h.y0 / t)) {
-            self.changed = true;
+        let geometry = MapGeometry {
+            width: h.map_width,
+            height: h.map_height,
+            resolution: h.resolution,
+            origin_x: h.origin_x,
+            origin_y: h.origin_y,
+        };
+        let tile = TileRect {
+            x0: h.x0,
+            y0: h.y0,
+            width: h.width,
+            height: h.height,
+        };
+        if let Err(e) = self.0.add(geometry, tile, bytes) {
+            tracing::debug!("map tile refused: {e}");
         }
     }
 
     fn take_if_changed(&mut self) -> Option<GridMap> {
-        if self.changed && self.seen.len() >= self.tiles && self.tiles > 0 {
-            self.changed = false;
-            return self.map.clone();
-        }
-        None
+        self.0.take_if_changed()
     }
 }
 

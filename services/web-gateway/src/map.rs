@@ -3,7 +3,12 @@
 //! the lossless "cells" image that map snapshots are kept in.
 //!
 //! Tiles may come in any order and any size; each names the whole map's
-//! geometry, and a tile with another geometry starts a new map. Cells are
+//! geometry, and a tile with another geometry starts a new map. A tile is
+//! checked with the rules every tile receiver applies
+//! ([`tankerino_map::tiles`]: the one size limit [`tankerino_map::MAX_CELLS`],
+//! the tile inside the map, one byte per cell); unlike the planner's
+//! occupancy grid, this one keeps every cell bit and shows a map before all
+//! of its tiles have come. Cells are
 //! stored in 64 x 64 chunks behind `Arc`s, so a snapshot of the map for the
 //! web side is a cheap clone and a new tile copies only the chunks it
 //! touches.
@@ -11,47 +16,11 @@
 use std::sync::Arc;
 
 use tankerino_ipc_types::{cell_bits, TileHeader};
+use tankerino_map::tiles::TileRect;
 
 /// Edge length of a storage chunk in cells.
 const CHUNK: usize = 64;
-/// Largest map accepted, in cells (e.g. 500 m x 500 m at 10 cm).
-pub const MAX_MAP_CELLS: u64 = 1 << 25;
-
-/// Why a tile was not applied.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum TileError {
-    /// The map's dimensions are zero or above [`MAX_MAP_CELLS`].
-    #[error("map of {width} x {height} cells is empty or too large")]
-    BadMapSize {
-        /// Map width in cells.
-        width: u32,
-        /// Map height in cells.
-        height: u32,
-    },
-    /// The resolution is not a positive finite number, or the origin is not finite.
-    #[error("map resolution or origin is not a finite positive value")]
-    BadGeometry,
-    /// The tile reaches outside the map.
-    #[error("tile at ({x0}, {y0}) of {width} x {height} cells leaves the map")]
-    OutOfBounds {
-        /// Tile column.
-        x0: u32,
-        /// Tile row.
-        y0: u32,
-        /// Tile width.
-        width: u32,
-        /// Tile height.
-        height: u32,
-    },
-    /// The payload does not hold width x height bytes.
-    #[error("tile payload has {got} bytes, expected {expected}")]
-    BadPayload {
-        /// Bytes expected.
-        expected: u64,
-        /// Bytes received.
-        got: usize,
-    },
-}
+pub use tankerino_map::tiles::{MapGeometry, TileError};
 
 /// How many cells of each kind the map holds.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -93,58 +62,24 @@ impl CellCounts {
     }
 }
 
-/// The map's geometry, as every tile header states it.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct MapGeometry {
-    /// Width in cells.
-    pub width: u32,
-    /// Height in cells.
-    pub height: u32,
-    /// Metres per cell.
-    pub resolution: f64,
-    /// World x of the lower-left corner, metres.
-    pub origin_x: f64,
-    /// World y of the lower-left corner, metres.
-    pub origin_y: f64,
+/// The map's geometry as `h` states it.
+fn geometry_of(h: &TileHeader) -> MapGeometry {
+    MapGeometry {
+        width: h.map_width,
+        height: h.map_height,
+        resolution: h.resolution,
+        origin_x: h.origin_x,
+        origin_y: h.origin_y,
+    }
 }
 
-impl MapGeometry {
-    /// Checks that the geometry is usable: a size within [`MAX_MAP_CELLS`],
-    /// a finite positive resolution and a finite origin.
-    pub fn check(&self) -> Result<(), TileError> {
-        let header = TileHeader {
-            map_width: self.width,
-            map_height: self.height,
-            resolution: self.resolution,
-            origin_x: self.origin_x,
-            origin_y: self.origin_y,
-            ..TileHeader::default()
-        };
-        Self::of(&header).map(|_| ())
-    }
-
-    fn of(h: &TileHeader) -> Result<Self, TileError> {
-        let cells = u64::from(h.map_width) * u64::from(h.map_height);
-        if cells == 0 || cells > MAX_MAP_CELLS {
-            return Err(TileError::BadMapSize {
-                width: h.map_width,
-                height: h.map_height,
-            });
-        }
-        if !(h.resolution.is_finite()
-            && h.resolution > 0.0
-            && h.origin_x.is_finite()
-            && h.origin_y.is_finite())
-        {
-            return Err(TileError::BadGeometry);
-        }
-        Ok(Self {
-            width: h.map_width,
-            height: h.map_height,
-            resolution: h.resolution,
-            origin_x: h.origin_x,
-            origin_y: h.origin_y,
-        })
+/// Where the tile of `h` lies in the map.
+fn rect_of(h: &TileHeader) -> TileRect {
+    TileRect {
+        x0: h.x0,
+        y0: h.y0,
+        width: h.width,
+        height: h.height,
     }
 }
 
@@ -460,26 +395,10 @@ pub fn apply_tile(
     header: &TileHeader,
     payload: &[u8],
 ) -> Result<(), TileError> {
-    let geometry = MapGeometry::of(header)?;
-    let fits =
-        |start: u32, len: u32, max: u32| start.checked_add(len).is_some_and(|end| end <= max);
-    if !fits(header.x0, header.width, geometry.width)
-        || !fits(header.y0, header.height, geometry.height)
-    {
-        return Err(TileError::OutOfBounds {
-            x0: header.x0,
-            y0: header.y0,
-            width: header.width,
-            height: header.height,
-        });
-    }
-    let expected = u64::from(header.width) * u64::from(header.height);
-    if payload.len() as u64 != expected {
-        return Err(TileError::BadPayload {
-            expected,
-            got: payload.len(),
-        });
-    }
+    let geometry = geometry_of(header);
+    geometry.check()?;
+    let tile = rect_of(header);
+    tile.check(&geometry, payload.len())?;
     // Versions keep counting across a change of geometry, so a version
     // never names two different maps.
     let prior_version = map.as_ref().map_or(0, |g| g.version);
@@ -491,11 +410,8 @@ pub fn apply_tile(
         grid.version = prior_version;
         Arc::new(grid)
     }));
-    let width = header.width as usize;
-    if width > 0 {
-        for (r, row) in payload.chunks_exact(width).enumerate() {
-            grid.write_row(header.y0 as usize + r, header.x0 as usize, row);
-        }
+    for (y, row) in tile.rows(payload) {
+        grid.write_row(y as usize, tile.x0 as usize, row);
     }
     grid.revision = grid.revision.max(header.revision);
     grid.version += 1;
