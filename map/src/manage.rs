@@ -1,41 +1,77 @@
-//! Map handling as the thesis' New Map page offers it: create an empty
-//! map of a given size, validate an uploaded map, and save and load maps
-//! as ROS map_server pairs so that a bad file never costs a saved one.
+//! Map handling as the thesis' New Map page offers it, under one set of
+//! rules for whoever keeps maps (the web gateway's saved maps): map names,
+//! blank maps, uploaded maps checked before anything is kept, and a map
+//! written as a ROS map_server pair.
 //!
-//! - [`blank`]: a lawn of `width x height` metres at a resolution (10 cm
-//!   per cell by default, [`DEFAULT_RESOLUTION_M`]), every cell free; the
-//!   edge of the grid is the lawn's edge (a fence), as everywhere.
-//! - [`validate_upload`]: decodes an uploaded PNG (with a resolution) or a
-//!   ROS map YAML with its image, under [`LoadLimits`] checked before any
-//!   pixel is decoded, with CONTRACT.md's pixel rules
-//!   ([`crate::parse_png`]); a map without a free cell is refused.
-//! - [`save`] / [`load`]: `DIR/NAME.yaml` names `DIR/NAME.<crc>.png`; the
-//!   image is written first under a new name, the YAML last (each with
-//!   [`crate::write_atomic`]), so a crash or a refused upload leaves what was saved intact.
+//! - [`check_name`]: 1 to [`MAX_NAME_LEN`] ASCII letters, digits, `-` and
+//!   `_`, starting with a letter or digit, so a name is a plain file or
+//!   folder name.
+//! - [`blank`]: a lawn of `width x height` metres (each side at most
+//!   [`MAX_SIDE_M`]) at 1 to 100 cm per cell, every cell free; the edge of
+//!   the grid is the lawn's edge (a fence), as everywhere.
+//! - [`decode_upload`]: decodes an uploaded PNG (with a resolution) or a
+//!   ROS map YAML with its image, under [`upload_limits`] checked before
+//!   any pixel is decoded, with CONTRACT.md's pixel rules
+//!   ([`crate::parse_png`]); a rotated map or one without a free cell is
+//!   refused.
+//! - [`write_map_server`]: `DIR/STEM.png` ([`crate::encode_png`]: free 254,
+//!   occupied 0, unknown 205) and then `DIR/STEM.yaml` naming it, each with
+//!   [`crate::write_atomic`], so the YAML never names a missing image.
+//!
+//! Maps made or uploaded here are at most [`MAX_NEW_MAP_CELLS`] cells,
+//! below the system's [`crate::MAX_CELLS`]: every map accepted here loads
+//! and is sent everywhere, and two uploads decoded at once stay within a
+//! Raspberry Pi's memory.
 
 use std::path::{Path, PathBuf};
 
-use crate::{encode_png, load_map, parse_png, Cell, GridMap, LoadLimits, MapError, MapYaml};
+use crate::{encode_png, parse_png, write_atomic, Cell, GridMap, LoadLimits, MapError, MapYaml};
 
-/// Default resolution of a new map, metres per cell (10 cm = 1 px).
+/// Default resolution of a new or uploaded map, metres per cell (10 cm = 1 px).
 pub const DEFAULT_RESOLUTION_M: f64 = 0.10;
 /// Longest map name.
-pub const MAX_NAME_LEN: usize = 64;
+pub const MAX_NAME_LEN: usize = 40;
+/// Largest side of a created map, metres.
+pub const MAX_SIDE_M: f64 = 1000.0;
+/// Finest resolution of a created or uploaded map, metres per cell (1 cm).
+pub const MIN_RESOLUTION_M: f64 = 0.01;
+/// Coarsest resolution of a created or uploaded map, metres per cell (1 m).
+pub const MAX_RESOLUTION_M: f64 = 1.0;
+/// Largest uploaded file (PNG or YAML), bytes.
+pub const MAX_UPLOAD_FILE: u64 = 8 << 20;
+/// Largest map created or uploaded, cells (a 400 m x 400 m lawn at 10 cm).
+pub const MAX_NEW_MAP_CELLS: u64 = 16_000_000;
 
-/// Why a map could not be created, validated, saved or loaded.
+const _: () = assert!(MAX_NEW_MAP_CELLS <= crate::MAX_CELLS);
+
+const PNG_MAGIC: &[u8] = b"\x89PNG\r\n\x1a\n";
+
+/// The limits uploads are decoded with.
+pub fn upload_limits() -> LoadLimits {
+    LoadLimits {
+        max_file_bytes: MAX_UPLOAD_FILE,
+        max_cells: MAX_NEW_MAP_CELLS,
+    }
+}
+
+/// Why a map was not made, accepted or written.
 #[derive(Debug, thiserror::Error)]
 pub enum ManageError {
-    /// A size or resolution is not a positive finite number in range.
-    #[error("bad map size: {0}")]
-    BadSize(String),
-    /// The name is empty, too long, or has characters other than letters,
-    /// digits, `-` and `_`.
-    #[error("bad map name `{0}`: use 1 to 64 letters, digits, - or _")]
-    BadName(String),
-    /// The map itself was refused (format, limits, pixel rules).
+    /// The name is not 1 to [`MAX_NAME_LEN`] letters, digits, `-` or `_`
+    /// starting with a letter or digit.
+    #[error("map name must be 1 to {MAX_NAME_LEN} letters, digits, '-' or '_', starting with a letter or digit")]
+    BadName,
+    /// A size or resolution is out of range, or a part of an upload is
+    /// missing or unsupported.
+    #[error("{0}")]
+    Invalid(String),
+    /// The map or a file is over a limit.
+    #[error("{0}")]
+    TooLarge(String),
+    /// The map could not be decoded, or has no free cell.
     #[error(transparent)]
     Map(#[from] MapError),
-    /// A file could not be written or read.
+    /// A file could not be written.
     #[error("{path}: {source}")]
     Io {
         /// The file.
@@ -45,323 +81,376 @@ pub enum ManageError {
     },
 }
 
-/// A new lawn of `width_m` x `height_m` metres at `resolution_m` metres per
-/// cell, every cell free. Sizes are rounded up to whole cells; the map must
-/// fit `limits`.
-pub fn blank(
-    width_m: f64,
-    height_m: f64,
-    resolution_m: f64,
-    limits: &LoadLimits,
-) -> Result<GridMap, ManageError> {
-    let ok = |v: f64| v.is_finite() && v > 0.0;
-    if !(ok(width_m) && ok(height_m)) {
-        return Err(ManageError::BadSize(format!(
-            "{width_m} x {height_m} m: width and height must be positive"
-        )));
+/// Checks a map name: 1 to [`MAX_NAME_LEN`] ASCII letters, digits, `-`,
+/// `_`, starting with a letter or digit.
+pub fn check_name(name: &str) -> Result<(), ManageError> {
+    let ok = !name.is_empty()
+        && name.len() <= MAX_NAME_LEN
+        && name
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_')
+        && name.as_bytes()[0].is_ascii_alphanumeric();
+    if ok {
+        Ok(())
+    } else {
+        Err(ManageError::BadName)
     }
-    if !(ok(resolution_m) && resolution_m <= 10.0) {
-        return Err(ManageError::BadSize(format!(
-            "resolution {resolution_m} m must be in (0, 10]"
-        )));
+}
+
+/// Whether `resolution_m` is one a new map may have.
+fn resolution_ok(resolution_m: f64) -> bool {
+    resolution_m.is_finite() && (MIN_RESOLUTION_M..=MAX_RESOLUTION_M).contains(&resolution_m)
+}
+
+/// A blank lawn (every cell free) of `width_m` x `height_m` at
+/// `resolution_m` metres per cell, as the thesis' "create a new map". Each
+/// side is rounded to the nearest whole number of cells, at least one.
+pub fn blank(width_m: f64, height_m: f64, resolution_m: f64) -> Result<GridMap, ManageError> {
+    let side = |v: f64, what: &str| {
+        if v.is_finite() && v > 0.0 && v <= MAX_SIDE_M {
+            Ok(v)
+        } else {
+            Err(ManageError::Invalid(format!(
+                "{what} must be more than 0 and at most {MAX_SIDE_M} metres"
+            )))
+        }
+    };
+    let (w, h) = (side(width_m, "width")?, side(height_m, "height")?);
+    if !resolution_ok(resolution_m) {
+        return Err(ManageError::Invalid(
+            "resolution must be between 1 and 100 cm per cell".into(),
+        ));
     }
-    let w = (width_m / resolution_m - 1e-9).ceil();
-    let h = (height_m / resolution_m - 1e-9).ceil();
-    if w * h > limits.max_cells as f64 {
-        return Err(ManageError::Map(MapError::TooLarge(format!(
-            "{w} x {h} cells, the limit is {}",
-            limits.max_cells
-        ))));
+    let cells = |m: f64| ((m / resolution_m).round() as u64).max(1);
+    let (cw, ch) = (cells(w), cells(h));
+    if cw * ch > MAX_NEW_MAP_CELLS {
+        return Err(ManageError::TooLarge(format!(
+            "{cw} x {ch} cells; the limit is {MAX_NEW_MAP_CELLS} cells"
+        )));
     }
     Ok(GridMap::new(
-        w as usize,
-        h as usize,
+        cw as usize,
+        ch as usize,
         resolution_m,
         (0.0, 0.0),
         Cell::Free,
     ))
 }
 
-/// An uploaded map.
-#[derive(Clone, Copy, Debug)]
-pub enum Upload<'a> {
-    /// A PNG image; one pixel per cell of `resolution_m` metres.
-    Png {
-        /// The file's bytes.
-        bytes: &'a [u8],
-        /// Metres per pixel.
-        resolution_m: f64,
-    },
-    /// A ROS map_server YAML and the image it describes (its `image:`
-    /// field is not followed: the image comes with the upload).
-    Yaml {
-        /// The YAML text's bytes.
-        yaml: &'a [u8],
-        /// The image's bytes.
-        image: &'a [u8],
-    },
+/// What an upload holds: the map file (a PNG or a map YAML), the image the
+/// YAML names, and the resolution a bare PNG has.
+#[derive(Debug, Default)]
+pub struct Upload {
+    /// The PNG image or the YAML text.
+    pub map: Vec<u8>,
+    /// The PNG a YAML names (its `image` field is not followed: the image
+    /// comes with the upload).
+    pub image: Option<Vec<u8>>,
+    /// Metres per pixel of a bare PNG (default [`DEFAULT_RESOLUTION_M`]).
+    pub resolution_m: Option<f64>,
 }
 
-/// Decodes and checks an upload: file sizes, decoded size, pixel rules,
-/// at least one free cell.
-pub fn validate_upload(upload: Upload<'_>, limits: &LoadLimits) -> Result<GridMap, ManageError> {
-    let too_big = |what: &str, n: usize| {
-        ManageError::Map(MapError::TooLarge(format!(
-            "the {what} is {n} bytes, the limit is {}",
-            limits.max_file_bytes
-        )))
-    };
-    let (yaml, image) = match upload {
-        Upload::Png {
-            bytes,
-            resolution_m,
-        } => {
-            if !(resolution_m.is_finite() && resolution_m > 0.0 && resolution_m <= 10.0) {
-                return Err(ManageError::BadSize(format!(
-                    "resolution {resolution_m} m must be in (0, 10]"
-                )));
-            }
-            (MapYaml::for_png("upload.png", resolution_m), bytes)
-        }
-        Upload::Yaml { yaml, image } => {
-            if yaml.len() as u64 > limits.max_file_bytes {
-                return Err(too_big("YAML", yaml.len()));
-            }
-            let text = std::str::from_utf8(yaml)
-                .map_err(|_| MapError::BadYaml("the YAML is not UTF-8 text".into()))?;
-            (MapYaml::parse(text)?, image)
+/// Decodes an upload with CONTRACT.md's pixel rules under
+/// [`upload_limits`]: file sizes first, then the image header, then the
+/// pixels; a YAML must come with its image and have no yaw.
+pub fn decode_upload(upload: &Upload) -> Result<GridMap, ManageError> {
+    let limits = upload_limits();
+    let check_size = |bytes: &[u8], what: &str| {
+        if bytes.len() as u64 > limits.max_file_bytes {
+            Err(ManageError::TooLarge(format!(
+                "{what} is {} bytes; the limit is {}",
+                bytes.len(),
+                limits.max_file_bytes
+            )))
+        } else {
+            Ok(())
         }
     };
-    if image.len() as u64 > limits.max_file_bytes {
-        return Err(too_big("image", image.len()));
+    if upload.map.is_empty() {
+        return Err(ManageError::Invalid("the upload has no map file".into()));
     }
-    if !image.starts_with(b"\x89PNG\r\n\x1a\n") {
+    check_size(&upload.map, "the map file")?;
+    if upload.map.starts_with(PNG_MAGIC) {
+        let resolution_m = upload.resolution_m.unwrap_or(DEFAULT_RESOLUTION_M);
+        if !resolution_ok(resolution_m) {
+            return Err(ManageError::Invalid(
+                "resolution must be between 1 and 100 cm per pixel".into(),
+            ));
+        }
+        let yaml = MapYaml::for_png("upload.png", resolution_m);
+        return Ok(parse_png(&upload.map, &yaml, &limits)?);
+    }
+    let text = std::str::from_utf8(&upload.map)
+        .ok()
+        .filter(|t| t.lines().any(|l| l.trim_start().starts_with("image")))
+        .ok_or_else(|| MapError::UnknownFormat(PathBuf::from("upload")))?;
+    let yaml = MapYaml::parse(text)?;
+    if yaml.origin[2] != 0.0 {
+        return Err(ManageError::Invalid(
+            "a rotated map (origin yaw other than 0) is not supported".into(),
+        ));
+    }
+    let image = upload.image.as_deref().ok_or_else(|| {
+        ManageError::Invalid(format!(
+            "the YAML names the image {}: upload it too",
+            yaml.image.display()
+        ))
+    })?;
+    check_size(image, "the image")?;
+    if !image.starts_with(PNG_MAGIC) {
         return Err(MapError::BadPng("the image is not a PNG".into()).into());
     }
-    Ok(parse_png(image, &yaml, limits)?)
+    Ok(parse_png(image, &yaml, &limits)?)
 }
 
-/// Checks a map name: 1 to [`MAX_NAME_LEN`] ASCII letters, digits, `-`, `_`,
-/// not starting with `-`.
-pub fn check_name(name: &str) -> Result<(), ManageError> {
-    let good = !name.is_empty()
-        && name.len() <= MAX_NAME_LEN
-        && !name.starts_with('-')
-        && name
-            .bytes()
-            .all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_');
-    if good {
-        Ok(())
-    } else {
-        Err(ManageError::BadName(name.chars().take(80).collect()))
-    }
-}
-
-fn write_synced(path: &Path, bytes: &[u8]) -> Result<(), ManageError> {
-    crate::write_atomic(path, bytes).map_err(|source| ManageError::Io {
-        path: path.to_path_buf(),
-        source,
-    })
-}
-
-/// Saves `map` as `dir/NAME.yaml` with its image, replacing a map of that
-/// name only once the new one is complete. Returns the YAML's path (what
-/// `--map` takes).
-pub fn save(dir: &Path, name: &str, map: &GridMap) -> Result<PathBuf, ManageError> {
-    check_name(name)?;
-    std::fs::create_dir_all(dir).map_err(|source| ManageError::Io {
-        path: dir.to_path_buf(),
-        source,
-    })?;
-    let png = encode_png(map);
-    let crc = crc32(&png);
-    let image = format!("{name}.{crc:08x}.png");
-    write_synced(&dir.join(&image), &png)?;
-    let yaml = MapYaml::for_map(map, &image).to_text();
-    let yaml_path = dir.join(format!("{name}.yaml"));
-    let previous = std::fs::read_to_string(&yaml_path)
-        .ok()
-        .and_then(|t| MapYaml::parse(&t).ok())
-        .map(|y| y.image);
-    write_synced(&yaml_path, yaml.as_bytes())?;
-    if let Some(old) = previous.filter(|p| p.as_os_str() != image.as_str()) {
-        // Only an image of this name's own pattern, in this folder.
-        let plain = old.components().count() == 1;
-        let ours = old
-            .to_str()
-            .is_some_and(|s| s.starts_with(&format!("{name}.")) && s.ends_with(".png"));
-        if plain && ours {
-            let _ = std::fs::remove_file(dir.join(old));
-        }
-    }
-    Ok(yaml_path)
-}
-
-/// Loads the map saved as `dir/NAME.yaml`.
-pub fn load(dir: &Path, name: &str, limits: &LoadLimits) -> Result<GridMap, ManageError> {
-    check_name(name)?;
-    Ok(load_map(
-        &dir.join(format!("{name}.yaml")),
-        DEFAULT_RESOLUTION_M,
-        limits,
-    )?)
-}
-
-/// The names of the maps saved in `dir`, sorted.
-pub fn list(dir: &Path) -> Vec<String> {
-    let mut names: Vec<String> = std::fs::read_dir(dir)
-        .into_iter()
-        .flatten()
-        .flatten()
-        .filter_map(|e| {
-            let n = e.file_name().to_string_lossy().into_owned();
-            let stem = n.strip_suffix(".yaml")?.to_string();
-            check_name(&stem).is_ok().then_some(stem)
-        })
-        .collect();
-    names.sort();
-    names
-}
-
-/// CRC-32 (IEEE), for naming image files by their content.
-fn crc32(bytes: &[u8]) -> u32 {
-    let mut crc = !0u32;
-    for &b in bytes {
-        crc ^= b as u32;
-        for _ in 0..8 {
-            crc = (crc >> 1) ^ (0xEDB8_8320 & (!(crc & 1)).wrapping_add(1));
-        }
-    }
-    !crc
+/// Writes `map` as the map_server pair `dir/STEM.png` and `dir/STEM.yaml`
+/// (the image first, each file atomically), what `tankerino sim --map` and
+/// ROS tools read. `stem` is a plain file name without extension. Returns
+/// the YAML's path.
+pub fn write_map_server(dir: &Path, stem: &str, map: &GridMap) -> Result<PathBuf, ManageError> {
+    let write = |path: PathBuf, bytes: &[u8]| {
+        write_atomic(&path, bytes)
+            .map(|()| path.clone())
+            .map_err(|source| ManageError::Io { path, source })
+    };
+    let image = format!("{stem}.png");
+    write(dir.join(&image), &encode_png(map))?;
+    let yaml = MapYaml::for_map(map, image).to_text();
+    write(dir.join(format!("{stem}.yaml")), yaml.as_bytes())
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::{encode_gray8, load_map};
 
-    fn dir(name: &str) -> PathBuf {
-        let d = std::env::temp_dir().join(format!("tk-manage-{name}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&d);
-        d
+    fn gray_png(w: u32, h: u32, pixels: &[u8]) -> Vec<u8> {
+        encode_gray8(w, h, pixels).unwrap()
+    }
+
+    /// CRC-32 (IEEE), for patching a PNG chunk.
+    fn crc32(bytes: &[u8]) -> u32 {
+        let mut crc = !0u32;
+        for &b in bytes {
+            crc ^= u32::from(b);
+            for _ in 0..8 {
+                crc = if crc & 1 != 0 {
+                    (crc >> 1) ^ 0xedb8_8320
+                } else {
+                    crc >> 1
+                };
+            }
+        }
+        !crc
+    }
+
+    /// `png` with its header claiming `w` x `h` pixels (CRC fixed).
+    fn with_size(png: &[u8], w: u32, h: u32) -> Vec<u8> {
+        let mut out = png.to_vec();
+        // Signature (8), length (4), "IHDR" (4), width, height, ...
+        out[16..20].copy_from_slice(&w.to_be_bytes());
+        out[20..24].copy_from_slice(&h.to_be_bytes());
+        let crc = crc32(&out[12..29]);
+        out[29..33].copy_from_slice(&crc.to_be_bytes());
+        out
     }
 
     #[test]
-    fn a_blank_map_has_the_asked_size_all_lawn() {
-        let m = blank(3.0, 2.05, DEFAULT_RESOLUTION_M, &LoadLimits::default()).unwrap();
-        assert_eq!((m.width(), m.height()), (30, 21));
-        assert_eq!(m.free_cells(), 30 * 21);
+    fn names_are_checked() {
+        for good in [
+            "garden",
+            "Home_2",
+            "a",
+            "back_yard-2",
+            &"x".repeat(MAX_NAME_LEN),
+        ] {
+            assert!(check_name(good).is_ok(), "{good}");
+        }
+        for bad in [
+            "",
+            "-x",
+            "_x",
+            "../x",
+            "a/b",
+            "a b",
+            ".tmp",
+            &"x".repeat(MAX_NAME_LEN + 1),
+            "é",
+        ] {
+            assert!(
+                matches!(check_name(bad), Err(ManageError::BadName)),
+                "{bad}"
+            );
+        }
+    }
+
+    #[test]
+    fn blank_maps_have_the_asked_size_all_lawn() {
+        let m = blank(3.0, 2.0, 0.1).unwrap();
+        assert_eq!((m.width(), m.height()), (30, 20));
+        assert_eq!(m.free_cells(), 600);
         assert_eq!(m.get(-1, 0), Cell::Occupied, "the edge is a fence");
-        assert!(blank(0.0, 2.0, 0.1, &LoadLimits::default()).is_err());
-        assert!(blank(f64::NAN, 2.0, 0.1, &LoadLimits::default()).is_err());
-        assert!(blank(3.0, 2.0, -0.1, &LoadLimits::default()).is_err());
-        let small = LoadLimits {
-            max_file_bytes: 1 << 20,
-            max_cells: 100,
-        };
+        assert!((m.resolution() - 0.1).abs() < 1e-12);
+        assert_eq!(blank(0.01, 0.01, 0.1).unwrap().free_cells(), 1);
+        assert!(blank(0.0, 2.0, 0.1).is_err());
+        assert!(blank(f64::NAN, 2.0, 0.1).is_err());
+        assert!(blank(MAX_SIDE_M + 1.0, 2.0, 0.1).is_err());
         assert!(matches!(
-            blank(3.0, 2.0, 0.1, &small),
-            Err(ManageError::Map(MapError::TooLarge(_)))
+            blank(3.0, 2.0, 0.005),
+            Err(ManageError::Invalid(_))
+        ));
+        assert!(blank(3.0, 2.0, -0.1).is_err());
+        assert!(blank(3.0, 2.0, 1.5).is_err());
+        assert!(matches!(
+            blank(1000.0, 1000.0, 0.01),
+            Err(ManageError::TooLarge(_))
         ));
     }
 
     #[test]
-    fn uploads_are_validated_before_anything_is_kept() {
-        let mut m = GridMap::new(8, 6, 0.1, (0.0, 0.0), Cell::Free);
-        m.set(2, 3, Cell::Occupied);
-        let png = encode_png(&m);
-        let limits = LoadLimits::default();
-        let got = validate_upload(
-            Upload::Png {
-                bytes: &png,
-                resolution_m: 0.1,
-            },
-            &limits,
-        )
+    fn uploads_follow_the_pixel_rules() {
+        // white free, black occupied, mid grey unknown; top row first.
+        let png = gray_png(3, 2, &[255, 0, 128, 254, 254, 254]);
+        let m = decode_upload(&Upload {
+            map: png.clone(),
+            resolution_m: Some(0.05),
+            ..Upload::default()
+        })
         .unwrap();
-        assert_eq!(got, m);
-        let yaml = b"image: ignored.png\nresolution: 0.05\norigin: [1.0, 2.0, 0.0]\n";
-        let got = validate_upload(Upload::Yaml { yaml, image: &png }, &limits).unwrap();
-        assert_eq!((got.resolution(), got.origin()), (0.05, (1.0, 2.0)));
-        // Garbage, oversized, bad YAML, no lawn: refused with a clear error.
-        let bad = |u| validate_upload(u, &limits).unwrap_err().to_string();
-        assert!(bad(Upload::Png {
-            bytes: b"GIF89a",
-            resolution_m: 0.1
+        assert_eq!((m.width(), m.height()), (3, 2));
+        assert!((m.resolution() - 0.05).abs() < 1e-12);
+        assert_eq!(m.get(0, 1), Cell::Free);
+        assert_eq!(m.get(1, 1), Cell::Occupied);
+        assert_eq!(m.get(2, 1), Cell::Unknown);
+        assert_eq!(m.get(2, 0), Cell::Free);
+        let default = decode_upload(&Upload {
+            map: png.clone(),
+            ..Upload::default()
         })
-        .contains("not a PNG"));
-        let tiny = LoadLimits {
-            max_file_bytes: 10,
-            max_cells: 1000,
-        };
-        assert!(validate_upload(
-            Upload::Png {
-                bytes: &png,
-                resolution_m: 0.1
-            },
-            &tiny
-        )
-        .unwrap_err()
-        .to_string()
-        .contains("too large"));
-        assert!(bad(Upload::Yaml {
-            yaml: b"resolution: 0.1\n",
-            image: &png
+        .unwrap();
+        assert_eq!(default.resolution(), DEFAULT_RESOLUTION_M);
+
+        let yaml = "image: garden.png\nresolution: 0.2\norigin: [1.0, 2.0, 0.0]\nnegate: 0\n";
+        let m = decode_upload(&Upload {
+            map: yaml.as_bytes().to_vec(),
+            image: Some(png.clone()),
+            resolution_m: None,
         })
-        .contains("image"));
-        let black = encode_png(&GridMap::new(4, 4, 0.1, (0.0, 0.0), Cell::Occupied));
-        assert!(bad(Upload::Png {
-            bytes: &black,
-            resolution_m: 0.1
-        })
-        .contains("no free cell"));
-        let few = LoadLimits {
-            max_file_bytes: 1 << 20,
-            max_cells: 10,
-        };
-        assert!(validate_upload(
-            Upload::Png {
-                bytes: &png,
-                resolution_m: 0.1
-            },
-            &few
-        )
-        .is_err());
+        .unwrap();
+        assert_eq!(m.origin(), (1.0, 2.0));
+        assert!((m.resolution() - 0.2).abs() < 1e-12);
     }
 
     #[test]
-    fn save_load_list_and_replace_keep_one_image() {
-        let d = dir("save");
-        let a = blank(1.0, 0.5, 0.1, &LoadLimits::default()).unwrap();
-        let mut b = a.clone();
-        b.set(3, 2, Cell::Occupied);
-        let path = save(&d, "home", &a).unwrap();
-        assert!(path.ends_with("home.yaml"));
-        assert_eq!(load(&d, "home", &LoadLimits::default()).unwrap(), a);
-        save(&d, "home", &b).unwrap();
-        assert_eq!(load(&d, "home", &LoadLimits::default()).unwrap(), b);
-        save(&d, "back_yard-2", &a).unwrap();
-        assert_eq!(
-            list(&d),
-            vec!["back_yard-2".to_string(), "home".to_string()]
-        );
-        let files = std::fs::read_dir(&d).unwrap().count();
-        assert_eq!(
-            files, 4,
-            "two YAMLs, two images: the replaced image is gone"
-        );
-        // A bad name is refused before anything is written.
-        for name in ["", "../x", "a b", "-x", &"x".repeat(65)] {
-            assert!(
-                matches!(save(&d, name, &a), Err(ManageError::BadName(_))),
-                "{name}"
-            );
-        }
-        assert!(load(&d, "missing", &LoadLimits::default()).is_err());
-        std::fs::remove_dir_all(&d).unwrap();
+    fn bad_uploads_are_refused_with_a_clear_error() {
+        let png = gray_png(3, 2, &[255, 0, 128, 254, 254, 254]);
+        let yaml = "image: garden.png\nresolution: 0.2\n";
+        let refused = |u: Upload| decode_upload(&u).unwrap_err();
+        assert!(matches!(
+            refused(Upload::default()),
+            ManageError::Invalid(_)
+        ));
+        let e = refused(Upload {
+            map: yaml.as_bytes().to_vec(),
+            ..Upload::default()
+        });
+        assert!(matches!(e, ManageError::Invalid(_)) && e.to_string().contains("garden.png"));
+        assert!(matches!(
+            refused(Upload {
+                map: b"hello".to_vec(),
+                ..Upload::default()
+            }),
+            ManageError::Map(MapError::UnknownFormat(_))
+        ));
+        let mut broken = png.clone();
+        broken.truncate(30);
+        assert!(matches!(
+            refused(Upload {
+                map: broken,
+                ..Upload::default()
+            }),
+            ManageError::Map(MapError::BadPng(_))
+        ));
+        assert!(matches!(
+            refused(Upload {
+                map: yaml.as_bytes().to_vec(),
+                image: Some(b"GIF89a".to_vec()),
+                ..Upload::default()
+            }),
+            ManageError::Map(MapError::BadPng(_))
+        ));
+        assert!(matches!(
+            refused(Upload {
+                map: gray_png(2, 1, &[0, 0]),
+                ..Upload::default()
+            }),
+            ManageError::Map(MapError::NoFreeCell)
+        ));
+        assert!(matches!(
+            refused(Upload {
+                map: b"image: x.png\nresolution: 0.1\norigin: [0, 0, 1.5]\n".to_vec(),
+                image: Some(png.clone()),
+                ..Upload::default()
+            }),
+            ManageError::Invalid(_)
+        ));
+        assert!(matches!(
+            refused(Upload {
+                map: png.clone(),
+                resolution_m: Some(0.0),
+                ..Upload::default()
+            }),
+            ManageError::Invalid(_)
+        ));
+        // A header claiming a huge image is refused before decoding.
+        assert!(matches!(
+            refused(Upload {
+                map: with_size(&png, 5000, 5000),
+                ..Upload::default()
+            }),
+            ManageError::Map(MapError::TooLarge(_))
+        ));
+        assert!(matches!(
+            refused(Upload {
+                map: vec![0; MAX_UPLOAD_FILE as usize + 1],
+                ..Upload::default()
+            }),
+            ManageError::TooLarge(_)
+        ));
+        assert!(matches!(
+            refused(Upload {
+                map: yaml.as_bytes().to_vec(),
+                image: Some(vec![0x89; MAX_UPLOAD_FILE as usize + 1]),
+                ..Upload::default()
+            }),
+            ManageError::TooLarge(_)
+        ));
     }
 
     #[test]
-    fn crc_matches_the_standard_check_value() {
-        assert_eq!(crc32(b"123456789"), 0xCBF4_3926);
+    fn a_map_server_pair_of_one_stem_loads_and_leaves_nothing_else() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut map = blank(2.0, 1.0, 0.1).unwrap();
+        map.set(3, 4, Cell::Occupied);
+        map.set(5, 5, Cell::Unknown);
+        let yaml = write_map_server(dir.path(), "home", &map).unwrap();
+        assert_eq!(yaml, dir.path().join("home.yaml"));
+        let loaded = load_map(&yaml, 0.5, &LoadLimits::default()).unwrap();
+        assert_eq!(loaded, map);
+        // The YAML and the PNG of one stem, written again: each keeps its
+        // own bytes and no temporary file is left.
+        map.set(0, 0, Cell::Occupied);
+        write_map_server(dir.path(), "home", &map).unwrap();
+        assert_eq!(load_map(&yaml, 0.5, &LoadLimits::default()).unwrap(), map);
+        let mut files: Vec<String> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        files.sort_unstable();
+        assert_eq!(files, ["home.png", "home.yaml"]);
+        assert!(matches!(
+            write_map_server(&dir.path().join("missing"), "home", &map),
+            Err(ManageError::Io { .. })
+        ));
     }
 }

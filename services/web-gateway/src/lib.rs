@@ -40,7 +40,7 @@
 //! or the login cookie set by `GET /?token=TOKEN`; otherwise 401 and nothing
 //! is published or saved. A browser request from another origin is refused
 //! with 403. Bodies over 64 KiB get 413 (map uploads: [`UPLOAD_BODY_LIMIT`],
-//! [`MAX_UPLOAD_FILE`] per file, [`MAX_CELLS`] per map); more than 50
+//! [`MAX_UPLOAD_FILE`] per file, [`MAX_NEW_MAP_CELLS`] per map); more than 50
 //! requests per second (bursts of 100) from one IP get 429. The token is
 //! never logged.
 
@@ -77,7 +77,8 @@ pub use recording::{RECORD_DIR, RECORD_FILE};
 pub use report::{report_html, ReportData};
 pub use routes::BODY_LIMIT;
 pub use server::{start, Gateway, StartError, StopError};
-pub use store::{MAPS_DIR, MAX_CELLS, MAX_UPLOAD_FILE};
+pub use store::MAPS_DIR;
+pub use tankerino_map::manage::{MAX_NEW_MAP_CELLS, MAX_UPLOAD_FILE};
 pub use token::{TokenError, TOKEN_FILE};
 
 /// How the gateway is set up.

@@ -25,15 +25,16 @@ use axum::http::{header, HeaderValue, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::Json;
 use serde::{Deserialize, Serialize};
+use tankerino_map::manage::{
+    blank, check_name, decode_upload, ManageError, Upload, MAX_NAME_LEN, MAX_UPLOAD_FILE,
+};
 use tankerino_map::{GridMap, MapError};
 use tokio::sync::Semaphore;
 
 use crate::b64::png_data_uri;
 use crate::error::ApiError;
 use crate::routes::AppState;
-use crate::store::{
-    blank_map, check_name, decode_upload, SavedMap, StoreError, Upload, MAX_NAME, MAX_UPLOAD_FILE,
-};
+use crate::store::{SavedMap, StoreError};
 
 /// Largest body of a multipart upload: a map file, its image and the text
 /// fields.
@@ -56,6 +57,12 @@ impl From<StoreError> for ApiError {
             StoreError::Io(_) => StatusCode::INTERNAL_SERVER_ERROR,
         };
         ApiError::new(status, e.to_string())
+    }
+}
+
+impl From<ManageError> for ApiError {
+    fn from(e: ManageError) -> Self {
+        StoreError::from(e).into()
     }
 }
 
@@ -134,7 +141,7 @@ pub async fn create(
 ) -> Result<(StatusCode, Json<SavedMap>), ApiError> {
     let Json(body) = body?;
     check_name(&body.name)?;
-    let map = blank_map(body.width_m, body.height_m, body.resolution_cm)?;
+    let map = blank(body.width_m, body.height_m, body.resolution_cm / 100.0)?;
     let saved = save(&state, body.name, map, "created").await?;
     Ok((StatusCode::CREATED, Json(saved)))
 }
@@ -249,7 +256,7 @@ async fn parse(multipart: Result<Multipart, MultipartRejection>) -> Result<Parse
                             "resolution_cm is not a number",
                         )
                     })?;
-                    upload.resolution_cm = Some(v);
+                    upload.resolution_m = Some(v / 100.0);
                 }
             }
             "map" => {
@@ -265,7 +272,7 @@ async fn parse(multipart: Result<Multipart, MultipartRejection>) -> Result<Parse
                     StatusCode::UNPROCESSABLE_ENTITY,
                     format!(
                         "unknown upload field {:?}; expected name, map, image, resolution_cm",
-                        other.chars().take(MAX_NAME).collect::<String>()
+                        other.chars().take(MAX_NAME_LEN).collect::<String>()
                     ),
                 ))
             }
