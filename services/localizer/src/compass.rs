@@ -9,8 +9,7 @@
 //! no correction before anything is learned.
 
 use serde::{Deserialize, Serialize};
-
-use crate::sensors::wrap;
+use tankerino_model::angle::wrap;
 
 /// Heading sectors learned separately.
 pub const SECTORS: usize = 12;

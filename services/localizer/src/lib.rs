@@ -8,8 +8,10 @@
 //!   sans-IO estimator with a growing covariance.
 //! - [`field`]: the map as a signed distance field, with ray casting.
 //! - [`compass`]: online calibration of the magnetometer.
-//! - [`sensors`]: where the range sensors sit and how noisy they are.
-//! - [`timing`]: update-time statistics.
+//! - [`sensors`]: where the range sensors sit and how noisy they are
+//!   (`tankerino_model::sensors`, re-exported).
+//! - [`timing`]: update-time statistics (`tankerino_model::stats`,
+//!   re-exported).
 //! - [`service`]: the process shell: sensor reports in, poses out, and the
 //!   last estimate persisted so that a restart resumes where it was.
 //!

@@ -46,12 +46,13 @@ use std::sync::Arc;
 use rand::rngs::SmallRng;
 use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
+use tankerino_model::angle::wrap;
+use tankerino_model::sensors::{beams, Beam};
 
 use crate::compass::CompassCalibration;
 use crate::estimator::Measurement;
 use crate::field::DistanceField;
 use crate::odometry::Estimate;
-use crate::sensors::{beams, wrap, Beam};
 
 /// Parameters of the filter.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -748,7 +749,7 @@ mod tests {
         th: f64,
         lidar_mdeg: i32,
     ) -> ([u16; 5], u16) {
-        let rays = crate::sensors::rays(x, y, th, &[1; 5], 1, lidar_mdeg);
+        let rays = tankerino_model::sensors::rays(x, y, th, &[1; 5], 1, lidar_mdeg);
         let mut us = [0u16; 5];
         for (u, r) in us.iter_mut().zip(&rays) {
             // The nearest echo across the cone.

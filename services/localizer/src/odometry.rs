@@ -13,6 +13,7 @@
 
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
+use tankerino_model::angle::wrap;
 
 /// Parameters of the odometry model.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -84,15 +85,6 @@ impl Estimate {
 pub struct Odometry {
     params: OdometryParams,
     est: Estimate,
-}
-
-fn wrap(a: f64) -> f64 {
-    let r = (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
-    if r <= -std::f64::consts::PI {
-        r + std::f64::consts::TAU
-    } else {
-        r
-    }
 }
 
 impl Odometry {

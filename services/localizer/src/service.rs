@@ -24,8 +24,8 @@ use crate::compass::CompassCalibration;
 use crate::estimator::{Localizer, LocalizerError, Measurement};
 use crate::field::DistanceField;
 use crate::odometry::Estimate;
-use crate::sensors::LIDAR_MAX_M;
-use crate::timing::{Histogram, TimingSummary};
+use tankerino_model::sensors::LIDAR_MAX_M;
+use tankerino_model::stats::{Histogram, TimingSummary};
 
 /// How often the estimate is persisted, wall time.
 const PERSIST_EVERY: Duration = Duration::from_millis(250);

@@ -24,9 +24,8 @@ use std::collections::BTreeSet;
 
 use tankerino_ipc_types::{cell_bits, TileHeader, TILE_SIZE};
 use tankerino_map::{Cell, GridMap};
-
-use crate::sensors::Ray;
-use tankerino_localizer::sensors::wrap;
+use tankerino_model::angle::wrap;
+use tankerino_model::sensors::Ray;
 
 /// Log-odds of a map-free cell at start.
 pub const PRIOR_FREE: f32 = -2.0;

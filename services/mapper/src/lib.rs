@@ -6,8 +6,8 @@
 //! (PNG layers and a metadata file) so that a restart loses nothing.
 //!
 //! - [`grid`]: the layers and their sans-IO update rules.
-//! - [`sensors`]: where each range sensor sits on the robot (the
-//!   localizer's sensor model).
+//! - [`sensors`]: where each range sensor sits on the robot (the shared
+//!   sensor model, `tankerino_model::sensors`).
 //! - [`persist`]: the layers as PNG images with a JSON metadata file.
 //! - [`service`]: the process shell: pairs each report with its own pose,
 //!   publishes tiles, saves on a thread of its own.

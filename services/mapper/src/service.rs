@@ -10,7 +10,7 @@ use tankerino_firmware::device::DeviceConfig;
 use tankerino_ipc_types::open::{create_node, Heartbeats, Ports, HEARTBEAT_PERIOD};
 use tankerino_ipc_types::wake::{wait, waitset};
 use tankerino_ipc_types::{Pose, TILE_SIZE};
-use tankerino_localizer::timing::{Histogram, TimingSummary};
+use tankerino_model::stats::{Histogram, TimingSummary};
 
 use crate::grid::Layers;
 use crate::persist;

@@ -208,14 +208,9 @@ pub fn turning(path: &[(f64, f64)]) -> (f64, usize) {
         .filter(|d| d.0.hypot(d.1) > 1e-9)
         .map(|d| d.1.atan2(d.0))
         .collect();
-    let pi = std::f64::consts::PI;
     let dh: Vec<f64> = headings
         .windows(2)
-        .map(|w| {
-            ((w[1] - w[0] + pi).rem_euclid(2.0 * pi) - pi)
-                .abs()
-                .to_degrees()
-        })
+        .map(|w| tankerino_model::angle::wrap(w[1] - w[0]).abs().to_degrees())
         .collect();
     let total_deg = dh.iter().sum();
     let (mut turns, mut run, mut last) = (0usize, 0.0f64, None::<usize>);

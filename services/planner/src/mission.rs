@@ -22,11 +22,12 @@ use tankerino_ipc_types::{
     CommandKind, CommandRequest, CommandState, CommandStatus, OperatorAction,
 };
 use tankerino_map::GridMap;
+use tankerino_model::angle::wrap;
 
 use crate::astar::transit;
 use crate::clearance::ClearanceGrid;
 use crate::coverage::{CoveragePlanner, PlanError};
-use crate::moves::{moves_to, normalize_angle, Move, Pose};
+use crate::moves::{moves_to, Move, Pose};
 
 /// A waypoint nearer than this is reached, metres.
 pub const REACHED_M: f64 = 0.05;
@@ -522,8 +523,7 @@ impl Mission {
             }
             let target = self.leg[0];
             let distance = (target.0 - pose.x).hypot(target.1 - pose.y);
-            let bearing =
-                normalize_angle((target.1 - pose.y).atan2(target.0 - pose.x) - pose.theta);
+            let bearing = wrap((target.1 - pose.y).atan2(target.0 - pose.x) - pose.theta);
             let passed = distance < PASSED_M && bearing.abs() > std::f64::consts::FRAC_PI_2;
             if distance < REACHED_M || passed {
                 self.line_from = Some(target);
@@ -594,7 +594,7 @@ fn line_step(pose: Pose, from: (f64, f64), target: (f64, f64)) -> Option<Move> {
     } else {
         ((ex - from.0) * ly - (ey - from.1) * lx).abs() / line
     };
-    let to_aim = normalize_angle((aim.1 - pose.y).atan2(aim.0 - pose.x) - pose.theta);
+    let to_aim = wrap((aim.1 - pose.y).atan2(aim.0 - pose.x) - pose.theta);
     let (moves, _) = moves_to(pose, aim);
     let straight_on = off_line <= LATERAL_TOLERANCE_M
         && to_aim.abs().to_degrees() < TURN_DEADBAND_DEG

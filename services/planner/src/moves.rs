@@ -18,6 +18,7 @@
 //! short step: the robot turns on the spot between straight moves.
 
 use serde::{Deserialize, Serialize};
+use tankerino_model::angle::wrap;
 
 /// The longest single forward move, metres.
 pub const MAX_STEP_M: f64 = 0.40;
@@ -65,7 +66,7 @@ impl Pose {
     pub fn after(self, m: Move) -> Pose {
         match m {
             Move::Turn { angle_rad } => Pose {
-                theta: normalize_angle(self.theta + angle_rad),
+                theta: wrap(self.theta + angle_rad),
                 ..self
             },
             Move::Forward { distance_m } => Pose {
@@ -74,17 +75,6 @@ impl Pose {
                 ..self
             },
         }
-    }
-}
-
-/// `a` wrapped into `(-pi, pi]`.
-pub fn normalize_angle(a: f64) -> f64 {
-    let two_pi = 2.0 * std::f64::consts::PI;
-    let r = (a + std::f64::consts::PI).rem_euclid(two_pi) - std::f64::consts::PI;
-    if r <= -std::f64::consts::PI {
-        r + two_pi
-    } else {
-        r
     }
 }
 
@@ -100,7 +90,7 @@ pub fn moves_to(pose: Pose, target: (f64, f64)) -> (Vec<Move>, Pose) {
         return (out, pose);
     }
     let mut now = pose;
-    let turn = normalize_angle(dy.atan2(dx) - pose.theta);
+    let turn = wrap(dy.atan2(dx) - pose.theta);
     if turn.abs() >= MIN_TURN_RAD {
         let m = Move::Turn { angle_rad: turn };
         out.push(m);
@@ -222,8 +212,9 @@ fn dist(a: (f64, f64), b: (f64, f64)) -> f64 {
 /// arc, a straight or right arc, and a last arc (six words: LSL, RSR, LSR,
 /// RSL, RLR, LRL).
 pub mod dubins {
-    use super::{normalize_angle, Pose};
+    use super::Pose;
     use std::f64::consts::PI;
+    use tankerino_model::angle::wrap;
 
     /// One piece of a Dubins path.
     #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -264,12 +255,12 @@ pub mod dubins {
             Piece::Left => Pose::new(
                 q.x + rho * ((q.theta + len).sin() - q.theta.sin()),
                 q.y + rho * (q.theta.cos() - (q.theta + len).cos()),
-                normalize_angle(q.theta + len),
+                wrap(q.theta + len),
             ),
             Piece::Right => Pose::new(
                 q.x + rho * (q.theta.sin() - (q.theta - len).sin()),
                 q.y + rho * ((q.theta - len).cos() - q.theta.cos()),
-                normalize_angle(q.theta - len),
+                wrap(q.theta - len),
             ),
         }
     }
@@ -385,7 +376,7 @@ pub mod dubins {
                 let e = p.end();
                 (e.x - q1.x).abs() <= tol
                     && (e.y - q1.y).abs() <= tol
-                    && normalize_angle(e.theta - q1.theta).abs() <= 1e-6
+                    && wrap(e.theta - q1.theta).abs() <= 1e-6
             })
             .min_by(|x, y| x.length().total_cmp(&y.length()))
     }
@@ -437,7 +428,7 @@ mod tests {
         assert_eq!(
             moves[0],
             Move::Turn {
-                angle_rad: normalize_angle(FRAC_PI_2)
+                angle_rad: wrap(FRAC_PI_2)
             }
         );
     }
@@ -476,14 +467,6 @@ mod tests {
             .iter()
             .fold(Pose::new(0.0, 0.0, 0.0), |p, m| p.after(*m));
         assert!(end.x.abs() < 1e-9 && end.y.abs() < 1e-9);
-    }
-
-    #[test]
-    fn angles_normalize_into_minus_pi_to_pi() {
-        assert!((normalize_angle(3.0 * PI) - PI).abs() < 1e-12);
-        assert!((normalize_angle(-PI) - PI).abs() < 1e-12);
-        assert!((normalize_angle(-FRAC_PI_2) + FRAC_PI_2).abs() < 1e-12);
-        assert!((normalize_angle(7.0) - (7.0 - 2.0 * PI)).abs() < 1e-12);
     }
 
     #[test]

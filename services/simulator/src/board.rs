@@ -1,20 +1,12 @@
 //! The HAL traits of the firmware, implemented on the simulated robot.
 
-use std::f64::consts::PI;
-
 use tankerino_firmware::hal::{Compass, Encoders, Lidar, Motors, Ultrasonic};
+use tankerino_model::angle::wrap;
+use tankerino_model::sensors::{LIDAR_MAX_M, ULTRASONIC_ANGLES, ULTRASONIC_MAX_M};
 
 use crate::noise::{NoiseModel, NoiseSource};
 use crate::robot::RobotState;
 use crate::world::World;
-
-/// Angles of the five ultrasonic sensors from the heading, radians, in the
-/// report's order: right, front-right, front, front-left, left.
-pub const ULTRASONIC_ANGLES: [f64; 5] = [-PI / 2.0, -PI / 4.0, 0.0, PI / 4.0, PI / 2.0];
-/// Ultrasonic maximum range, metres.
-pub const ULTRASONIC_MAX_M: f64 = 2.0;
-/// Lidar maximum range, metres.
-pub const LIDAR_MAX_M: f64 = 4.0;
 
 /// The simulated board: the robot's state seen through its sensors.
 pub struct SimBoard<'w> {
@@ -30,7 +22,8 @@ pub struct SimBoard<'w> {
     pub rng: NoiseSource,
     /// Encoder ticks per metre of wheel travel.
     pub ticks_per_m: f64,
-    /// Radius at which the ultrasonic sensors sit.
+    /// Radius at which the ultrasonic sensors sit, metres
+    /// ([`tankerino_model::sensors::ULTRASONIC_RADIUS_M`] on the robot).
     pub sensor_radius: f64,
     /// Lidar stepper angle, millidegrees.
     pub lidar_angle_mdeg: i32,
@@ -133,6 +126,6 @@ impl Compass for SimBoard<'_> {
         if self.rng.chance(n.compass_spike) {
             h += self.rng.uniform(-n.compass_spike_max, n.compass_spike_max);
         }
-        (crate::robot::wrap(h).to_degrees() * 1000.0).round() as i32
+        (wrap(h).to_degrees() * 1000.0).round() as i32
     }
 }

@@ -50,6 +50,7 @@ use rand::rngs::SmallRng;
 use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, Normal};
 use tankerino_config::NoiseLevel;
+use tankerino_model::sensors::ULTRASONIC_HALF_CONE;
 
 /// Parameters of the noise the simulator adds.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -152,7 +153,7 @@ impl NoiseModel {
         turn_asym_sigma: 0.02,
         ultrasonic_sigma: 0.008,
         ultrasonic_sigma_per_m: 0.01,
-        ultrasonic_half_cone: 0.21, // 12 degrees: the HC-SR04's narrow main lobe
+        ultrasonic_half_cone: ULTRASONIC_HALF_CONE, // 12 degrees: the HC-SR04's main lobe
         ultrasonic_dropout: 0.03,
         ultrasonic_outlier: 0.01,
         lidar_sigma: 0.01,

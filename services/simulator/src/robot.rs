@@ -1,6 +1,8 @@
 //! Physics of the simulated differential-drive robot: motor lag, wheel
 //! slip, body motion, and contact with obstacles.
 
+use tankerino_model::angle::wrap;
+
 use crate::noise::{NoiseModel, NoiseSource};
 use crate::world::World;
 
@@ -256,18 +258,6 @@ fn step(
     }
 }
 
-/// `a` wrapped into (-pi, pi].
-pub fn wrap(a: f64) -> f64 {
-    let two_pi = std::f64::consts::TAU;
-    let mut r = a % two_pi;
-    if r <= -std::f64::consts::PI {
-        r += two_pi;
-    } else if r > std::f64::consts::PI {
-        r -= two_pi;
-    }
-    r
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -464,17 +454,5 @@ mod tests {
             },
         );
         assert!((th.to_degrees() - 90.0).abs() < 2.0, "{}", th.to_degrees());
-    }
-
-    #[test]
-    fn wrap_stays_in_range() {
-        for a in [-10.0, -3.2, 0.0, 3.2, 10.0, std::f64::consts::PI] {
-            let w = wrap(a);
-            assert!(w > -std::f64::consts::PI - 1e-12 && w <= std::f64::consts::PI + 1e-12);
-            assert!(
-                ((w - a) / std::f64::consts::TAU).fract().abs() < 1e-9
-                    || ((w - a) / std::f64::consts::TAU).fract().abs() > 1.0 - 1e-9
-            );
-        }
     }
 }

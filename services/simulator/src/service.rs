@@ -13,6 +13,7 @@ use tankerino_ipc_types::open::{create_node, Heartbeats, Ports, HEARTBEAT_PERIOD
 use tankerino_ipc_types::wake::{wait, waitset};
 use tankerino_ipc_types::GroundTruth;
 use tankerino_map::encode_png;
+use tankerino_model::sensors::ULTRASONIC_RADIUS_M;
 
 use crate::board::SimBoard;
 use crate::faults::{FaultSpec, FaultyLine, BAUD};
@@ -82,7 +83,7 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
         noise,
         rng: NoiseSource::new(cfg.seed),
         ticks_per_m: device_cfg.params.ticks_per_m as f64,
-        sensor_radius: BODY_RADIUS_M,
+        sensor_radius: ULTRASONIC_RADIUS_M,
         lidar_angle_mdeg: 0,
         ultrasonic_cache: None,
     };

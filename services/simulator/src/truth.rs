@@ -5,6 +5,7 @@ use std::collections::{HashMap, VecDeque};
 
 use tankerino_map::reach::reachable_cells;
 use tankerino_map::{Cell, GridMap};
+use tankerino_model::angle::wrap;
 
 use crate::robot::RobotState;
 
@@ -42,7 +43,7 @@ impl TurnCounter {
         self.travelled += d;
         self.last_point = Some((x, y));
         if let Some(prev) = self.last_heading {
-            let dh = crate::robot::wrap(h - prev).abs().to_degrees();
+            let dh = wrap(h - prev).abs().to_degrees();
             self.turning_deg += dh;
             if dh > 1.0 {
                 if let Some(at) = self.last_turn_at {

@@ -1,6 +1,7 @@
 //! The true garden the simulated robot lives in.
 
 use tankerino_map::{Cell, GridMap};
+use tankerino_model::angle::wrap;
 
 /// The ground-truth garden: a grid where non-free cells are solid.
 pub struct World {
@@ -111,7 +112,7 @@ impl World {
             .enumerate()
         {
             let a = k as f64 * std::f64::consts::FRAC_PI_2;
-            if crate::robot::wrap(a - angle).abs() <= half_cone {
+            if wrap(a - angle).abs() <= half_cone {
                 xs.push(x + reach * dx);
                 ys.push(y + reach * dy);
             }
@@ -131,8 +132,7 @@ impl World {
                 if d >= best {
                     continue;
                 }
-                if d == 0.0 || crate::robot::wrap((py - y).atan2(px - x) - angle).abs() <= half_cone
-                {
+                if d == 0.0 || wrap((py - y).atan2(px - x) - angle).abs() <= half_cone {
                     best = d;
                 }
             }

@@ -313,7 +313,7 @@ fn quick_turns(path: &[(f64, f64)]) -> usize {
         }
         let h = dy.atan2(dx);
         if let Some(prev) = heading {
-            let d = crate::moves::normalize_angle(h - prev).abs().to_degrees();
+            let d = tankerino_model::angle::wrap(h - prev).abs().to_degrees();
             if d > 1.0 {
                 if since >= 0.3 {
                     turns += usize::from(run > 30.0);

@@ -624,7 +624,7 @@ pub(crate) fn insert_laps(
                 let (a, b, c) = (into, l[0], l[1]);
                 let h1 = (b.1 - a.1).atan2(b.0 - a.0);
                 let h2 = (c.1 - b.1).atan2(c.0 - b.0);
-                crate::moves::normalize_angle(h2 - h1).abs()
+                tankerino_model::angle::wrap(h2 - h1).abs()
             };
             let round = if turn(&fwd) <= turn(&back) { fwd } else { back };
             let mut detour = link.clone();
