@@ -21,7 +21,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 use tankerino_firmware::link::crc32;
-use tankerino_map::{encode_gray16, encode_gray8, encode_png, GridMap, MapYaml};
+use tankerino_map::{encode_gray16, encode_gray8, encode_png, MapYaml};
 
 use crate::grid::{Geometry, Layers, Progress, CLAMP};
 
@@ -353,21 +353,11 @@ pub fn load(meta: &Path) -> Result<Layers, PersistError> {
     Ok(l)
 }
 
-/// The occupancy of saved layers as a grid map, read through the saved
-/// map_server YAML: what loading a saved map as a mission map gives.
-pub fn load_occupancy(meta: &Path) -> Result<GridMap, PersistError> {
-    let m = read_meta(meta)?;
-    let dir = meta.parent().unwrap_or(Path::new("."));
-    let yaml = dir.join(&m.occupancy_yaml);
-    tankerino_map::load_map(&yaml, m.resolution, &tankerino_map::LoadLimits::default())
-        .map_err(|e| corrupt(format!("saved occupancy: {e}")))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::sensors::Ray;
-    use tankerino_map::Cell;
+    use tankerino_map::{Cell, GridMap};
 
     fn dir(name: &str) -> PathBuf {
         let d = std::env::temp_dir().join(format!("tk-persist-{name}-{}", std::process::id()));
@@ -411,8 +401,12 @@ mod tests {
         for i in 0..35 {
             assert_eq!(back.cell(i), l.cell(i));
         }
-        // The saved occupancy loads as a map, the right way up.
-        let occ = load_occupancy(&meta).unwrap();
+        // The saved occupancy loads as a mission map (through the YAML the
+        // metadata names), the right way up.
+        let m = read_meta(&meta).unwrap();
+        let yaml = d.join(&m.occupancy_yaml);
+        let limits = tankerino_map::LoadLimits::default();
+        let occ = tankerino_map::load_map(&yaml, m.resolution, &limits).unwrap();
         assert_eq!(occ.cells(), l.occupancy().cells());
         assert_eq!(occ.get(6, 4), Cell::Occupied);
         // A second save replaces the first generation's files.

@@ -165,12 +165,6 @@ impl MapGrid {
         }
     }
 
-    /// The map as an 8-bit indexed PNG, north up: free white, occupied
-    /// black, unknown grey, visited (mowed) green.
-    pub fn to_png(&self) -> Result<Vec<u8>, png::EncodingError> {
-        self.layer_png(Layer::Combined)
-    }
-
     /// The cell bytes row by row from the top (north) row down, each mapped
     /// through `f`.
     fn rows_north_up(&self, f: impl Fn(u8) -> u8) -> Vec<u8> {
@@ -533,7 +527,9 @@ mod tests {
         h.revision = 3;
         apply_tile(&mut map, &h, &cells).unwrap();
         let map = map.unwrap();
-        let mut decoder = png::Decoder::new(std::io::Cursor::new(map.to_png().unwrap()));
+        let mut decoder = png::Decoder::new(std::io::Cursor::new(
+            map.layer_png(Layer::Combined).unwrap(),
+        ));
         decoder.set_transformations(png::Transformations::IDENTITY);
         let mut reader = decoder.read_info().unwrap();
         let mut buf = vec![0; reader.output_buffer_size().unwrap()];
@@ -628,7 +624,7 @@ mod tests {
         h.map_height = 2;
         // Bottom row: free, occupied; top row: visited, unknown.
         apply_tile(&mut map, &h, &[1, 2, 1 | cell_bits::VISITED, 0]).unwrap();
-        let png_bytes = map.unwrap().to_png().unwrap();
+        let png_bytes = map.unwrap().layer_png(Layer::Combined).unwrap();
         let mut decoder = png::Decoder::new(std::io::Cursor::new(png_bytes));
         decoder.set_transformations(png::Transformations::IDENTITY);
         let mut reader = decoder.read_info().unwrap();

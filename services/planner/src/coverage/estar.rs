@@ -38,7 +38,7 @@
 //! - **Dubins.** Last, the corners of the path of middle points become
 //!   Dubins arcs of radius `k` cells / 2 (a U-turn between two columns is a
 //!   half circle) wherever the arc keeps clearance
-//!   ([`crate::moves::dubins`]).
+//!   ([`crate::moves::fillet`]).
 //!
 //! *Online*: an [`EstarSession`] keeps the ETM's state. When the map
 //! changes (an obstacle found), [`EstarSession::repair`] updates the tiling
@@ -56,20 +56,12 @@ use crate::moves::fillet;
 
 /// The e-star planner (see the module documentation).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct EstarPlanner {
-    /// Skip the Dubins arcs (the path of middle points as the ETM makes it).
-    no_arcs: bool,
-}
+pub struct EstarPlanner;
 
 impl EstarPlanner {
     /// The planner with its defaults.
     pub fn new() -> Self {
         Self::default()
-    }
-
-    /// Whether to turn corners into Dubins arcs (on by default).
-    pub fn with_arcs(self, arcs: bool) -> Self {
-        Self { no_arcs: !arcs }
     }
 
     /// A session for driving the plan online: see [`EstarSession`].
@@ -79,7 +71,7 @@ impl EstarPlanner {
         start: (f64, f64),
         cut_width: f64,
     ) -> Result<EstarSession, PlanError> {
-        EstarSession::new(*self, map, start, cut_width)
+        EstarSession::new(map, start, cut_width)
     }
 }
 
@@ -604,29 +596,17 @@ fn straighten(grid: &ClearanceGrid, path: &[(usize, usize)]) -> Vec<(usize, usiz
 /// An e-star plan being driven: the ETM's state, what has been mowed, and
 /// the rest of the path. See the module documentation.
 pub struct EstarSession {
-    planner: EstarPlanner,
     cut_width: f64,
     mowed: MowedMask,
     remaining: Vec<(f64, f64)>,
-    /// The ε-cells' states when the plan was made.
-    states: Vec<CellState>,
-    eps: (usize, usize),
 }
 
 impl EstarSession {
-    fn new(
-        planner: EstarPlanner,
-        map: &GridMap,
-        start: (f64, f64),
-        cut_width: f64,
-    ) -> Result<Self, PlanError> {
+    fn new(map: &GridMap, start: (f64, f64), cut_width: f64) -> Result<Self, PlanError> {
         let mut me = Self {
-            planner,
             cut_width,
             mowed: MowedMask::new(map, cut_width),
             remaining: Vec::new(),
-            states: Vec::new(),
-            eps: (0, 0),
         };
         me.replan(map, start)?;
         Ok(me)
@@ -648,21 +628,11 @@ impl EstarSession {
             points.push(start);
         }
         points.extend(etm.cells.iter().map(|&c| grid.center(c)));
-        let mut path = remove_collinear(&points);
-        if !self.planner.no_arcs {
-            let radius = etm.k as f64 * map.resolution() / 2.0;
-            path = fillet(&path, radius, |a, b| grid.segment_is_clear(a, b));
-        }
-        self.states = etm.state;
-        self.eps = (etm.ex, etm.ey);
-        self.remaining = path;
+        let radius = etm.k as f64 * map.resolution() / 2.0;
+        self.remaining = fillet(&remove_collinear(&points), radius, |a, b| {
+            grid.segment_is_clear(a, b)
+        });
         Ok(())
-    }
-
-    /// The states of the ε-cells at the last (re)plan, row by row, and the
-    /// ε grid's size.
-    pub fn cell_states(&self) -> (&[CellState], (usize, usize)) {
-        (&self.states, self.eps)
     }
 }
 
