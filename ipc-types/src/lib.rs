@@ -203,12 +203,76 @@ pub struct CommandStatus {
     pub id: u64,
     /// [`CommandState`] code.
     pub state: u8,
-    /// Refusal reason or done outcome code, from the firmware.
+    /// For [`CommandState::Done`] a [`CommandOutcome`] code, for
+    /// [`CommandState::Refused`] a [`RefusalReason`] code; 0 otherwise.
     pub reason: u8,
     /// Left encoder ticks travelled by this command.
     pub ticks_left: i32,
     /// Right encoder ticks travelled by this command.
     pub ticks_right: i32,
+}
+
+/// How a command the robot ran came to its end: the
+/// [`CommandStatus::reason`] of a [`CommandState::Done`] status. The codes
+/// are the firmware's (`link::Outcome`); the serial gateway translates them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
+pub enum CommandOutcome {
+    /// It ran to its target.
+    Completed = 1,
+    /// An obstacle ahead stopped it.
+    Obstructed = 2,
+    /// A stop command ended it.
+    Stopped = 3,
+    /// The dead-man switch tripped.
+    DeadMan = 4,
+}
+
+impl CommandOutcome {
+    /// The outcome from its wire code.
+    pub fn from_u8(v: u8) -> Option<Self> {
+        Some(match v {
+            1 => Self::Completed,
+            2 => Self::Obstructed,
+            3 => Self::Stopped,
+            4 => Self::DeadMan,
+            _ => return None,
+        })
+    }
+}
+
+/// Why the robot or the gateway refused a command: the
+/// [`CommandStatus::reason`] of a [`CommandState::Refused`] status. The
+/// codes are the firmware's (`link::NakReason`); the serial gateway
+/// translates them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
+pub enum RefusalReason {
+    /// A frame failed its CRC or framing.
+    Garbled = 1,
+    /// Another motion is still running.
+    Busy = 2,
+    /// The ID is older than the newest executed one and no longer cached.
+    Stale = 3,
+    /// The command is not known (to the firmware, or a request's kind to
+    /// the gateway).
+    UnknownCommand = 4,
+    /// The dead-man switch is not armed.
+    NotArmed = 5,
+}
+
+impl RefusalReason {
+    /// The reason from its wire code.
+    pub fn from_u8(v: u8) -> Option<Self> {
+        Some(match v {
+            1 => Self::Garbled,
+            2 => Self::Busy,
+            3 => Self::Stale,
+            4 => Self::UnknownCommand,
+            5 => Self::NotArmed,
+            _ => return None,
+        })
+    }
 }
 
 /// The estimated pose of the robot in the world frame.
@@ -562,4 +626,37 @@ pub struct ServiceTable {
     pub count: u32,
     /// True when the supervisor stopped the robot safely.
     pub safe_stopped: bool,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn outcome_and_refusal_codes_round_trip_and_unknown_codes_are_none() {
+        for o in [
+            CommandOutcome::Completed,
+            CommandOutcome::Obstructed,
+            CommandOutcome::Stopped,
+            CommandOutcome::DeadMan,
+        ] {
+            assert_eq!(CommandOutcome::from_u8(o as u8), Some(o));
+        }
+        for r in [
+            RefusalReason::Garbled,
+            RefusalReason::Busy,
+            RefusalReason::Stale,
+            RefusalReason::UnknownCommand,
+            RefusalReason::NotArmed,
+        ] {
+            assert_eq!(RefusalReason::from_u8(r as u8), Some(r));
+        }
+        assert_eq!(CommandOutcome::Obstructed as u8, 2);
+        for v in [0, 5, 255] {
+            assert_eq!(CommandOutcome::from_u8(v), None);
+        }
+        for v in [0, 6, 255] {
+            assert_eq!(RefusalReason::from_u8(v), None);
+        }
+    }
 }

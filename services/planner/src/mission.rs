@@ -19,7 +19,7 @@
 use std::sync::Arc;
 
 use tankerino_ipc_types::{
-    CommandKind, CommandRequest, CommandState, CommandStatus, OperatorAction,
+    CommandKind, CommandOutcome, CommandRequest, CommandState, CommandStatus, OperatorAction,
 };
 use tankerino_map::GridMap;
 use tankerino_model::angle::wrap;
@@ -59,8 +59,6 @@ pub const RESEND_AFTER_MS: u64 = 4_000;
 pub const BACK_OFF_M: f64 = 0.10;
 /// A waypoint whose approach was stopped by obstacles this often is skipped.
 pub const MAX_OBSTRUCTIONS: u32 = 2;
-/// The firmware's outcome code of a move stopped by an obstacle ahead.
-const OUTCOME_OBSTRUCTED: u8 = 2;
 /// Fresh poses to wait for after a command ends before the next move.
 const SETTLE_POSES: u32 = 2;
 
@@ -379,7 +377,7 @@ impl Mission {
         if let Some(o) = self.outstanding.as_mut().filter(|o| o.request.id == s.id) {
             if state.is_final() {
                 if state == CommandState::Done
-                    && s.reason == OUTCOME_OBSTRUCTED
+                    && CommandOutcome::from_u8(s.reason) == Some(CommandOutcome::Obstructed)
                     && self.phase == Phase::Driving
                 {
                     self.obstructed = true;
@@ -838,7 +836,7 @@ mod tests {
         m.status(&CommandStatus {
             id: request.id,
             state: CommandState::Done as u8,
-            reason: OUTCOME_OBSTRUCTED,
+            reason: CommandOutcome::Obstructed as u8,
             ..Default::default()
         });
         for _ in 0..SETTLE_POSES {
