@@ -13,9 +13,9 @@
 //! This is the one converter from paths to moves, for every planner:
 //! [`path_to_moves`]. Where a planner wants the robot to drive curves, its
 //! path holds them as arcs cut into short chords ([`fillet`] turns corners
-//! into arcs; [`dubins`] joins two poses by the shortest curve of a given
-//! radius), and the converter drives each chord as a small turn and a
-//! short step: the robot turns on the spot between straight moves.
+//! into arcs of a given radius), and the converter drives each chord as a
+//! small turn and a short step: the robot turns on the spot between
+//! straight moves.
 
 use serde::{Deserialize, Serialize};
 use tankerino_model::angle::wrap;
@@ -120,17 +120,6 @@ pub fn path_to_moves(start: Pose, path: &[(f64, f64)]) -> Vec<Move> {
     out
 }
 
-/// [`path_to_moves`] after [`fillet`]: the corners of `path` driven as arcs
-/// of `radius` metres where `is_clear` accepts every chord of the arc.
-pub fn smooth_moves(
-    start: Pose,
-    path: &[(f64, f64)],
-    radius: f64,
-    is_clear: impl Fn((f64, f64), (f64, f64)) -> bool,
-) -> Vec<Move> {
-    path_to_moves(start, &fillet(path, radius, is_clear))
-}
-
 /// The largest turn of one chord of an arc, radians (15 degrees).
 pub const ARC_STEP_RAD: f64 = std::f64::consts::PI / 12.0;
 
@@ -205,181 +194,6 @@ pub fn fillet(
 
 fn dist(a: (f64, f64), b: (f64, f64)) -> f64 {
     ((b.0 - a.0) * (b.0 - a.0) + (b.1 - a.1) * (b.1 - a.1)).sqrt()
-}
-
-/// Dubins paths: the shortest curve from one pose to another for a vehicle
-/// that drives forwards and turns no tighter than a given radius; a left
-/// arc, a straight or right arc, and a last arc (six words: LSL, RSR, LSR,
-/// RSL, RLR, LRL).
-pub mod dubins {
-    use super::Pose;
-    use std::f64::consts::PI;
-    use tankerino_model::angle::wrap;
-
-    /// One piece of a Dubins path.
-    #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-    pub enum Piece {
-        /// An arc to the left (counter-clockwise).
-        Left,
-        /// Straight ahead.
-        Straight,
-        /// An arc to the right.
-        Right,
-    }
-
-    /// A Dubins path: three pieces and their lengths in radii.
-    #[derive(Clone, Copy, Debug, PartialEq)]
-    pub struct DubinsPath {
-        /// Where it starts.
-        pub start: Pose,
-        /// The turning radius, metres.
-        pub radius: f64,
-        /// The three pieces.
-        pub word: [Piece; 3],
-        /// Their lengths, in radii (an arc's angle in radians).
-        pub lengths: [f64; 3],
-    }
-
-    fn mod2pi(a: f64) -> f64 {
-        a.rem_euclid(2.0 * PI)
-    }
-
-    /// The pose after driving `len` radii of `piece` of radius `rho` from `q`.
-    fn advance(q: Pose, piece: Piece, len: f64, rho: f64) -> Pose {
-        match piece {
-            Piece::Straight => Pose::new(
-                q.x + rho * len * q.theta.cos(),
-                q.y + rho * len * q.theta.sin(),
-                q.theta,
-            ),
-            Piece::Left => Pose::new(
-                q.x + rho * ((q.theta + len).sin() - q.theta.sin()),
-                q.y + rho * (q.theta.cos() - (q.theta + len).cos()),
-                wrap(q.theta + len),
-            ),
-            Piece::Right => Pose::new(
-                q.x + rho * (q.theta.sin() - (q.theta - len).sin()),
-                q.y + rho * ((q.theta - len).cos() - q.theta.cos()),
-                wrap(q.theta - len),
-            ),
-        }
-    }
-
-    impl DubinsPath {
-        /// Total length, metres.
-        pub fn length(&self) -> f64 {
-            self.lengths.iter().sum::<f64>() * self.radius
-        }
-
-        /// The pose at the end.
-        pub fn end(&self) -> Pose {
-            let mut q = self.start;
-            for k in 0..3 {
-                q = advance(q, self.word[k], self.lengths[k], self.radius);
-            }
-            q
-        }
-
-        /// Points along the path: its start, then every piece cut into
-        /// chords that turn at most `max_turn` radians (straights whole).
-        pub fn points(&self, max_turn: f64) -> Vec<(f64, f64)> {
-            let max_turn = if max_turn > 1e-3 { max_turn } else { 1e-3 };
-            let mut q = self.start;
-            let mut out = vec![(q.x, q.y)];
-            for k in 0..3 {
-                let (piece, len) = (self.word[k], self.lengths[k]);
-                if len <= 1e-12 {
-                    continue;
-                }
-                let steps = match piece {
-                    Piece::Straight => 1,
-                    _ => ((len / max_turn).ceil() as usize).max(1),
-                };
-                for i in 1..=steps {
-                    let p = advance(q, piece, len * i as f64 / steps as f64, self.radius);
-                    out.push((p.x, p.y));
-                }
-                q = advance(q, piece, len, self.radius);
-            }
-            out
-        }
-    }
-
-    /// The shortest Dubins path from `q0` to `q1` with turning radius
-    /// `radius` metres; `None` for a radius that is not positive or input
-    /// that is not finite.
-    pub fn shortest(q0: Pose, q1: Pose, radius: f64) -> Option<DubinsPath> {
-        use Piece::{Left as L, Right as R, Straight as S};
-        let finite = [q0.x, q0.y, q0.theta, q1.x, q1.y, q1.theta, radius];
-        if !(finite.iter().all(|v| v.is_finite()) && radius > 0.0) {
-            return None;
-        }
-        let (dx, dy) = (q1.x - q0.x, q1.y - q0.y);
-        let d = (dx * dx + dy * dy).sqrt() / radius;
-        let th = if d > 0.0 { mod2pi(dy.atan2(dx)) } else { 0.0 };
-        let (a, b) = (mod2pi(q0.theta - th), mod2pi(q1.theta - th));
-        let (sa, ca, sb, cb) = (a.sin(), a.cos(), b.sin(), b.cos());
-        let cab = (a - b).cos();
-        let mut cands: Vec<([Piece; 3], [f64; 3])> = Vec::new();
-        // LSL
-        let p2 = 2.0 + d * d - 2.0 * cab + 2.0 * d * (sa - sb);
-        if p2 >= 0.0 {
-            let tmp = (cb - ca).atan2(d + sa - sb);
-            cands.push(([L, S, L], [mod2pi(tmp - a), p2.sqrt(), mod2pi(b - tmp)]));
-        }
-        // RSR
-        let p2 = 2.0 + d * d - 2.0 * cab + 2.0 * d * (sb - sa);
-        if p2 >= 0.0 {
-            let tmp = (ca - cb).atan2(d - sa + sb);
-            cands.push(([R, S, R], [mod2pi(a - tmp), p2.sqrt(), mod2pi(tmp - b)]));
-        }
-        // LSR
-        let p2 = -2.0 + d * d + 2.0 * cab + 2.0 * d * (sa + sb);
-        if p2 >= 0.0 {
-            let p = p2.sqrt();
-            let tmp = (-ca - cb).atan2(d + sa + sb) - (-2.0f64).atan2(p);
-            cands.push(([L, S, R], [mod2pi(tmp - a), p, mod2pi(tmp - mod2pi(b))]));
-        }
-        // RSL
-        let p2 = -2.0 + d * d + 2.0 * cab - 2.0 * d * (sa + sb);
-        if p2 >= 0.0 {
-            let p = p2.sqrt();
-            let tmp = (ca + cb).atan2(d - sa - sb) - 2.0f64.atan2(p);
-            cands.push(([R, S, L], [mod2pi(a - tmp), p, mod2pi(b - tmp)]));
-        }
-        // RLR
-        let tmp = (6.0 - d * d + 2.0 * cab + 2.0 * d * (sa - sb)) / 8.0;
-        if tmp.abs() <= 1.0 {
-            let p = mod2pi(2.0 * PI - tmp.acos());
-            let t = mod2pi(a - (ca - cb).atan2(d - sa + sb) + p / 2.0);
-            cands.push(([R, L, R], [t, p, mod2pi(a - b - t + p)]));
-        }
-        // LRL
-        let tmp = (6.0 - d * d + 2.0 * cab + 2.0 * d * (sb - sa)) / 8.0;
-        if tmp.abs() <= 1.0 {
-            let p = mod2pi(2.0 * PI - tmp.acos());
-            let t = mod2pi(-a - (ca - cb).atan2(d + sa - sb) + p / 2.0);
-            cands.push(([L, R, L], [t, p, mod2pi(mod2pi(b) - a - t + p)]));
-        }
-        // Keep only candidates that really end at q1 (guards every formula),
-        // and take the shortest.
-        let tol = 1e-6 * (1.0 + d) * radius.max(1.0);
-        cands
-            .into_iter()
-            .map(|(word, lengths)| DubinsPath {
-                start: q0,
-                radius,
-                word,
-                lengths,
-            })
-            .filter(|p| {
-                let e = p.end();
-                (e.x - q1.x).abs() <= tol
-                    && (e.y - q1.y).abs() <= tol
-                    && wrap(e.theta - q1.theta).abs() <= 1e-6
-            })
-            .min_by(|x, y| x.length().total_cmp(&y.length()))
-    }
 }
 
 #[cfg(test)]
@@ -470,43 +284,6 @@ mod tests {
     }
 
     #[test]
-    fn dubins_paths_end_where_asked_and_are_shortest() {
-        let r = 0.5;
-        // Straight ahead: a straight line.
-        let p = dubins::shortest(Pose::new(0.0, 0.0, 0.0), Pose::new(3.0, 0.0, 0.0), r).unwrap();
-        assert!((p.length() - 3.0).abs() < 1e-9, "{p:?}");
-        // A U-turn to a pose one diameter to the left: a half circle.
-        let p = dubins::shortest(Pose::new(0.0, 0.0, 0.0), Pose::new(0.0, 1.0, PI), r).unwrap();
-        assert!((p.length() - PI * r).abs() < 1e-6, "{p:?}");
-        // Every word is found somewhere: random poses always get a path
-        // that ends there and is no longer than going round a circle and a
-        // straight between them.
-        let mut seed = 99u64;
-        let mut next = move || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
-        for _ in 0..500 {
-            let q0 = Pose::new(next() * 4.0 - 2.0, next() * 4.0 - 2.0, next() * 2.0 * PI);
-            let q1 = Pose::new(next() * 4.0 - 2.0, next() * 4.0 - 2.0, next() * 2.0 * PI);
-            let p = dubins::shortest(q0, q1, r).expect("a Dubins path always exists");
-            let e = p.end();
-            assert!((e.x - q1.x).abs() < 1e-6 && (e.y - q1.y).abs() < 1e-6);
-            let crow = (q1.x - q0.x).hypot(q1.y - q0.y);
-            assert!(p.length() + 1e-9 >= crow);
-            assert!(p.length() <= crow + 4.0 * PI * r + 1e-6, "{p:?}");
-            let pts = p.points(PI / 12.0);
-            let last = pts[pts.len() - 1];
-            assert!((last.0 - q1.x).abs() < 1e-6 && (last.1 - q1.y).abs() < 1e-6);
-        }
-        assert!(
-            dubins::shortest(Pose::new(0.0, 0.0, 0.0), Pose::new(1.0, 0.0, 0.0), 0.0).is_none()
-        );
-    }
-
-    #[test]
     fn fillets_round_corners_where_clear() {
         // Up a column, across, down the next: a half circle of radius 0.1.
         let path = [(0.0, 0.0), (0.0, 1.0), (0.2, 1.0), (0.2, 0.0)];
@@ -526,7 +303,7 @@ mod tests {
         assert_eq!(fillet(&back, 0.1, |_, _| true), back.to_vec());
         assert_eq!(fillet(&path, f64::NAN, |_, _| true), path.to_vec());
         // Moves drive every chord: turns of at most 15 degrees on the arc.
-        let moves = smooth_moves(Pose::new(0.0, 0.0, FRAC_PI_2), &path, 0.1, |_, _| true);
+        let moves = path_to_moves(Pose::new(0.0, 0.0, FRAC_PI_2), &out);
         assert!(moves.iter().all(|m| match m {
             Move::Turn { angle_rad } => angle_rad.abs() <= ARC_STEP_RAD + 1e-9,
             Move::Forward { distance_m } => *distance_m <= MAX_STEP_M + 1e-12,

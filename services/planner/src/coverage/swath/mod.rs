@@ -107,17 +107,6 @@ pub struct SampleGrid {
 }
 
 impl SampleGrid {
-    /// The centres of a map's cells.
-    pub fn of_map(map: &GridMap) -> Self {
-        let r = map.resolution();
-        Self {
-            origin: (map.origin().0 + r / 2.0, map.origin().1 + r / 2.0),
-            h: r,
-            nx: map.width(),
-            ny: map.height(),
-        }
-    }
-
     /// The centres of every `stride`-th cell of a map in both directions.
     pub fn of_map_strided(map: &GridMap, stride: usize) -> Self {
         let r = map.resolution();
