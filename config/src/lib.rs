@@ -4,6 +4,8 @@
 
 use std::path::{Path, PathBuf};
 
+pub mod in_place;
+
 use serde::{Deserialize, Serialize};
 use tankerino_map::{builtin_garden, load_map, GridMap, LoadLimits, MapError};
 

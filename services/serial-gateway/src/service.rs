@@ -5,6 +5,7 @@ use std::io::{Read, Write};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
+use tankerino_config::in_place::InPlace;
 use tankerino_config::MissionConfig;
 use tankerino_firmware::hal::RobotParams;
 use tankerino_firmware::link::{
@@ -16,8 +17,13 @@ use tankerino_ipc_types::{
     CommandKind, CommandRequest, CommandState, CommandStatus, LinkStats, SensorReport,
 };
 
-use crate::host::{HostConfig, HostEvent, HostLink, Resolution};
+use crate::host::{HostConfig, HostEvent, HostLink, Resolution, SentRecord};
 
+/// The record of the commands sent (state directory), see
+/// [`HostLink::sent_record`].
+pub const SENT_FILE: &str = "serial-gateway-sent.json";
+/// The record's fixed length.
+const SENT_RECORD_LEN: usize = 128;
 /// How often opening a serial device that is not there is tried again.
 const OPEN_RETRY: Duration = Duration::from_millis(50);
 /// Baud rate of the Arduino's USB serial port.
@@ -93,6 +99,20 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
 
     let params = RobotParams::THESIS;
     let mut link = HostLink::new(HostConfig::default());
+    // What an earlier gateway sent, and where: it is never sent to a board
+    // that has reset since (see `HostLink::remember`).
+    let sent_path = cfg.state_file(SENT_FILE);
+    if let Some(before) = InPlace::read::<SentRecord>(&sent_path) {
+        tracing::info!(
+            epoch = before.epoch,
+            last_id = before.last_id,
+            "commands sent before the restart"
+        );
+        link.remember(before);
+    }
+    let sent_file = InPlace::open(&sent_path, SENT_RECORD_LEN)
+        .with_context(|| format!("opening {}", sent_path.display()))?;
+    let mut sent_saved = link.sent_record();
     let mut decoder = FrameDecoder::new();
     let speed = cfg.speed.max(0.01);
     let start = Instant::now();
@@ -123,8 +143,12 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
         requests.clear_wakeups();
         // Requests from the planner (and replays).
         while let Some(req) = requests.receive().context("receiving command requests")? {
+            let _command = tracing::info_span!("command", id = req.id).entered();
             match wire_command(&req, &params) {
-                Some(cmd) => link.submit(req.id, cmd, now),
+                Some(cmd) => {
+                    tracing::debug!(?cmd, "submitted to the link");
+                    link.submit(req.id, cmd, now)
+                }
                 None => {
                     tracing::warn!(
                         id = req.id,
@@ -167,6 +191,13 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
             }
         }
         link.poll(now);
+        // What goes out is on record before it is on the line.
+        if link.sent_record() != sent_saved {
+            sent_saved = link.sent_record();
+            sent_file
+                .write(&sent_saved)
+                .with_context(|| format!("writing {}", sent_path.display()))?;
+        }
         while let Some(f) = link.poll_transmit() {
             if let Some(n) = encode_frame(&f, &mut tx) {
                 port.write_all(&tx[..n])
@@ -176,12 +207,15 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
         while let Some(ev) = link.poll_event() {
             match ev {
                 HostEvent::Command { id, resolution } => {
+                    // The span names the command as the planner's does, so
+                    // one command can be followed through the logs.
+                    let _command = tracing::info_span!("command", id).entered();
                     if let Resolution::Done { outcome, .. } = resolution {
                         if outcome != Outcome::Completed {
-                            tracing::info!(id, ?outcome, "command ended early");
+                            tracing::debug!(?outcome, "command ended early");
                         }
                     } else if resolution != Resolution::Accepted {
-                        tracing::warn!(id, ?resolution, "command not done");
+                        tracing::warn!(?resolution, "command not done");
                     }
                     status_pub.send_copy(status_of(id, resolution))?;
                 }

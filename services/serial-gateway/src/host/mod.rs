@@ -14,6 +14,15 @@
 //! again with the same ID and the firmware answers from its cache. When the
 //! boot epoch changes, every command that was sent becomes indeterminate:
 //! it is reported, never replayed blindly.
+//!
+//! The same holds across a restart of the gateway itself: before a command
+//! goes out, [`HostLink::sent_record`] names the board and the highest ID
+//! sent to it, for the shell to persist. A gateway started again is told it
+//! ([`HostLink::remember`]); an ID up to that one, asked for again (the
+//! planner's re-ask, the supervisor's replay), is sent only to the same
+//! board, whose cache answers it; a board that has reset since gets none
+//! of them: they are indeterminate. So motions wait until the board has
+//! been heard and its epoch is known.
 
 use std::collections::VecDeque;
 
@@ -159,6 +168,17 @@ struct Pending {
 /// Final outcomes kept to answer a repeated submission.
 const RECENT: usize = 64;
 
+/// The board a gateway sent commands to, and the highest ID it sent there:
+/// what a gateway started again must know, so that it never sends an ID
+/// that may have run to a board that has lost its memory since.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct SentRecord {
+    /// The board's epoch.
+    pub epoch: u32,
+    /// The highest command ID sent to it.
+    pub last_id: u64,
+}
+
 /// The host side of the link.
 pub struct HostLink {
     config: HostConfig,
@@ -176,6 +196,10 @@ pub struct HostLink {
     out: VecDeque<HostFrame>,
     events: VecDeque<HostEvent>,
     stats: HostStats,
+    /// What an earlier gateway sent, if it said.
+    before: Option<SentRecord>,
+    /// What this one has sent.
+    sent: Option<SentRecord>,
 }
 
 impl HostLink {
@@ -197,7 +221,30 @@ impl HostLink {
             out: VecDeque::new(),
             events: VecDeque::new(),
             stats: HostStats::default(),
+            before: None,
+            sent: None,
         }
+    }
+
+    /// Tells the link what an earlier gateway sent (its persisted
+    /// [`HostLink::sent_record`]). Call it before submitting anything.
+    pub fn remember(&mut self, before: SentRecord) {
+        self.before = Some(before);
+        self.sent = Some(before);
+    }
+
+    /// The board commands were sent to and the highest ID sent to it, as
+    /// soon as a command is queued for sending: persist it before writing
+    /// the frames of [`HostLink::poll_transmit`] to the line.
+    pub fn sent_record(&self) -> Option<SentRecord> {
+        self.sent
+    }
+
+    /// Whether an earlier gateway may have sent `id` to a board other than
+    /// the one connected now (which has then never seen it).
+    fn sent_to_another_board(&self, id: u64) -> bool {
+        self.before
+            .is_some_and(|b| id <= b.last_id && self.epoch.is_some_and(|e| e != b.epoch))
     }
 
     /// Counters.
@@ -244,6 +291,17 @@ impl HostLink {
             phase: Phase::Queued,
             ticks_at_ack: None,
         };
+        if command != Command::Stop && self.sent_to_another_board(id) {
+            self.stats.indeterminate += 1;
+            self.resolve(
+                id,
+                Resolution::Indeterminate {
+                    ticks_left: 0,
+                    ticks_right: 0,
+                },
+            );
+            return;
+        }
         if command == Command::Stop {
             self.transmit_command(&mut p, now, 1);
             self.stops.push(p);
@@ -254,6 +312,16 @@ impl HostLink {
     }
 
     fn transmit_command(&mut self, p: &mut Pending, now: u64, tries: u32) {
+        if let (Some(epoch), true) = (self.epoch, p.command != Command::Stop) {
+            let last_id = self
+                .sent
+                .filter(|s| s.epoch == epoch)
+                .map_or(0, |s| s.last_id);
+            self.sent = Some(SentRecord {
+                epoch,
+                last_id: last_id.max(p.id),
+            });
+        }
         let timeout =
             (self.config.retransmit_ms << (tries - 1).min(10)).min(self.config.max_backoff_ms);
         p.phase = Phase::Sent {
@@ -273,11 +341,28 @@ impl HostLink {
     }
 
     fn advance(&mut self, now: u64) {
-        if self.inflight.is_none() {
-            if let Some(mut p) = self.queue.pop_front() {
-                self.transmit_command(&mut p, now, 1);
-                self.inflight = Some(p);
+        // Motions go only to a board that has been heard: the record of
+        // what was sent names its epoch.
+        if self.epoch.is_none() {
+            return;
+        }
+        while self.inflight.is_none() {
+            let Some(mut p) = self.queue.pop_front() else {
+                break;
+            };
+            if self.sent_to_another_board(p.id) {
+                self.stats.indeterminate += 1;
+                self.resolve(
+                    p.id,
+                    Resolution::Indeterminate {
+                        ticks_left: 0,
+                        ticks_right: 0,
+                    },
+                );
+                continue;
             }
+            self.transmit_command(&mut p, now, 1);
+            self.inflight = Some(p);
         }
     }
 
@@ -431,6 +516,8 @@ impl HostLink {
         self.events.push_back(HostEvent::Epoch { old, new });
         self.armed = false;
         if old.is_none() {
+            // The first board heard: what waited for it goes out now.
+            self.advance(now);
             return;
         }
         // The board lost its memory: whatever was sent may have run in part.

@@ -207,3 +207,48 @@ fn the_poll_timeout_names_the_next_heartbeat_and_the_next_retransmission() {
         .any(|f| matches!(f, HostFrame::Command { id: 7, .. }));
     assert!(resent, "retransmitted when the timeout said");
 }
+
+#[test]
+fn ids_an_earlier_gateway_sent_go_only_to_the_same_board() {
+    let forward = Command::Forward { ticks: 1_000 };
+    let epoch = Device::new(DeviceConfig::new(11)).epoch();
+    // The board that ran them reset since: none of them is sent again.
+    let mut r = Rig::new();
+    r.host.remember(SentRecord {
+        epoch: epoch.wrapping_add(1),
+        last_id: 10,
+    });
+    // Asked for before the board is heard: it waits to learn which board.
+    r.host.submit(9, forward, r.now);
+    assert!(
+        !std::iter::from_fn(|| r.host.poll_transmit())
+            .any(|f| matches!(f, HostFrame::Command { .. })),
+        "no motion before the board is heard"
+    );
+    r.run(200);
+    r.host.submit(10, forward, r.now);
+    r.host.submit(11, forward, r.now);
+    r.run(3_000);
+    assert_eq!(r.executed, [11], "9 and 10 may have run on the old board");
+    for id in [9, 10] {
+        assert!(matches!(
+            r.finals(id)[..],
+            [Resolution::Indeterminate { .. }]
+        ));
+    }
+    assert_eq!(
+        r.host.sent_record(),
+        Some(SentRecord { epoch, last_id: 11 })
+    );
+    // The same board: its cache answers a repeat, so it is sent.
+    let mut same = Rig::new();
+    same.host.remember(SentRecord { epoch, last_id: 10 });
+    same.run(200);
+    same.host.submit(10, forward, same.now);
+    same.run(3_000);
+    assert_eq!(
+        same.executed,
+        [10],
+        "a board that never saw it runs it once"
+    );
+}
