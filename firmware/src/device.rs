@@ -50,7 +50,7 @@ impl DeviceConfig {
             epoch: epoch.max(1),
             params: RobotParams::THESIS,
             deadman_ms: 500,
-            report_period_ms: 50,
+            report_period_ms: tankerino_model::robot::REPORT_PERIOD_MS,
         }
     }
 }

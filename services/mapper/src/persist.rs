@@ -20,7 +20,6 @@
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
-use tankerino_firmware::link::crc32;
 use tankerino_map::{encode_gray16, encode_gray8, encode_png, MapYaml};
 
 use crate::grid::{Geometry, Layers, Progress, CLAMP};
@@ -99,6 +98,12 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> PersistError + '_ {
         path: path.to_path_buf(),
         source,
     }
+}
+
+/// The CRC-32 (IEEE 802.3, reflected, as zlib and the firmware's link
+/// compute it) the metadata keeps of each layer image.
+fn crc32(bytes: &[u8]) -> u32 {
+    crc32fast::hash(bytes)
 }
 
 fn corrupt(m: impl Into<String>) -> PersistError {
@@ -455,6 +460,13 @@ mod tests {
         let e = load(&meta).unwrap_err();
         assert!(e.to_string().contains("7 x 5"), "{e}");
         std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    #[test]
+    fn the_image_checksum_is_the_standard_crc32() {
+        // The check value of CRC-32/ISO-HDLC: files saved before keep loading.
+        assert_eq!(crc32(b"123456789"), 0xCBF4_3926);
+        assert_eq!(crc32(b""), 0);
     }
 
     #[test]

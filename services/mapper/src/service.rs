@@ -6,10 +6,10 @@ use anyhow::Context;
 use serde::{Deserialize, Serialize};
 use tankerino_config::write_atomic;
 use tankerino_config::MissionConfig;
-use tankerino_firmware::device::DeviceConfig;
 use tankerino_ipc_types::open::{create_node, Heartbeats, Ports, HEARTBEAT_PERIOD};
 use tankerino_ipc_types::wake::{wait, waitset};
 use tankerino_ipc_types::{Pose, TILE_SIZE};
+use tankerino_model::robot::REPORT_PERIOD_MS;
 use tankerino_model::stats::{Histogram, TimingSummary};
 
 use crate::grid::Layers;
@@ -158,7 +158,7 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
     let mut clock = MissionClock::resume(layers.progress().last().map_or(0, |p| p.time_ms));
     let mut saved_revision = layers.revision();
     let saver = Saver::start(state_path.clone());
-    let report_period_ms = DeviceConfig::new(0).report_period_ms;
+    let report_period_ms = REPORT_PERIOD_MS;
     let mut throughput = Throughput::default();
     let timing_path = cfg.state_file(TIMING_FILE);
     let save_timing = |t: &Throughput| -> anyhow::Result<()> {
