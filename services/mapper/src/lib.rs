@@ -5,14 +5,13 @@
 //! percentages over time; publishes the layers as tiles and persists them
 //! (PNG layers and a metadata file) so that a restart loses nothing.
 //!
+//! The layers and their saved form are the `tankerino-map-layers` crate,
+//! which the reports read too; they are re-exported here.
+//!
 //! - [`grid`]: the layers and their sans-IO update rules.
-//! - [`sensors`]: where each range sensor sits on the robot (the shared
-//!   sensor model, `tankerino_model::sensors`).
 //! - [`persist`]: the layers as PNG images with a JSON metadata file.
 //! - [`service`]: the process shell: pairs each report with its own pose,
 //!   publishes tiles, saves on a thread of its own.
 
-pub mod grid;
-pub mod persist;
-pub mod sensors;
+pub use tankerino_map_layers::{grid, persist};
 pub mod service;

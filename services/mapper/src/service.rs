@@ -12,13 +12,11 @@ use tankerino_ipc_types::{Pose, TILE_SIZE};
 use tankerino_model::robot::REPORT_PERIOD_MS;
 use tankerino_model::stats::{Histogram, TimingSummary};
 
+use tankerino_model::sensors::rays;
+
 use crate::grid::Layers;
 use crate::persist;
-use crate::sensors::rays;
-
-/// Metadata file of the persisted layers in the mission state (the layer
-/// images sit beside it, see [`crate::persist`]).
-pub const STATE_FILE: &str = "map-layers.json";
+pub use crate::persist::STATE_FILE;
 /// The explored and visited percentages are recorded this often, mission time.
 const PROGRESS_EVERY_MS: u64 = 10_000;
 /// A pose jump longer than this is a correction, not motion: the disk is

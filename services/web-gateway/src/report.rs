@@ -159,8 +159,8 @@ impl ReportData {
         let mut notes = Vec::new();
         let layers_file = data_dir
             .join("state")
-            .join(tankerino_mapper::service::STATE_FILE);
-        let map = match tankerino_mapper::persist::load(&layers_file) {
+            .join(tankerino_map_layers::persist::STATE_FILE);
+        let map = match tankerino_map_layers::persist::load(&layers_file) {
             Ok(layers) => {
                 let geometry = MapGeometry {
                     width: layers.width() as u32,

@@ -20,10 +20,13 @@
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
-use tankerino_map::{encode_gray16, encode_gray8, encode_png, MapYaml};
+use tankerino_map::{encode_gray16, encode_gray8, encode_png, write_atomic, MapYaml};
 
 use crate::grid::{Geometry, Layers, Progress, CLAMP};
 
+/// The metadata file of the mapper's layers in the mission state
+/// (`DATA/state/`); the layer images sit beside it.
+pub const STATE_FILE: &str = "map-layers.json";
 /// The metadata's format name.
 const FORMAT: &str = "tankerino-map-layers";
 /// The metadata's format version.
@@ -225,7 +228,7 @@ pub fn save(meta: &Path, l: &Layers) -> Result<u64, PersistError> {
     let file = |name: &str, bytes: &[u8]| -> Result<LayerFile, PersistError> {
         let file = format!("{stem}.{name}.png");
         let path = dir.join(&file);
-        tankerino_config::write_atomic(&path, bytes).map_err(io(&path))?;
+        write_atomic(&path, bytes).map_err(io(&path))?;
         Ok(LayerFile {
             file,
             crc32: crc32(bytes),
@@ -240,7 +243,7 @@ pub fn save(meta: &Path, l: &Layers) -> Result<u64, PersistError> {
     let yaml_name = format!("{stem}.occupancy.yaml");
     let yaml = MapYaml::for_map(&occupancy_map, &layers.occupancy.file).to_text();
     let yaml_path = dir.join(&yaml_name);
-    tankerino_config::write_atomic(&yaml_path, yaml.as_bytes()).map_err(io(&yaml_path))?;
+    write_atomic(&yaml_path, yaml.as_bytes()).map_err(io(&yaml_path))?;
     let m = Meta {
         format: FORMAT.into(),
         version: VERSION,
@@ -256,7 +259,7 @@ pub fn save(meta: &Path, l: &Layers) -> Result<u64, PersistError> {
         progress: l.progress().to_vec(),
     };
     let text = serde_json::to_vec_pretty(&m).expect("metadata serialises");
-    tankerino_config::write_atomic(meta, &text).map_err(io(meta))?;
+    write_atomic(meta, &text).map_err(io(meta))?;
     remove_other_generations(dir, &prefix(meta), generation);
     Ok(generation)
 }
@@ -361,8 +364,8 @@ pub fn load(meta: &Path) -> Result<Layers, PersistError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sensors::Ray;
     use tankerino_map::{Cell, GridMap};
+    use tankerino_model::sensors::Ray;
 
     fn dir(name: &str) -> PathBuf {
         let d = std::env::temp_dir().join(format!("tk-persist-{name}-{}", std::process::id()));
