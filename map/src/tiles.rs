@@ -4,7 +4,8 @@
 //! The mapper publishes its grid as tiles (ipc-types' `TileHeader` and one
 //! byte per cell). Each tile names the whole map's [`MapGeometry`] and its
 //! own [`TileRect`]; a tile whose geometry differs from the map's starts a
-//! new map. A receiver checks each tile with [`TileAssembly::accept`]:
+//! new map. A receiver checks each tile ([`MapGeometry::check`],
+//! [`TileRect::check`]):
 //!
 //! - the geometry is usable: at least one cell, at most [`MAX_CELLS`]
 //!   (the limit the loader has too, so every map that loads can be sent),
@@ -14,9 +15,10 @@
 //!   the tile size, the last ones clipped) has been covered by a tile.
 //!
 //! A refused tile changes nothing, not even the map it would have replaced.
-//! [`GridAssembler`] keeps the occupancy as a [`GridMap`] (the planner's
-//! view); the web gateway keeps every cell byte in its own chunked grid and
-//! applies the same rules through [`TileAssembly`].
+//! [`GridAssembler`] keeps the occupancy as a [`GridMap`] and hands it out
+//! once complete (the planner's view); the web gateway keeps every cell
+//! byte in its own chunked grid, shown before it is complete, and checks
+//! its tiles with the same [`MapGeometry`] and [`TileRect`].
 //!
 //! A cell byte's low two bits are its occupancy as a [`Cell`] value
 //! (ipc-types' `cell_bits::OCCUPANCY`); [`GridAssembler`] ignores the
@@ -169,7 +171,7 @@ pub enum TileError {
 
 /// What [`TileAssembly::accept`] found.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Accepted {
+enum Accepted {
     /// The tile belongs to the current map.
     SameMap,
     /// The tile starts a new map (the first tile, or another geometry):
@@ -179,7 +181,7 @@ pub enum Accepted {
 
 /// The current map's geometry and which of its tile slots have come.
 #[derive(Debug, Clone)]
-pub struct TileAssembly {
+struct TileAssembly {
     tile_size: u32,
     geometry: Option<MapGeometry>,
     slots_x: u32,
@@ -190,7 +192,7 @@ pub struct TileAssembly {
 impl TileAssembly {
     /// No map yet; the map is cut into slots of `tile_size` cells a side
     /// (the mapper's tile size; at least 1).
-    pub fn new(tile_size: u32) -> Self {
+    fn new(tile_size: u32) -> Self {
         Self {
             tile_size: tile_size.max(1),
             geometry: None,
@@ -203,7 +205,7 @@ impl TileAssembly {
     /// Checks a tile of a map of `geometry` with `payload_len` bytes; on
     /// success notes the slots it covers whole and says whether it starts
     /// a new map. A refused tile changes nothing.
-    pub fn accept(
+    fn accept(
         &mut self,
         geometry: MapGeometry,
         tile: TileRect,
@@ -247,18 +249,13 @@ impl TileAssembly {
         }
     }
 
-    /// The current map's geometry, once a tile was accepted.
-    pub fn geometry(&self) -> Option<MapGeometry> {
-        self.geometry
-    }
-
     /// Tile slots covered so far, and how many the map has.
-    pub fn progress(&self) -> (usize, usize) {
+    fn progress(&self) -> (usize, usize) {
         (self.seen_count, self.seen.len())
     }
 
     /// Whether every tile slot of the current map has been covered.
-    pub fn is_complete(&self) -> bool {
+    fn is_complete(&self) -> bool {
         !self.seen.is_empty() && self.seen_count == self.seen.len()
     }
 }
@@ -282,8 +279,8 @@ impl GridAssembler {
         }
     }
 
-    /// Applies one tile (see [`TileAssembly::accept`]); a refused tile
-    /// changes nothing.
+    /// Applies one tile, checked as the module documentation says; a
+    /// refused tile changes nothing.
     pub fn add(
         &mut self,
         geometry: MapGeometry,
@@ -309,11 +306,6 @@ impl GridAssembler {
             self.changed = true;
         }
         Ok(())
-    }
-
-    /// The tile rules' state: geometry and slots covered.
-    pub fn assembly(&self) -> &TileAssembly {
-        &self.assembly
     }
 
     /// The map, if it is complete and changed since it was last taken.
@@ -373,13 +365,13 @@ mod tests {
                 got: 9
             })
         ));
-        assert_eq!(a.assembly().geometry(), None, "nothing was accepted");
+        assert_eq!(a.assembly.geometry, None, "nothing was accepted");
         // A refused tile of another geometry keeps the map there is.
         a.add(g, rect(0, 0, 1, 1), &[1]).unwrap();
         assert!(a
             .add(geometry(50, 50), rect(49, 49, 2, 2), &[1; 4])
             .is_err());
-        assert_eq!(a.assembly().geometry(), Some(g));
+        assert_eq!(a.assembly.geometry, Some(g));
     }
 
     #[test]
@@ -426,9 +418,9 @@ mod tests {
             assert!(a.take_if_changed().is_none(), "incomplete after {i} tiles");
             let payload = vec![*cell; (t.width * t.height) as usize];
             a.add(g, *t, &payload).unwrap();
-            assert_eq!(a.assembly().progress(), (i + 1, 4));
+            assert_eq!(a.assembly.progress(), (i + 1, 4));
         }
-        assert!(a.assembly().is_complete());
+        assert!(a.assembly.is_complete());
         let map = a.take_if_changed().expect("complete");
         assert_eq!((map.width(), map.height()), (100, 70));
         assert_eq!(map.get(99, 69), Cell::Occupied);
@@ -448,9 +440,9 @@ mod tests {
         let mut a = GridAssembler::new(8);
         a.add(g, rect(0, 0, 8, 7), &[1; 56]).unwrap();
         a.add(g, rect(4, 0, 5, 8), &[1; 40]).unwrap();
-        assert_eq!(a.assembly().progress(), (0, 4), "no slot covered whole");
+        assert_eq!(a.assembly.progress(), (0, 4), "no slot covered whole");
         a.add(g, rect(0, 0, 10, 10), &[1; 100]).unwrap();
-        assert!(a.assembly().is_complete());
+        assert!(a.assembly.is_complete());
         assert!(a.take_if_changed().is_some());
         let moved = MapGeometry { origin_x: 1.0, ..g };
         let mut t = TileAssembly::new(8);
@@ -458,7 +450,7 @@ mod tests {
         assert_eq!(t.accept(g, rect(1, 0, 1, 1), 1), Ok(Accepted::SameMap));
         assert_eq!(t.accept(moved, rect(0, 0, 1, 1), 1), Ok(Accepted::NewMap));
         a.add(moved, rect(8, 8, 2, 2), &[2; 4]).unwrap();
-        assert_eq!(a.assembly().progress(), (1, 4));
+        assert_eq!(a.assembly.progress(), (1, 4));
         assert!(a.take_if_changed().is_none(), "a new map, incomplete");
     }
 

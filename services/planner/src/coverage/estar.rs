@@ -59,9 +59,9 @@ use crate::moves::fillet;
 pub struct EstarPlanner;
 
 impl EstarPlanner {
-    /// The planner with its defaults.
+    /// The planner.
     pub fn new() -> Self {
-        Self::default()
+        Self
     }
 
     /// A session for driving the plan online: see [`EstarSession`].
