@@ -276,6 +276,7 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
         waits.attach_notification(&truth_sub)?,
         waits.attach_notification(&link_sub)?,
     ];
+    let progress = Progress::new();
     let interrupted = loop {
         let mut next = supervision.next_deadline(&supervisor);
         if let Some(at) = schedule.as_ref().and_then(KillSchedule::next_at) {
@@ -305,6 +306,9 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
             seen.add_link(*s);
         }
         let sim_ms = seen.truth.map(|t| t.sim_time_ms).unwrap_or(0);
+        if let (Some(t), false) = (&seen.truth, reported_completion) {
+            progress.show(t);
+        }
         if let Some(s) = schedule.as_mut() {
             // Kill times are wall-clock: processes die in real time, and the
             // restart intensity is counted in real time too.
@@ -323,6 +327,7 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
         }
         if completed_at.is_some_and(|t| t.elapsed() >= COMPLETION_GRACE) && !reported_completion {
             reported_completion = true;
+            progress.finish();
             eprintln!(
                 "tankerino: mission completed after {:.0} simulated seconds",
                 sim_ms as f64 / 1000.0
@@ -353,6 +358,7 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
             break false;
         }
     };
+    progress.finish();
     if interrupted {
         eprintln!("tankerino: stopping");
     }
@@ -531,5 +537,42 @@ fn build_report(
             deadman_latency_max_ms: truth.deadman_latency_max_ms,
         },
         supervisor: supervisor.clone(),
+    }
+}
+
+/// The mission's progress line on a terminal (nothing when standard error
+/// is not one): the share of the lawn mowed by the ground truth, the
+/// simulated time, and the time left at the pace so far.
+struct Progress(indicatif::ProgressBar);
+
+impl Progress {
+    fn new() -> Self {
+        let bar = indicatif::ProgressBar::with_draw_target(
+            Some(1000),
+            indicatif::ProgressDrawTarget::stderr_with_hz(4),
+        );
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(
+                "mowing [{bar:30}] {msg}, {elapsed} so far, about {eta} left",
+            )
+            .expect("the template is valid")
+            .progress_chars("=> "),
+        );
+        Self(bar)
+    }
+
+    fn show(&self, truth: &GroundTruth) {
+        let reachable = truth.reachable_cells.max(1) as f64;
+        let share = truth.mowed_cells as f64 / reachable;
+        self.0.set_position((share * 1000.0).round() as u64);
+        self.0.set_message(format!(
+            "{:.1} % mowed, {:.0} simulated minutes",
+            share * 100.0,
+            truth.sim_time_ms as f64 / 60_000.0
+        ));
+    }
+
+    fn finish(&self) {
+        self.0.finish_and_clear();
     }
 }

@@ -309,6 +309,13 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
         for o in outputs {
             match o {
                 Output::Request { request, first } => {
+                    let _command = tracing::info_span!("command", id = request.id).entered();
+                    tracing::debug!(
+                        kind = request.kind,
+                        value = request.value,
+                        first,
+                        "requested"
+                    );
                     if first {
                         unresolved.insert(request.id, request);
                         save_unresolved(&unresolved)?;
@@ -322,6 +329,8 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
                         .context("publishing a command request")?;
                 }
                 Output::Final { id, state } => {
+                    let _command = tracing::info_span!("command", id).entered();
+                    tracing::debug!(?state, "ended");
                     // Logged before it is forgotten: a kill in between
                     // means asking again and logging it twice, not losing it.
                     log_line(&mut log, &format!("fin {} {}\n", id, state as u8))?;
