@@ -22,10 +22,10 @@ fn frame_len<T: bincode::Encode>(msg: &T) -> usize {
     encode_frame(msg, &mut buf).expect("fits")
 }
 
+/// The `p`th percentile (nearest rank) of `v`, which it sorts.
 fn percentile(v: &mut [u64], p: usize) -> u64 {
     v.sort_unstable();
-    let rank = (p * v.len()).div_ceil(100).clamp(1, v.len());
-    v[rank - 1]
+    tankerino_model::stats::percentile(v, p)
 }
 
 struct Run {

@@ -6,7 +6,10 @@
 //! sensor reports and the commands' outcomes.
 //!
 //! - [`host`]: the host side of the link protocol, a sans-IO state machine.
+//! - [`codes`]: the firmware's outcome and refusal codes as the ones
+//!   `tankerino-ipc-types` defines for a command's status.
 //! - [`service`]: the process shell (serial port and iceoryx2 I/O).
 
+pub mod codes;
 pub mod host;
 pub mod service;

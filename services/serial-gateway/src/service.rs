@@ -14,9 +14,10 @@ use tankerino_firmware::link::{
 use tankerino_ipc_types::open::{create_node, Heartbeats, Ports, HEARTBEAT_PERIOD};
 use tankerino_ipc_types::wake::{wait, waitset, Readable};
 use tankerino_ipc_types::{
-    CommandKind, CommandRequest, CommandState, CommandStatus, LinkStats, SensorReport,
+    CommandKind, CommandRequest, CommandState, CommandStatus, RefusalReason, SensorReport,
 };
 
+use crate::codes;
 use crate::host::{HostConfig, HostEvent, HostLink, Resolution, SentRecord};
 
 /// The record of the commands sent (state directory), see
@@ -58,8 +59,13 @@ fn status_of(id: u64, r: Resolution) -> CommandStatus {
             outcome,
             ticks_left,
             ticks_right,
-        } => (CommandState::Done, outcome as u8, ticks_left, ticks_right),
-        Resolution::Refused(reason) => (CommandState::Refused, reason as u8, 0, 0),
+        } => (
+            CommandState::Done,
+            codes::outcome(outcome) as u8,
+            ticks_left,
+            ticks_right,
+        ),
+        Resolution::Refused(reason) => (CommandState::Refused, codes::refusal(reason) as u8, 0, 0),
         Resolution::Indeterminate {
             ticks_left,
             ticks_right,
@@ -158,7 +164,7 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
                     status_pub.send_copy(CommandStatus {
                         id: req.id,
                         state: CommandState::Refused as u8,
-                        reason: tankerino_firmware::link::NakReason::UnknownCommand as u8,
+                        reason: RefusalReason::UnknownCommand as u8,
                         ..Default::default()
                     })?;
                 }
@@ -245,22 +251,10 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
         }
         if now >= next_stats {
             next_stats = now + 200;
-            let s = link.stats();
-            stats_pub.send_copy(LinkStats {
-                connected: link.is_connected(now),
-                epoch: link.epoch().unwrap_or(0),
-                commands: s.commands,
-                sent: s.sent,
-                received: s.received,
-                reports: s.reports,
-                acks: s.acks,
-                naks: s.naks,
-                done: s.done,
-                retransmits: s.retransmits,
-                bad_frames: s.bad_frames,
-                undelivered: s.undelivered,
-                indeterminate: s.indeterminate,
-            })?;
+            let stats = link
+                .stats()
+                .to_stats(link.is_connected(now), link.epoch().unwrap_or(0));
+            stats_pub.send_copy(stats)?;
         }
         if beat {
             beats.beat()?;

@@ -17,7 +17,8 @@
 use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
-use tankerino_ipc_types::{CommandKind, CommandRequest, LinkStats, MissionState};
+use tankerino_ipc_types::{CommandKind, CommandRequest, MissionState};
+use tankerino_model::link::LinkCounters;
 
 use crate::map::{MapGeometry, MapGrid};
 use crate::mirror::Snapshot;
@@ -108,48 +109,6 @@ impl CommandCounts {
     }
 }
 
-/// The serial gateway's link counters, as last seen.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
-pub struct LinkTotals {
-    /// Frames sent to the robot.
-    pub sent: u64,
-    /// Valid frames received.
-    pub received: u64,
-    /// Sensor reports received.
-    pub reports: u64,
-    /// ACKs.
-    pub acks: u64,
-    /// NAKs.
-    pub naks: u64,
-    /// DONE answers.
-    pub done: u64,
-    /// Retransmissions.
-    pub retransmits: u64,
-    /// Frames dropped as corrupt.
-    pub bad_frames: u64,
-    /// Commands given up.
-    pub undelivered: u64,
-    /// Commands made indeterminate by a robot reset.
-    pub indeterminate: u64,
-}
-
-impl From<&LinkStats> for LinkTotals {
-    fn from(l: &LinkStats) -> Self {
-        Self {
-            sent: l.sent,
-            received: l.received,
-            reports: l.reports,
-            acks: l.acks,
-            naks: l.naks,
-            done: l.done,
-            retransmits: l.retransmits,
-            bad_frames: l.bad_frames,
-            undelivered: l.undelivered,
-            indeterminate: l.indeterminate,
-        }
-    }
-}
-
 /// The map's cell counts at one mission time.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Sample {
@@ -223,7 +182,7 @@ pub struct Record {
     /// Commands requested, by kind.
     pub commands: CommandCounts,
     /// The link counters, as last seen.
-    pub link: Option<LinkTotals>,
+    pub link: Option<LinkCounters>,
     /// The latest mission time seen, seconds.
     pub last_t_s: f64,
 }
@@ -316,7 +275,7 @@ impl Recorder {
             self.record.commands = snapshot.commands;
             self.dirty = true;
         }
-        let link = snapshot.link.map(|l| LinkTotals::from(&l.value));
+        let link = snapshot.link.map(|l| LinkCounters::from(&l.value));
         if link.is_some() && link != self.record.link {
             self.record.link = link;
             self.dirty = true;

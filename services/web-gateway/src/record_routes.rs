@@ -207,7 +207,7 @@ pub async fn report_document(State(state): State<AppState>) -> Response {
     let record = recorder.record();
     let link = snapshot
         .link
-        .map(|l| crate::record::LinkTotals::from(&l.value));
+        .map(|l| tankerino_model::link::LinkCounters::from(&l.value));
     let messages = report::messages(t, link.as_ref(), &snapshot.commands);
     let geometry = snapshot.map.as_ref().map(|m| m.geometry());
     let layers = snapshot

@@ -20,10 +20,11 @@
 use std::path::Path;
 
 use serde_json::{json, Value};
+use tankerino_model::link::LinkCounters;
 
 use crate::b64::png_data_uri;
 use crate::map::{Layer, MapGeometry, MapGrid};
-use crate::record::{CommandCounts, LinkTotals, Record};
+use crate::record::{CommandCounts, Record};
 use crate::recording::{load_record, read_snapshot, RECORD_DIR};
 
 /// The report page; the offline form replaces [`DATA_SLOT`] with the
@@ -63,17 +64,11 @@ const LAYER_TITLES: [(Layer, &str); 4] = [
 ];
 
 /// The messages overview section.
-pub fn messages(duration_s: f64, link: Option<&LinkTotals>, commands: &CommandCounts) -> Value {
-    let l = link.copied();
+pub fn messages(duration_s: f64, link: Option<&LinkCounters>, commands: &CommandCounts) -> Value {
     let c = commands;
     json!({
         "duration_s": duration_s,
-        "link": l.map(|l| json!({
-            "sent": l.sent, "received": l.received, "reports": l.reports,
-            "acks": l.acks, "naks": l.naks, "done": l.done,
-            "retransmits": l.retransmits, "bad_frames": l.bad_frames,
-            "undelivered": l.undelivered, "indeterminate": l.indeterminate,
-        })),
+        "link": link,
         "commands": {
             "total": c.total(),
             "turns": c.left + c.right, "left": c.left, "right": c.right,

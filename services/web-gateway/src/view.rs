@@ -13,6 +13,7 @@ use tankerino_ipc_types::{
     report_flags, CommandKind, GroundTruth, LinkStats, MissionState, OperatorAction, PathPoint,
     SensorReport, ServiceRunState,
 };
+use tankerino_model::link::LinkCounters;
 
 use crate::mirror::{PlanPath, Snapshot, Stamped};
 use crate::record::{CommandCounts, Record};
@@ -189,28 +190,9 @@ pub struct LinkView {
     pub connected: bool,
     /// The robot's boot epoch.
     pub epoch: u32,
-    /// Command requests received.
-    pub commands: u64,
-    /// Frames sent.
-    pub sent: u64,
-    /// Valid frames received.
-    pub received: u64,
-    /// Sensor reports received.
-    pub reports: u64,
-    /// ACKs.
-    pub acks: u64,
-    /// NAKs.
-    pub naks: u64,
-    /// DONE answers.
-    pub done: u64,
-    /// Retransmissions.
-    pub retransmits: u64,
-    /// Frames dropped as corrupt.
-    pub bad_frames: u64,
-    /// Commands given up.
-    pub undelivered: u64,
-    /// Commands made indeterminate by a robot reset.
-    pub indeterminate: u64,
+    /// The counters, as fields of this object.
+    #[serde(flatten)]
+    pub counters: LinkCounters,
     /// Age of the counters.
     pub age_ms: u64,
 }
@@ -496,17 +478,7 @@ fn link(l: &LinkStats, age_ms: u64) -> LinkView {
     LinkView {
         connected: l.connected,
         epoch: l.epoch,
-        commands: l.commands,
-        sent: l.sent,
-        received: l.received,
-        reports: l.reports,
-        acks: l.acks,
-        naks: l.naks,
-        done: l.done,
-        retransmits: l.retransmits,
-        bad_frames: l.bad_frames,
-        undelivered: l.undelivered,
-        indeterminate: l.indeterminate,
+        counters: LinkCounters::from(l),
         age_ms,
     }
 }

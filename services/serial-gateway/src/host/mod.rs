@@ -29,6 +29,7 @@ use std::collections::VecDeque;
 use tankerino_firmware::link::{
     Command, DeviceFrame, DeviceMsg, HostFrame, NakReason, Outcome, Report,
 };
+use tankerino_model::link::LinkCounters;
 
 /// Timing and retry settings.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -122,33 +123,6 @@ pub enum HostEvent {
     },
 }
 
-/// Counters of the link.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct HostStats {
-    /// Commands submitted.
-    pub commands: u64,
-    /// Frames sent.
-    pub sent: u64,
-    /// Valid frames received.
-    pub received: u64,
-    /// Reports received.
-    pub reports: u64,
-    /// ACKs received.
-    pub acks: u64,
-    /// NAKs received.
-    pub naks: u64,
-    /// DONEs received.
-    pub done: u64,
-    /// Command retransmissions.
-    pub retransmits: u64,
-    /// Garbled frames seen (here or reported by the firmware).
-    pub bad_frames: u64,
-    /// Commands given up.
-    pub undelivered: u64,
-    /// Commands made indeterminate by a reset.
-    pub indeterminate: u64,
-}
-
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Phase {
     Queued,
@@ -195,7 +169,7 @@ pub struct HostLink {
     heartbeat_seq: u32,
     out: VecDeque<HostFrame>,
     events: VecDeque<HostEvent>,
-    stats: HostStats,
+    stats: LinkCounters,
     /// What an earlier gateway sent, if it said.
     before: Option<SentRecord>,
     /// What this one has sent.
@@ -220,7 +194,7 @@ impl HostLink {
             heartbeat_seq: 0,
             out: VecDeque::new(),
             events: VecDeque::new(),
-            stats: HostStats::default(),
+            stats: LinkCounters::default(),
             before: None,
             sent: None,
         }
@@ -247,8 +221,8 @@ impl HostLink {
             .is_some_and(|b| id <= b.last_id && self.epoch.is_some_and(|e| e != b.epoch))
     }
 
-    /// Counters.
-    pub fn stats(&self) -> HostStats {
+    /// The link's counters since this link started.
+    pub fn stats(&self) -> LinkCounters {
         self.stats
     }
 
