@@ -65,8 +65,8 @@ pub struct RobotParams {
 impl RobotParams {
     /// The thesis robot: about 680 ticks per centimetre, a 30 cm wheel base.
     pub const THESIS: RobotParams = RobotParams {
-        ticks_per_m: 68_000.0,
-        wheel_base_m: 0.30,
+        ticks_per_m: tankerino_model::robot::TICKS_PER_M,
+        wheel_base_m: tankerino_model::robot::WHEEL_BASE_M,
         cruise_duty: 200,
         slow_duty: 90,
         slow_zone_ticks: 3_400,

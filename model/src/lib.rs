@@ -4,8 +4,9 @@
 //! is `tankerino-ipc-types`' job, what crosses the serial line the
 //! firmware's `link`; this crate holds what every side computes alike.
 //!
-//! - [`robot`]: the device's timing that the firmware and the host agree
-//!   on (available without the standard library, for the firmware).
+//! - [`robot`]: the wheels' geometry and the device's timing that the
+//!   firmware and the host agree on (available without the standard
+//!   library, for the firmware).
 //! - [`angle`]: headings wrapped into one turn.
 //! - [`sensors`]: where the five ultrasonic sensors and the lidar sit, what
 //!   a reading means and how noisy the estimators take it to be.

@@ -1,7 +1,13 @@
-//! Facts about the robot's device that the firmware and the host side
-//! both rely on. This module needs no standard library: the firmware core
-//! uses it.
+//! Facts about the robot that the firmware and the host side both rely
+//! on: its wheels and the device's timing. This module needs no standard
+//! library: the firmware core uses it.
 
+/// Encoder ticks per metre of wheel travel of the thesis robot (about 680
+/// per centimetre): what the firmware converts distances with and the
+/// estimators convert ticks back with.
+pub const TICKS_PER_M: f32 = 68_000.0;
+/// Distance between the wheels' contact points of the thesis robot, metres.
+pub const WHEEL_BASE_M: f32 = 0.30;
 /// Period of the device's sensor reports, milliseconds (20 Hz): the
 /// firmware's default, and what the mapper expects when it counts the
 /// reports that never arrived.
@@ -14,5 +20,11 @@ mod tests {
     #[test]
     fn reports_come_at_20_hz() {
         assert_eq!(1000 / REPORT_PERIOD_MS, 20);
+    }
+
+    #[test]
+    fn the_thesis_robot_has_680_ticks_per_centimetre_on_a_30_cm_base() {
+        assert_eq!(TICKS_PER_M / 100.0, 680.0);
+        assert_eq!(WHEEL_BASE_M, 0.30);
     }
 }

@@ -47,6 +47,7 @@ use rand::rngs::SmallRng;
 use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
 use tankerino_model::angle::wrap;
+use tankerino_model::robot::{TICKS_PER_M, WHEEL_BASE_M};
 use tankerino_model::sensors::{beams, Beam};
 
 use crate::compass::CompassCalibration;
@@ -132,11 +133,10 @@ pub struct MclParams {
 
 impl Default for MclParams {
     fn default() -> Self {
-        let p = tankerino_firmware::hal::RobotParams::THESIS;
         Self {
             particles: 400,
-            ticks_per_m: p.ticks_per_m as f64,
-            wheel_base_m: p.wheel_base_m as f64,
+            ticks_per_m: TICKS_PER_M as f64,
+            wheel_base_m: WHEEL_BASE_M as f64,
             straight_slip: 0.06,
             straight_slip_sigma: 0.03,
             straight_slip_ramp_m: 0.2,

@@ -14,6 +14,7 @@
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 use tankerino_model::angle::wrap;
+use tankerino_model::robot::{TICKS_PER_M, WHEEL_BASE_M};
 
 /// Parameters of the odometry model.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -32,10 +33,9 @@ pub struct OdometryParams {
 
 impl Default for OdometryParams {
     fn default() -> Self {
-        let p = tankerino_firmware::hal::RobotParams::THESIS;
         Self {
-            ticks_per_m: p.ticks_per_m as f64,
-            wheel_base_m: p.wheel_base_m as f64,
+            ticks_per_m: TICKS_PER_M as f64,
+            wheel_base_m: WHEEL_BASE_M as f64,
             sigma_per_m: 0.02,
             sigma_per_rad: 0.03,
             drift_per_m: 0.02,
