@@ -12,16 +12,20 @@
 //! - [`decode_upload`]: decodes an uploaded PNG (with a resolution) or a
 //!   ROS map YAML with its image, under [`upload_limits`] checked before
 //!   any pixel is decoded, with CONTRACT.md's pixel rules
-//!   ([`crate::parse_png`]); a rotated map or one without a free cell is
-//!   refused.
+//!   ([`crate::parse_png`]); a YAML's numbers are checked as a PNG's and a
+//!   created map's are: a resolution of [`MIN_RESOLUTION_M`] to
+//!   [`MAX_RESOLUTION_M`], an origin within [`MAX_ORIGIN_M`] of 0, every
+//!   value finite; a rotated map or one without a free cell is refused.
 //! - [`write_map_server`]: `DIR/STEM.png` ([`crate::encode_png`]: free 254,
 //!   occupied 0, unknown 205) and then `DIR/STEM.yaml` naming it, each with
 //!   [`crate::write_atomic`], so the YAML never names a missing image.
 //!
 //! Maps made or uploaded here are at most [`MAX_NEW_MAP_CELLS`] cells,
 //! below the system's [`crate::MAX_CELLS`]: every map accepted here loads
-//! and is sent everywhere, and two uploads decoded at once stay within a
-//! Raspberry Pi's memory.
+//! and is sent everywhere. A keeper of maps makes, checks or uploads at
+//! most [`MAX_MAPS_IN_PROGRESS`] maps at once, so the maps in its memory
+//! stay within a Raspberry Pi's, and keeps at most [`MAX_SAVED_MAPS`], so
+//! its folder stays within the SD card.
 
 use std::path::{Path, PathBuf};
 
@@ -41,6 +45,15 @@ pub const MAX_RESOLUTION_M: f64 = 1.0;
 pub const MAX_UPLOAD_FILE: u64 = 8 << 20;
 /// Largest map created or uploaded, cells (a 400 m x 400 m lawn at 10 cm).
 pub const MAX_NEW_MAP_CELLS: u64 = 16_000_000;
+/// Farthest an uploaded map's origin may lie from the world's origin, along
+/// x and along y, metres (100 km).
+pub const MAX_ORIGIN_M: f64 = 100_000.0;
+/// Maps created, checked, uploaded or saved at once at most: the rest are
+/// refused while these are in progress (each may hold a map of
+/// [`MAX_NEW_MAP_CELLS`] cells and its encoded image).
+pub const MAX_MAPS_IN_PROGRESS: usize = 2;
+/// Saved maps kept at most: another is refused until one is removed.
+pub const MAX_SAVED_MAPS: usize = 100;
 
 const _: () = assert!(MAX_NEW_MAP_CELLS <= crate::MAX_CELLS);
 
@@ -185,11 +198,7 @@ pub fn decode_upload(upload: &Upload) -> Result<GridMap, ManageError> {
         .filter(|t| t.lines().any(|l| l.trim_start().starts_with("image")))
         .ok_or_else(|| MapError::UnknownFormat(PathBuf::from("upload")))?;
     let yaml = MapYaml::parse(text)?;
-    if yaml.origin[2] != 0.0 {
-        return Err(ManageError::Invalid(
-            "a rotated map (origin yaw other than 0) is not supported".into(),
-        ));
-    }
+    check_yaml(&yaml)?;
     let image = upload.image.as_deref().ok_or_else(|| {
         ManageError::Invalid(format!(
             "the YAML names the image {}: upload it too",
@@ -201,6 +210,44 @@ pub fn decode_upload(upload: &Upload) -> Result<GridMap, ManageError> {
         return Err(MapError::BadPng("the image is not a PNG".into()).into());
     }
     Ok(parse_png(image, &yaml, &limits)?)
+}
+
+/// Checks the numbers of an uploaded map YAML as a PNG's and a created
+/// map's are checked: every value finite, the resolution
+/// [`MIN_RESOLUTION_M`] to [`MAX_RESOLUTION_M`], the origin within
+/// [`MAX_ORIGIN_M`] along each axis, no yaw. The error names the field.
+fn check_yaml(yaml: &MapYaml) -> Result<(), ManageError> {
+    let invalid = |m: String| Err(ManageError::Invalid(m));
+    for (field, v) in [
+        ("resolution", yaml.resolution),
+        ("origin x", yaml.origin[0]),
+        ("origin y", yaml.origin[1]),
+        ("origin yaw", yaml.origin[2]),
+        ("occupied_thresh", yaml.occupied_thresh),
+        ("free_thresh", yaml.free_thresh),
+    ] {
+        if !v.is_finite() {
+            return invalid(format!("the YAML's {field} {v:?} is not a finite number"));
+        }
+    }
+    if !resolution_ok(yaml.resolution) {
+        return invalid(format!(
+            "the YAML's resolution {:?} must be between {MIN_RESOLUTION_M} and {MAX_RESOLUTION_M} \
+             metres per pixel (1 to 100 cm)",
+            yaml.resolution
+        ));
+    }
+    for (field, v) in [("origin x", yaml.origin[0]), ("origin y", yaml.origin[1])] {
+        if v.abs() > MAX_ORIGIN_M {
+            return invalid(format!(
+                "the YAML's {field} {v:?} must be within {MAX_ORIGIN_M} metres of 0"
+            ));
+        }
+    }
+    if yaml.origin[2] != 0.0 {
+        return invalid("a rotated map (origin yaw other than 0) is not supported".into());
+    }
+    Ok(())
 }
 
 /// Writes `map` as the map_server pair `dir/STEM.png` and `dir/STEM.yaml`
@@ -425,6 +472,88 @@ mod tests {
             }),
             ManageError::TooLarge(_)
         ));
+    }
+
+    #[test]
+    fn yaml_uploads_have_the_resolution_and_origin_rules_of_a_png() {
+        let png = gray_png(3, 2, &[255, 0, 128, 254, 254, 254]);
+        let upload = |yaml: &str| Upload {
+            map: yaml.as_bytes().to_vec(),
+            image: Some(png.clone()),
+            resolution_m: None,
+        };
+        let yaml = |resolution: &str, origin: &str| {
+            format!("image: g.png\nresolution: {resolution}\norigin: [{origin}]\nnegate: 0\n")
+        };
+        // The limits themselves are accepted.
+        for (resolution, origin) in [
+            ("0.01", "0, 0, 0"),
+            ("1.0", "100000, -100000, 0"),
+            ("0.1", "-100000, 100000, 0.0"),
+        ] {
+            let m = decode_upload(&upload(&yaml(resolution, origin))).unwrap();
+            assert_eq!(m.width(), 3, "{resolution} {origin}");
+        }
+        // Out of range: refused with the field's name.
+        for (resolution, origin, field) in [
+            ("1e-300", "0, 0, 0", "resolution"),
+            ("0.005", "0, 0, 0", "resolution"),
+            ("1.5", "0, 0, 0", "resolution"),
+            ("0.1", "1e308, 0, 0", "origin x"),
+            ("0.1", "0, -1e308, 0", "origin y"),
+            ("0.1", "100000.5, 0, 0", "origin x"),
+        ] {
+            let e = decode_upload(&upload(&yaml(resolution, origin))).unwrap_err();
+            assert!(
+                matches!(e, ManageError::Invalid(_)) && e.to_string().contains(field),
+                "{resolution} {origin}: {e}"
+            );
+        }
+        // NaN and infinities, however spelled, are refused.
+        for (resolution, origin) in [
+            ("nan", "0, 0, 0"),
+            ("NaN", "0, 0, 0"),
+            (".nan", "0, 0, 0"),
+            ("inf", "0, 0, 0"),
+            ("0.1", "inf, 0, 0"),
+            ("0.1", "0, -inf, 0"),
+            ("0.1", "1e400, 0, 0"),
+            ("0.1", "0, 0, nan"),
+            ("0.1", "0, 0, .inf"),
+        ] {
+            assert!(
+                decode_upload(&upload(&yaml(resolution, origin))).is_err(),
+                "{resolution} {origin}"
+            );
+        }
+        for thresh in [
+            "occupied_thresh: nan",
+            "free_thresh: NaN",
+            "occupied_thresh: inf",
+        ] {
+            let text = format!("{}{thresh}\n", yaml("0.1", "0, 0, 0"));
+            assert!(decode_upload(&upload(&text)).is_err(), "{thresh}");
+        }
+        // The check itself refuses a non-finite value in any field, whatever
+        // the YAML parser lets through.
+        let good = MapYaml::for_png("g.png", 0.1);
+        assert!(check_yaml(&good).is_ok());
+        for (field, set) in [
+            (
+                "resolution",
+                (|y: &mut MapYaml| y.resolution = f64::NAN) as fn(&mut MapYaml),
+            ),
+            ("origin x", |y| y.origin[0] = f64::INFINITY),
+            ("origin y", |y| y.origin[1] = f64::NAN),
+            ("origin yaw", |y| y.origin[2] = f64::NAN),
+            ("occupied_thresh", |y| y.occupied_thresh = f64::NAN),
+            ("free_thresh", |y| y.free_thresh = f64::NEG_INFINITY),
+        ] {
+            let mut bad = good.clone();
+            set(&mut bad);
+            let e = check_yaml(&bad).unwrap_err();
+            assert!(e.to_string().contains(field), "{field}: {e}");
+        }
     }
 
     #[test]

@@ -41,8 +41,10 @@
 //! is published or saved. A browser request from another origin is refused
 //! with 403. Bodies over 64 KiB get 413 (map uploads: [`UPLOAD_BODY_LIMIT`],
 //! [`MAX_UPLOAD_FILE`] per file, [`MAX_NEW_MAP_CELLS`] per map); more than 50
-//! requests per second (bursts of 100) from one IP get 429. The token is
-//! never logged.
+//! requests per second (bursts of 100) from one IP get 429. At most
+//! [`MAX_MAPS_IN_PROGRESS`] maps are created, checked or uploaded at once
+//! (503 past that) and at most [`MAX_SAVED_MAPS`] are kept (507). No answer
+//! names a folder of the machine. The token is never logged.
 
 use std::future::Future;
 use std::path::PathBuf;
@@ -78,7 +80,9 @@ pub use report::{report_html, ReportData};
 pub use routes::BODY_LIMIT;
 pub use server::{start, Gateway, StartError, StopError};
 pub use store::MAPS_DIR;
-pub use tankerino_map::manage::{MAX_NEW_MAP_CELLS, MAX_UPLOAD_FILE};
+pub use tankerino_map::manage::{
+    MAX_MAPS_IN_PROGRESS, MAX_NEW_MAP_CELLS, MAX_SAVED_MAPS, MAX_UPLOAD_FILE,
+};
 pub use token::{TokenError, TOKEN_FILE};
 
 /// How the gateway is set up.

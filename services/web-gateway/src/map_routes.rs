@@ -3,7 +3,7 @@
 //!
 //! | endpoint                        | token | answer |
 //! |---------------------------------|-------|--------|
-//! | `GET /api/maps`                 | no    | `{"dir": "DATA_DIR/maps", "maps": [SavedMap...]}` |
+//! | `GET /api/maps`                 | no    | `{"dir": "maps", "maps": [SavedMap...]}` (`dir` relative to the data directory) |
 //! | `GET /api/maps/{name}/image.png`| no    | the saved map's PNG |
 //! | `POST /api/maps/create`         | yes   | create a blank map: `{"name", "width_m", "height_m", "resolution_cm"}` -> 201 `SavedMap` |
 //! | `POST /api/maps/check`          | yes   | multipart upload, checked but not saved -> `{"map": SavedMap, "preview": data URI}` |
@@ -12,11 +12,19 @@
 //!
 //! A multipart upload has the fields `name` (text), `map` (a PNG or a ROS
 //! map YAML), `image` (the PNG a YAML names) and `resolution_cm` (text, for
-//! a bare PNG; default 10). Refusals: 401 without the token, 409 for a name
-//! that exists, 413 over a limit, 415 when the body is not multipart, 422
-//! for a bad name, value or image, 503 while two uploads are being decoded.
+//! a bare PNG; default 10). Refusals: 401 without the token, 408 when an
+//! upload's body has not come within [`UPLOAD_READ_TIMEOUT`], 409 for a
+//! name that exists, 413 over a limit, 415 when the body is not multipart,
+//! 422 for a bad name, value or image, 503 while [`MAX_MAPS_IN_PROGRESS`]
+//! maps are being created, checked, uploaded or saved, 507 when
+//! [`MAX_SAVED_MAPS`](tankerino_map::manage::MAX_SAVED_MAPS) maps are
+//! saved. A refused request changes no saved map.
+//!
+//! The listing names no folder of the machine: `dir` is the maps' folder
+//! inside the data directory, and each map is known by its name.
 
 use std::sync::Arc;
+use std::time::Duration;
 
 use axum::extract::multipart::{Field, MultipartRejection};
 use axum::extract::rejection::JsonRejection;
@@ -26,21 +34,23 @@ use axum::response::{IntoResponse, Response};
 use axum::Json;
 use serde::{Deserialize, Serialize};
 use tankerino_map::manage::{
-    blank, check_name, decode_upload, ManageError, Upload, MAX_NAME_LEN, MAX_UPLOAD_FILE,
+    blank, check_name, decode_upload, ManageError, Upload, MAX_MAPS_IN_PROGRESS, MAX_NAME_LEN,
+    MAX_UPLOAD_FILE,
 };
 use tankerino_map::{GridMap, MapError};
-use tokio::sync::Semaphore;
+use tokio::sync::{OwnedSemaphorePermit, Semaphore};
 
 use crate::b64::png_data_uri;
 use crate::error::ApiError;
 use crate::routes::AppState;
-use crate::store::{SavedMap, StoreError};
+use crate::store::{SavedMap, StoreError, MAPS_DIR};
 
 /// Largest body of a multipart upload: a map file, its image and the text
 /// fields.
 pub const UPLOAD_BODY_LIMIT: usize = 2 * MAX_UPLOAD_FILE as usize + 64 * 1024;
-/// Uploads decoded at once at most.
-pub const MAX_DECODING: usize = 2;
+/// An upload's body must have come within this time of its headers; the
+/// upload holds one of the [`MAX_MAPS_IN_PROGRESS`] permits meanwhile.
+pub const UPLOAD_READ_TIMEOUT: Duration = Duration::from_secs(60);
 /// Largest text field of an upload, bytes.
 const MAX_TEXT_FIELD: usize = 256;
 
@@ -50,6 +60,7 @@ impl From<StoreError> for ApiError {
             StoreError::BadName | StoreError::Invalid(_) => StatusCode::UNPROCESSABLE_ENTITY,
             StoreError::Exists(_) => StatusCode::CONFLICT,
             StoreError::NotFound(_) => StatusCode::NOT_FOUND,
+            StoreError::Full => StatusCode::INSUFFICIENT_STORAGE,
             StoreError::TooLarge(_) | StoreError::Map(MapError::TooLarge(_)) => {
                 StatusCode::PAYLOAD_TOO_LARGE
             }
@@ -69,8 +80,10 @@ impl From<ManageError> for ApiError {
 /// `GET /api/maps`.
 #[derive(Debug, Serialize)]
 pub struct MapList {
-    /// The folder of the saved maps; map NAME is `DIR/NAME/map.yaml`.
-    pub dir: String,
+    /// The folder of the saved maps inside the data directory (`--data-dir`):
+    /// map NAME is `DATA_DIR/DIR/NAME/map.yaml`. Never a path of the
+    /// machine.
+    pub dir: &'static str,
     /// The saved maps, by name.
     pub maps: Vec<SavedMap>,
 }
@@ -82,7 +95,7 @@ pub async fn list(State(state): State<AppState>) -> Result<Json<MapList>, ApiErr
         .await
         .map_err(internal)?;
     Ok(Json(MapList {
-        dir: state.store.dir().display().to_string(),
+        dir: MAPS_DIR,
         maps,
     }))
 }
@@ -115,6 +128,51 @@ fn internal(e: impl std::fmt::Display) -> ApiError {
     ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string())
 }
 
+/// One of the [`MAX_MAPS_IN_PROGRESS`] permits of a map being created,
+/// checked, uploaded or saved; 503 when they are all taken.
+fn begin(state: &AppState) -> Result<OwnedSemaphorePermit, ApiError> {
+    Arc::clone(&state.decoding)
+        .try_acquire_owned()
+        .map_err(|_| {
+            ApiError::new(
+                StatusCode::SERVICE_UNAVAILABLE,
+                format!(
+                    "{MAX_MAPS_IN_PROGRESS} maps are being created, checked or uploaded already, \
+                 the most at once; try again when they are done"
+                ),
+            )
+        })
+}
+
+/// Runs `job` off the async workers, holding `permit` until the job ends,
+/// also when the client has gone.
+async fn blocking<T: Send + 'static>(
+    permit: OwnedSemaphorePermit,
+    job: impl FnOnce() -> Result<T, ApiError> + Send + 'static,
+) -> Result<T, ApiError> {
+    tokio::task::spawn_blocking(move || {
+        let _permit = permit;
+        job()
+    })
+    .await
+    .map_err(internal)?
+}
+
+/// Refuses, before a map is made or read, what saving it would: 409 for a
+/// `name` that exists, then 507 when the store is full (any name: an
+/// upload's comes with its body).
+async fn check_room(state: &AppState, name: Option<&str>) -> Result<(), ApiError> {
+    let store = state.store.clone();
+    let name = name.map(str::to_owned);
+    tokio::task::spawn_blocking(move || match name {
+        Some(name) => store.check_new(&name),
+        None => store.check_room(),
+    })
+    .await
+    .map_err(internal)??;
+    Ok(())
+}
+
 /// Body of `POST /api/maps/create`.
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -141,8 +199,15 @@ pub async fn create(
 ) -> Result<(StatusCode, Json<SavedMap>), ApiError> {
     let Json(body) = body?;
     check_name(&body.name)?;
-    let map = blank(body.width_m, body.height_m, body.resolution_cm / 100.0)?;
-    let saved = save(&state, body.name, map, "created").await?;
+    let permit = begin(&state)?;
+    check_room(&state, Some(&body.name)).await?;
+    let store = state.store.clone();
+    let saved = blocking(permit, move || {
+        let map = blank(body.width_m, body.height_m, body.resolution_cm / 100.0)?;
+        Ok(store.save(&body.name, &map, "created")?)
+    })
+    .await?;
+    tracing::info!(name = %saved.name, source = "created", "map saved");
     Ok((StatusCode::CREATED, Json(saved)))
 }
 
@@ -167,28 +232,19 @@ pub async fn save_current(
         .map
         .clone()
         .ok_or_else(|| ApiError::new(StatusCode::CONFLICT, "no map received yet"))?;
-    let map = tokio::task::spawn_blocking(move || grid.to_grid_map())
-        .await
-        .map_err(internal)?;
-    if map.free_cells() == 0 {
-        return Err(StoreError::Map(MapError::NoFreeCell).into());
-    }
-    let saved = save(&state, body.name, map, "mission").await?;
-    Ok((StatusCode::CREATED, Json(saved)))
-}
-
-async fn save(
-    state: &AppState,
-    name: String,
-    map: GridMap,
-    source: &'static str,
-) -> Result<SavedMap, ApiError> {
+    let permit = begin(&state)?;
+    check_room(&state, Some(&body.name)).await?;
     let store = state.store.clone();
-    let saved = tokio::task::spawn_blocking(move || store.save(&name, &map, source))
-        .await
-        .map_err(internal)??;
-    tracing::info!(name = %saved.name, source, "map saved");
-    Ok(saved)
+    let saved = blocking(permit, move || {
+        let map = grid.to_grid_map();
+        if map.free_cells() == 0 {
+            return Err(StoreError::Map(MapError::NoFreeCell).into());
+        }
+        Ok(store.save(&body.name, &map, "mission")?)
+    })
+    .await?;
+    tracing::info!(name = %saved.name, source = "mission", "map saved");
+    Ok((StatusCode::CREATED, Json(saved)))
 }
 
 /// The answer to an upload: the map's summary and a preview image.
@@ -238,7 +294,22 @@ async fn read_text(field: &mut Field<'_>) -> Result<String, ApiError> {
         })
 }
 
+/// Reads an upload's fields, all within [`UPLOAD_READ_TIMEOUT`].
 async fn parse(multipart: Result<Multipart, MultipartRejection>) -> Result<Parsed, ApiError> {
+    tokio::time::timeout(UPLOAD_READ_TIMEOUT, read_fields(multipart))
+        .await
+        .map_err(|_| {
+            ApiError::new(
+                StatusCode::REQUEST_TIMEOUT,
+                format!(
+                    "the upload did not arrive within {} s",
+                    UPLOAD_READ_TIMEOUT.as_secs()
+                ),
+            )
+        })?
+}
+
+async fn read_fields(multipart: Result<Multipart, MultipartRejection>) -> Result<Parsed, ApiError> {
     let mut multipart = multipart.map_err(|r| ApiError::new(r.status(), r.body_text()))?;
     let mut name = None;
     let mut upload = Upload::default();
@@ -290,27 +361,6 @@ async fn parse(multipart: Result<Multipart, MultipartRejection>) -> Result<Parse
     })
 }
 
-/// Decodes an upload off the async workers, at most [`MAX_DECODING`] at
-/// once.
-async fn decode(state: &AppState, parsed: Parsed) -> Result<(String, GridMap), ApiError> {
-    let permit = Arc::clone(&state.decoding)
-        .try_acquire_owned()
-        .map_err(|_| {
-            ApiError::new(
-                StatusCode::SERVICE_UNAVAILABLE,
-                "other uploads are being checked; try again",
-            )
-        })?;
-    let Parsed { name, upload } = parsed;
-    let map = tokio::task::spawn_blocking(move || {
-        let _permit = permit;
-        decode_upload(&upload)
-    })
-    .await
-    .map_err(internal)??;
-    Ok((name, map))
-}
-
 fn checked(name: &str, map: &GridMap, source: &str) -> Checked {
     Checked {
         map: SavedMap::of(name, map, source),
@@ -323,11 +373,13 @@ pub async fn check(
     State(state): State<AppState>,
     multipart: Result<Multipart, MultipartRejection>,
 ) -> Result<Json<Checked>, ApiError> {
-    let parsed = parse(multipart).await?;
-    let (name, map) = decode(&state, parsed).await?;
-    let answer = tokio::task::spawn_blocking(move || checked(&name, &map, "uploaded"))
-        .await
-        .map_err(internal)?;
+    let permit = begin(&state)?;
+    let Parsed { name, upload } = parse(multipart).await?;
+    let answer = blocking(permit, move || {
+        let map = decode_upload(&upload)?;
+        Ok(checked(&name, &map, "uploaded"))
+    })
+    .await?;
     Ok(Json(answer))
 }
 
@@ -336,21 +388,27 @@ pub async fn upload(
     State(state): State<AppState>,
     multipart: Result<Multipart, MultipartRejection>,
 ) -> Result<(StatusCode, Json<Checked>), ApiError> {
-    let parsed = parse(multipart).await?;
-    check_name(&parsed.name)?;
-    let (name, map) = decode(&state, parsed).await?;
-    let preview = png_data_uri(&tankerino_map::encode_png(&map));
-    let saved = save(&state, name, map, "uploaded").await?;
-    Ok((
-        StatusCode::CREATED,
-        Json(Checked {
+    let permit = begin(&state)?;
+    check_room(&state, None).await?;
+    let Parsed { name, upload } = parse(multipart).await?;
+    check_name(&name)?;
+    let store = state.store.clone();
+    let answer = blocking(permit, move || {
+        let map = decode_upload(&upload)?;
+        let preview = png_data_uri(&tankerino_map::encode_png(&map));
+        let saved = store.save(&name, &map, "uploaded")?;
+        Ok(Checked {
             map: saved,
             preview,
-        }),
-    ))
+        })
+    })
+    .await?;
+    tracing::info!(name = %answer.map.name, source = "uploaded", "map saved");
+    Ok((StatusCode::CREATED, Json(answer)))
 }
 
-/// Shared by the upload handlers: bounds the decodes running at once.
-pub fn decoding_permits() -> Arc<Semaphore> {
-    Arc::new(Semaphore::new(MAX_DECODING))
+/// Shared by the map handlers: the [`MAX_MAPS_IN_PROGRESS`] permits of the
+/// maps being created, checked, uploaded or saved at once.
+pub fn map_permits() -> Arc<Semaphore> {
+    Arc::new(Semaphore::new(MAX_MAPS_IN_PROGRESS))
 }

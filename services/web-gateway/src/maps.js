@@ -35,7 +35,7 @@ function choose(m) {
   $("chosen").style.display = "block";
   $("chosen-name").textContent = m.name;
   $("chosen-info").textContent = describe(m);
-  $("chosen-cmd").textContent = "tankerino sim --map " + dir + "/" + m.name + "/map.yaml";
+  $("chosen-cmd").textContent = "tankerino sim --map DATA_DIR/" + dir + "/" + m.name + "/map.yaml";
   refresh();
 }
 

@@ -120,7 +120,7 @@ pub async fn start(config: WebConfig) -> Result<Gateway, StartError> {
         png_cache: Arc::new(Mutex::new(HashMap::new())),
         recorder: recorder.clone(),
         store,
-        decoding: map_routes::decoding_permits(),
+        decoding: map_routes::map_permits(),
         shutdown: shutdown_rx.clone(),
         live_clients: Arc::new(Semaphore::new(live::MAX_CLIENTS)),
     };

@@ -7,7 +7,8 @@
 //! written into a hidden temporary folder first (each file with
 //! [`write_atomic`]) and renamed into place in one step, so a crash or a
 //! refused upload leaves the saved maps as they were; a name that exists is
-//! never overwritten.
+//! never overwritten. At most [`MAX_SAVED_MAPS`] maps are kept: one more is
+//! refused ([`StoreError::Full`]) before anything is written.
 //!
 //! Names, blank maps and uploads follow [`tankerino_map::manage`]'s rules
 //! (uploads are stored re-encoded, so what is saved is exactly what was
@@ -15,10 +16,11 @@
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Mutex;
 use std::time::{SystemTime, UNIX_EPOCH};
 
 use serde::{Deserialize, Serialize};
-use tankerino_map::manage::{check_name, write_map_server, ManageError};
+use tankerino_map::manage::{check_name, write_map_server, ManageError, MAX_SAVED_MAPS};
 use tankerino_map::{write_atomic, Cell, GridMap, MapError};
 
 /// The saved maps' folder inside the data directory.
@@ -36,6 +38,9 @@ pub enum StoreError {
     /// A map of that name exists; it is not overwritten.
     #[error("a map named {0:?} exists already")]
     Exists(String),
+    /// [`MAX_SAVED_MAPS`] maps are saved already.
+    #[error("the limit of {MAX_SAVED_MAPS} saved maps is reached: remove a saved map to make room for another")]
+    Full,
     /// No map of that name.
     #[error("no saved map named {0:?}")]
     NotFound(String),
@@ -126,6 +131,9 @@ pub struct MapStore {
 
 /// Tells temporary folders of one process apart.
 static NEXT_TMP: AtomicU64 = AtomicU64::new(0);
+/// Held from counting the saved maps to renaming a new one into place, so
+/// that saves at once cannot pass [`MAX_SAVED_MAPS`] together.
+static PLACING: Mutex<()> = Mutex::new(());
 
 fn sync_dir(path: &Path) {
     if let Ok(d) = std::fs::File::open(path) {
@@ -142,6 +150,7 @@ impl MapStore {
     }
 
     /// The folder of the maps.
+    #[cfg(test)]
     pub fn dir(&self) -> &Path {
         &self.dir
     }
@@ -152,13 +161,47 @@ impl MapStore {
         self.dir.join(name).join("map.yaml")
     }
 
-    /// Saves `map` as `name`; refuses a name that exists.
-    pub fn save(&self, name: &str, map: &GridMap, source: &str) -> Result<SavedMap, StoreError> {
+    /// How many maps are saved: the folders with a map's name, whether or
+    /// not their files can be read.
+    pub fn count(&self) -> usize {
+        let Ok(entries) = std::fs::read_dir(&self.dir) else {
+            return 0;
+        };
+        entries
+            .flatten()
+            .filter(|e| {
+                e.file_name()
+                    .to_str()
+                    .is_some_and(|n| check_name(n).is_ok())
+                    && e.file_type().is_ok_and(|t| t.is_dir())
+            })
+            .count()
+    }
+
+    /// Refuses with [`StoreError::Full`] when [`MAX_SAVED_MAPS`] maps are
+    /// saved, so a map is not made or decoded only to be refused.
+    pub fn check_room(&self) -> Result<(), StoreError> {
+        if self.count() >= MAX_SAVED_MAPS {
+            Err(StoreError::Full)
+        } else {
+            Ok(())
+        }
+    }
+
+    /// Whether a map could be saved as `name` now: refuses a bad name, a
+    /// name that exists and, after those, a full store.
+    pub fn check_new(&self, name: &str) -> Result<(), StoreError> {
         check_name(name)?;
-        let target = self.dir.join(name);
-        if target.exists() {
+        if self.dir.join(name).exists() {
             return Err(StoreError::Exists(name.to_owned()));
         }
+        self.check_room()
+    }
+
+    /// Saves `map` as `name`; refuses what [`MapStore::check_new`] refuses.
+    pub fn save(&self, name: &str, map: &GridMap, source: &str) -> Result<SavedMap, StoreError> {
+        self.check_new(name)?;
+        let target = self.dir.join(name);
         std::fs::create_dir_all(&self.dir)?;
         let meta = SavedMap::of(name, map, source);
         let tmp = self.dir.join(format!(
@@ -172,6 +215,8 @@ impl MapStore {
             let json = serde_json::to_vec_pretty(&meta)
                 .map_err(|e| StoreError::Io(std::io::Error::other(e)))?;
             write_atomic(&tmp.join("meta.json"), &json)?;
+            let _placing = PLACING.lock().unwrap_or_else(|e| e.into_inner());
+            self.check_room()?;
             // rename(2) of a folder onto an existing, non-empty one fails:
             // a map saved meanwhile under the same name is kept.
             std::fs::rename(&tmp, &target).map_err(|e| {
@@ -280,8 +325,40 @@ mod tests {
             .map(|e| e.file_name())
             .collect();
         assert_eq!(leftovers, vec![std::ffi::OsString::from("lawn")]);
+        assert_eq!(store.count(), 1);
         std::fs::create_dir(store.dir().join(".tmp-x-1-1")).unwrap();
         store.clean_up();
         assert!(!store.dir().join(".tmp-x-1-1").exists());
+    }
+
+    #[test]
+    fn no_more_than_the_limit_of_maps_is_kept() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = MapStore::new(dir.path());
+        let map = blank(0.1, 0.1, 0.1).unwrap();
+        for i in 0..MAX_SAVED_MAPS {
+            store.save(&format!("m{i:03}"), &map, "created").unwrap();
+        }
+        // A folder that is not a map's does not count.
+        std::fs::create_dir(store.dir().join(".tmp-x-1-1")).unwrap();
+        assert_eq!(store.count(), MAX_SAVED_MAPS);
+        store.clean_up();
+        let before = store.list();
+        assert!(matches!(store.check_room(), Err(StoreError::Full)));
+        let e = store.save("one-more", &map, "created").unwrap_err();
+        assert!(matches!(e, StoreError::Full));
+        assert!(e.to_string().contains(&MAX_SAVED_MAPS.to_string()), "{e}");
+        assert!(matches!(
+            store.save("m000", &map, "created"),
+            Err(StoreError::Exists(_))
+        ));
+        assert_eq!(store.list(), before, "nothing changed");
+        assert_eq!(
+            std::fs::read_dir(store.dir()).unwrap().count(),
+            MAX_SAVED_MAPS,
+            "no temporary folder left"
+        );
+        std::fs::remove_dir_all(store.dir().join("m000")).unwrap();
+        store.save("one-more", &map, "created").unwrap();
     }
 }

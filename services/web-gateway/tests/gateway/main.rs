@@ -5,6 +5,7 @@
 //! resources are gone at the end.
 
 mod api;
+mod map_limits;
 mod maps;
 mod process;
 
