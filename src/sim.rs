@@ -30,6 +30,8 @@ use crate::kill::{KillSchedule, KillSpec};
 use crate::report::{Coverage, Link, Localization, PathStats, Report, Safety, SupervisorStats};
 use crate::supervision::Supervision;
 use crate::UsageError;
+use tankerino_model::link::LinkCounters;
+use tankerino_model::stats::percentile;
 
 /// Wall time the children get to stop after SIGTERM.
 const STOP_GRACE: Duration = Duration::from_secs(5);
@@ -128,44 +130,19 @@ struct Observed {
     link: Option<LinkStats>,
     /// Counters of gateway processes that are gone (a restarted gateway
     /// counts from zero).
-    link_before: LinkStats,
-    last_link: LinkStats,
+    link_before: LinkCounters,
+    last_link: LinkCounters,
 }
 
 impl Observed {
     /// Adds a gateway's counters; a drop in them means a new gateway.
     fn add_link(&mut self, s: LinkStats) {
-        if s.sent < self.last_link.sent || s.received < self.last_link.received {
-            let (b, l) = (&mut self.link_before, &self.last_link);
-            b.commands += l.commands;
-            b.sent += l.sent;
-            b.received += l.received;
-            b.reports += l.reports;
-            b.acks += l.acks;
-            b.naks += l.naks;
-            b.done += l.done;
-            b.retransmits += l.retransmits;
-            b.bad_frames += l.bad_frames;
-            b.undelivered += l.undelivered;
-            b.indeterminate += l.indeterminate;
+        let now = LinkCounters::from(&s);
+        if now.sent < self.last_link.sent || now.received < self.last_link.received {
+            self.link_before = self.link_before + self.last_link;
         }
-        self.last_link = s;
-        let b = &self.link_before;
-        self.link = Some(LinkStats {
-            connected: s.connected,
-            epoch: s.epoch,
-            commands: b.commands + s.commands,
-            sent: b.sent + s.sent,
-            received: b.received + s.received,
-            reports: b.reports + s.reports,
-            acks: b.acks + s.acks,
-            naks: b.naks + s.naks,
-            done: b.done + s.done,
-            retransmits: b.retransmits + s.retransmits,
-            bad_frames: b.bad_frames + s.bad_frames,
-            undelivered: b.undelivered + s.undelivered,
-            indeterminate: b.indeterminate + s.indeterminate,
-        });
+        self.last_link = now;
+        self.link = Some((self.link_before + now).to_stats(s.connected, s.epoch));
     }
 }
 
@@ -426,15 +403,6 @@ fn write_report(dir: &Path, data_dir: &Path, report: &Report) -> anyhow::Result<
     tankerino_config::write_atomic(&html_path, html.as_bytes())
         .with_context(|| format!("writing {}", html_path.display()))?;
     Ok(path)
-}
-
-/// The `p`th percentile (nearest rank) of sorted `v`, 0 when empty.
-fn percentile(v: &[u64], p: usize) -> u64 {
-    if v.is_empty() {
-        return 0;
-    }
-    let rank = (p * v.len()).div_ceil(100).clamp(1, v.len());
-    v[rank - 1]
 }
 
 /// The report's supervisor section as things stand.

@@ -41,16 +41,26 @@ pub struct DeviceConfig {
     pub deadman_ms: u64,
     /// Period of the sensor reports.
     pub report_period_ms: u64,
+    /// Period of the sensor reports while the robot stands idle: no motion
+    /// and no command for [`DeviceConfig::idle_after_ms`]. A robot that
+    /// stands does not need 20 reports a second, and every report wakes
+    /// every service on the Pi.
+    pub idle_report_period_ms: u64,
+    /// Time without motion or command after which the robot counts as idle.
+    pub idle_after_ms: u64,
 }
 
 impl DeviceConfig {
-    /// The defaults for a boot with `epoch`: 500 ms dead-man, 20 Hz reports.
+    /// The defaults for a boot with `epoch`: 500 ms dead-man, 20 Hz reports,
+    /// 2 Hz after 2 s standing idle.
     pub fn new(epoch: u32) -> Self {
         Self {
             epoch: epoch.max(1),
             params: RobotParams::THESIS,
             deadman_ms: 500,
             report_period_ms: tankerino_model::robot::REPORT_PERIOD_MS,
+            idle_report_period_ms: 500,
+            idle_after_ms: 2_000,
         }
     }
 }
@@ -110,6 +120,8 @@ pub struct Device {
     decoder: FrameDecoder,
     armed: bool,
     last_host_ms: u64,
+    /// When the robot last moved or was given a command.
+    last_active_ms: u64,
     newest_id: u64,
     cache: [(u64, DeviceMsg); ANSWER_CACHE],
     cache_next: usize,
@@ -132,6 +144,7 @@ impl Device {
             decoder: FrameDecoder::new(),
             armed: false,
             last_host_ms: 0,
+            last_active_ms: 0,
             newest_id: 0,
             cache: [(0, DeviceMsg::Ack { id: 0 }); ANSWER_CACHE],
             cache_next: 0,
@@ -196,6 +209,7 @@ impl Device {
     }
 
     fn handle_command(&mut self, id: u64, command: Command, now_ms: u64, board: &mut impl Board) {
+        self.last_active_ms = now_ms;
         if id == 0 {
             return self.send(DeviceMsg::Nak {
                 id,
@@ -305,6 +319,9 @@ impl Device {
             }
         }
         let out = self.controller.step(now_ms, board);
+        if self.controller.is_moving() || out.finished.is_some() {
+            self.last_active_ms = now_ms;
+        }
         if let Some(f) = out.finished {
             self.finish(f);
         }
@@ -338,7 +355,13 @@ impl Device {
             flags,
         };
         self.report_seq = self.report_seq.wrapping_add(1);
-        self.next_report_ms = now_ms + self.config.report_period_ms;
+        let idle = now_ms.saturating_sub(self.last_active_ms) >= self.config.idle_after_ms;
+        self.next_report_ms = now_ms
+            + if idle {
+                self.config.idle_report_period_ms
+            } else {
+                self.config.report_period_ms
+            };
         self.send(DeviceMsg::Report(report));
     }
 
@@ -381,6 +404,50 @@ mod tests {
 
     fn cmd(id: u64, command: Command) -> HostFrame {
         HostFrame::Command { id, command }
+    }
+
+    /// The times of the reports sent while ticking from `from` to `to`.
+    fn report_times(d: &mut Device, b: &mut MockBoard, from: u64, to: u64) -> Vec<u64> {
+        let mut times = Vec::new();
+        let mut t = from;
+        while t < to {
+            d.tick(t, b);
+            b.physics();
+            for m in drain(d) {
+                if let DeviceMsg::Report(r) = m {
+                    times.push(r.time_ms);
+                }
+            }
+            t += 10;
+        }
+        times
+    }
+
+    #[test]
+    fn a_robot_standing_idle_reports_slower_and_a_command_brings_the_rate_back() {
+        let mut b = MockBoard::new();
+        let cfg = DeviceConfig::new(3);
+        let mut d = Device::new(cfg);
+        // Idle from boot: 20 Hz for the first two seconds, then 2 Hz.
+        let early = report_times(&mut d, &mut b, 0, cfg.idle_after_ms);
+        assert_eq!(early.len() as u64, cfg.idle_after_ms / cfg.report_period_ms);
+        let late = report_times(&mut d, &mut b, cfg.idle_after_ms, 6_000);
+        assert!(
+            late.windows(2)
+                .all(|w| w[1] - w[0] == cfg.idle_report_period_ms),
+            "{late:?}"
+        );
+        // A command is activity: the next reports come at the full rate.
+        d.handle_frame(HostFrame::Arm, 6_000, &mut b);
+        d.handle_frame(cmd(1, Command::Forward { ticks: 2_000 }), 6_000, &mut b);
+        let busy = report_times(&mut d, &mut b, 6_000, 7_000);
+        assert!(busy.len() >= 15, "{busy:?}");
+        assert!(
+            busy.windows(2)
+                .skip(1)
+                .all(|w| w[1] - w[0] == cfg.report_period_ms),
+            "{busy:?}"
+        );
     }
 
     #[test]

@@ -125,7 +125,9 @@ impl Clone for Waker {
     }
 }
 
-/// The receiving end of a [`Waker`]: attach it to a WaitSet.
+/// The receiving end of a [`Waker`]: attach it to a WaitSet. Keep a
+/// [`Waker`] alive as long as it is attached: once every waker is dropped
+/// the socket reads as closed, which the WaitSet sees as always ready.
 #[derive(Debug)]
 pub struct WakeUp {
     stream: UnixStream,
@@ -170,6 +172,9 @@ mod tests {
     fn a_waker_on_another_thread_ends_the_wait_and_a_cleared_wakeup_does_not_fire_again() {
         let waits = waitset().unwrap();
         let (waker, wakeup) = wake_pair().unwrap();
+        // A clone stays here: with every waker gone the socket reads as
+        // closed, which a WaitSet sees as always readable.
+        let _kept = waker.clone();
         let guard = waits.attach_notification(&wakeup).unwrap();
         let t = std::thread::spawn(move || {
             waker.wake();

@@ -59,6 +59,28 @@ impl LinkCounters {
     }
 }
 
+impl core::ops::Add for LinkCounters {
+    type Output = Self;
+
+    /// The counters of two runs of the link together (a gateway that was
+    /// restarted counts from zero again).
+    fn add(self, o: Self) -> Self {
+        Self {
+            commands: self.commands + o.commands,
+            sent: self.sent + o.sent,
+            received: self.received + o.received,
+            reports: self.reports + o.reports,
+            acks: self.acks + o.acks,
+            naks: self.naks + o.naks,
+            done: self.done + o.done,
+            retransmits: self.retransmits + o.retransmits,
+            bad_frames: self.bad_frames + o.bad_frames,
+            undelivered: self.undelivered + o.undelivered,
+            indeterminate: self.indeterminate + o.indeterminate,
+        }
+    }
+}
+
 impl From<&LinkStats> for LinkCounters {
     /// The counters of a published [`LinkStats`], without the link's state.
     fn from(s: &LinkStats) -> Self {

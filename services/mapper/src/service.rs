@@ -9,7 +9,6 @@ use tankerino_config::MissionConfig;
 use tankerino_ipc_types::open::{create_node, Heartbeats, Ports, HEARTBEAT_PERIOD};
 use tankerino_ipc_types::wake::{wait, waitset};
 use tankerino_ipc_types::{Pose, TILE_SIZE};
-use tankerino_model::robot::REPORT_PERIOD_MS;
 use tankerino_model::stats::{Histogram, TimingSummary};
 
 use tankerino_model::sensors::rays;
@@ -39,7 +38,7 @@ pub const TIMING_FILE: &str = "mapper-timing.json";
 /// report's readings in the layers took.
 #[derive(Clone, Debug, Default)]
 pub struct Throughput {
-    last: Option<(u32, u64)>,
+    last: Option<(u32, u32)>,
     received: u64,
     missed: u64,
     integrate: Histogram,
@@ -57,19 +56,17 @@ pub struct ThroughputSummary {
 }
 
 impl Throughput {
-    /// A report of board `epoch` at board time `device_ms` came; the board
-    /// sends one every `period_ms`.
-    pub fn report(&mut self, epoch: u32, device_ms: u64, period_ms: u64) {
+    /// Report number `seq` of board `epoch` came. The board numbers its
+    /// reports one by one (it sends them slower while the robot stands, so
+    /// a gap in time is no loss); a gap in the numbers is.
+    pub fn report(&mut self, epoch: u32, seq: u32) {
         self.received += 1;
         match self.last {
-            Some((e, t)) if e == epoch && device_ms <= t => return,
-            Some((e, t)) if e == epoch && period_ms > 0 => {
-                let periods = (device_ms - t + period_ms / 2) / period_ms;
-                self.missed += periods.saturating_sub(1);
-            }
+            Some((e, s)) if e == epoch && seq <= s => return,
+            Some((e, s)) if e == epoch => self.missed += u64::from(seq - s - 1),
             _ => {}
         }
-        self.last = Some((epoch, device_ms));
+        self.last = Some((epoch, seq));
     }
 
     /// Placing one report took `us` microseconds.
@@ -156,7 +153,6 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
     let mut clock = MissionClock::resume(layers.progress().last().map_or(0, |p| p.time_ms));
     let mut saved_revision = layers.revision();
     let saver = Saver::start(state_path.clone());
-    let report_period_ms = REPORT_PERIOD_MS;
     let mut throughput = Throughput::default();
     let timing_path = cfg.state_file(TIMING_FILE);
     let save_timing = |t: &Throughput| -> anyhow::Result<()> {
@@ -209,7 +205,7 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
                 break;
             };
             more |= i + 1 == MAX_BATCH;
-            throughput.report(r.epoch, r.device_time_ms, report_period_ms);
+            throughput.report(r.epoch, r.seq);
             pairing.report(*r);
         }
         // Each report's readings are placed with the pose estimated for
@@ -433,13 +429,13 @@ mod tests {
     #[test]
     fn throughput_counts_the_reports_that_never_came() {
         let mut t = Throughput::default();
-        for ms in [0, 50, 100, 250, 300] {
-            t.report(1, ms, 50);
+        for seq in [0, 1, 2, 5, 6] {
+            t.report(1, seq);
         }
-        // 150 and 200 never came; a repeat and a new board epoch are no gap.
-        t.report(1, 300, 50);
-        t.report(2, 10, 50);
-        t.report(2, 60, 50);
+        // 3 and 4 never came; a repeat and a new board epoch are no gap.
+        t.report(1, 6);
+        t.report(2, 0);
+        t.report(2, 1);
         t.integrated(120);
         let s = t.summary();
         assert_eq!((s.reports, s.missed), (8, 2));

@@ -170,31 +170,8 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
                 }
             }
         }
-        // Bytes from the board.
-        while bytes {
-            match port.read(&mut rx) {
-                Ok(0) => break,
-                Ok(n) => {
-                    for &b in &rx[..n] {
-                        match decoder.push::<DeviceFrame>(b) {
-                            None => {}
-                            Some(Ok(f)) => link.handle_frame(f, now),
-                            Some(Err(_)) => link.handle_garbled(),
-                        }
-                    }
-                    if n < rx.len() {
-                        break;
-                    }
-                }
-                Err(e)
-                    if e.kind() == std::io::ErrorKind::TimedOut
-                        || e.kind() == std::io::ErrorKind::WouldBlock
-                        || e.kind() == std::io::ErrorKind::Interrupted =>
-                {
-                    break
-                }
-                Err(e) => return Err(e).context("reading the serial port"),
-            }
+        if bytes {
+            read_line(&mut port, &mut rx, &mut decoder, &mut link, now)?;
         }
         link.poll(now);
         // What goes out is on record before it is on the line.
@@ -261,6 +238,41 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
         }
     }
     Ok(())
+}
+
+/// Takes the bytes waiting on the line into the link, frame by frame.
+fn read_line(
+    port: &mut serialport::TTYPort,
+    buf: &mut [u8],
+    decoder: &mut FrameDecoder,
+    link: &mut HostLink,
+    now: u64,
+) -> anyhow::Result<()> {
+    loop {
+        match port.read(buf) {
+            Ok(0) => return Ok(()),
+            Ok(n) => {
+                for &b in &buf[..n] {
+                    match decoder.push::<DeviceFrame>(b) {
+                        None => {}
+                        Some(Ok(f)) => link.handle_frame(f, now),
+                        Some(Err(_)) => link.handle_garbled(),
+                    }
+                }
+                if n < buf.len() {
+                    return Ok(());
+                }
+            }
+            Err(e)
+                if e.kind() == std::io::ErrorKind::TimedOut
+                    || e.kind() == std::io::ErrorKind::WouldBlock
+                    || e.kind() == std::io::ErrorKind::Interrupted =>
+            {
+                return Ok(())
+            }
+            Err(e) => return Err(e).context("reading the serial port"),
+        }
+    }
 }
 
 /// Opens the serial device, which may not be there yet (the simulator

@@ -35,8 +35,7 @@ use crate::record::CommandCounts;
 pub const NODE_NAME: &str = "web-gateway";
 /// Snapshots for the web side are made at most this often.
 pub const SNAPSHOT_EVERY: Duration = Duration::from_millis(20);
-/// How often the heartbeat is published.
-pub const HEARTBEAT_PERIOD: Duration = Duration::from_millis(100);
+pub use tankerino_ipc_types::open::HEARTBEAT_PERIOD;
 /// Operator commands waiting for the thread at most.
 const COMMAND_QUEUE: usize = 64;
 /// Samples taken from one subscriber per poll at most.

@@ -207,7 +207,7 @@ async fn creations_and_uploads_past_the_limit_at_once_are_refused() {
 }
 
 #[tokio::test]
-async fn eight_large_creations_at_once_are_not_all_run() {
+async fn eight_large_creations_at_once_save_exactly_the_accepted_ones() {
     let h = Harness::start().await;
     let hh = &h;
     let answers = futures_util::future::join_all((0..8).map(|i| async move {
@@ -231,8 +231,11 @@ async fn eight_large_creations_at_once_are_not_all_run() {
             other => panic!("big{i}: {other} {body}"),
         }
     }
-    assert!(!made.is_empty(), "some are made");
-    assert!(refused > 0, "all 8 were made at once");
+    // How many overlap depends on the machine's pace; what holds whatever
+    // the pace: every answer is a map made or a busy refusal, and the store
+    // holds exactly the maps made (the deterministic limit test is
+    // creations_and_uploads_past_the_limit_at_once_are_refused).
+    assert_eq!(made.len() + refused, 8);
     let names: Vec<String> = h.listing().await["maps"]
         .as_array()
         .unwrap()
