@@ -17,8 +17,9 @@ use tankerino_ipc_types::{
 use tankerino_supervisor::ledger::Ledger;
 use tankerino_supervisor::{Supervisor, SupervisorEvent};
 
-/// The service table is published this often.
-const TABLE_EVERY: Duration = Duration::from_millis(200);
+/// The service table is published when a service started, died or came
+/// back, and otherwise this often (its uptimes).
+const TABLE_EVERY: Duration = Duration::from_secs(1);
 /// IDs of the supervisor's own stop commands: above every planner ID's
 /// range, unique by the wall clock (a stop is never stale, so its ID need
 /// not be the newest).
@@ -50,6 +51,8 @@ pub struct Supervision {
     ledger: Ledger,
     start: Instant,
     last_table: Option<Instant>,
+    /// The safe stop as the last table said it.
+    table_safe_stopped: bool,
     gateway_restarted: bool,
     stats: SupervisionStats,
 }
@@ -77,6 +80,7 @@ impl Supervision {
             ledger: Ledger::new(),
             start: Instant::now(),
             last_table: None,
+            table_safe_stopped: false,
             gateway_restarted: false,
             stats: SupervisionStats::default(),
         })
@@ -155,6 +159,7 @@ impl Supervision {
                 self.stats.safe_stopped = false;
             }
         }
+        let changed = !events.is_empty();
         for ev in events {
             match ev {
                 SupervisorEvent::Started { name, pid, restart } => {
@@ -194,7 +199,11 @@ impl Supervision {
         if supervisor.any_failing() && !self.stats.safe_stopped {
             self.safe_stop()?;
         }
-        if self.last_table.is_none_or(|t| t.elapsed() >= TABLE_EVERY) {
+        if changed
+            || self.stats.safe_stopped != self.table_safe_stopped
+            || self.last_table.is_none_or(|t| t.elapsed() >= TABLE_EVERY)
+        {
+            self.table_safe_stopped = self.stats.safe_stopped;
             self.last_table = Some(Instant::now());
             self.table_pub
                 .send_copy(supervisor.table(self.stats.safe_stopped))

@@ -22,8 +22,9 @@ use tankerino_map::GridMap;
 use crate::coverage::mission_planner_by_name;
 use crate::mission::{IdSource, Mission, Output, Phase};
 
-/// The mission status is published this often (wall time).
-const STATUS_EVERY: Duration = Duration::from_millis(100);
+/// The mission status is published when it changes, and again this often
+/// (wall time).
+const STATUS_EVERY: Duration = Duration::from_secs(1);
 /// Unanswered requests are published again this often (wall time).
 const UNANSWERED_REASK: Duration = Duration::from_secs(5);
 /// IDs are reserved from the persisted counter in blocks of this size.
@@ -238,6 +239,7 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
     let reask_tick = waits.attach_interval(UNANSWERED_REASK)?;
     beats.beat()?;
     let mut first = true;
+    let mut last_status: Option<MissionStatus> = None;
     loop {
         let (mut beat, mut status_due, mut reask) = (false, std::mem::take(&mut first), false);
         // Mission time runs `speed` times the wall clock.
@@ -395,25 +397,29 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
             };
             path_pub.send(header, &pts).context("publishing the path")?;
         }
-        if status_due {
-            let state = match mission.phase() {
-                Phase::Completed => MissionState::Completed,
-                Phase::Manual => MissionState::Idle,
-                Phase::Planning | Phase::Driving => MissionState::Running,
-            };
-            let last = mission.last_request().unwrap_or_default();
-            mission_pub.send_copy(MissionStatus {
-                state: state as u8,
-                autopilot: !matches!(mission.phase(), Phase::Manual),
-                planner: FixedText::new(mission.planner_name()),
-                waypoints_done: next as u32,
-                waypoints_total: plan.len() as u32,
-                last_command_id: last.id,
-                last_command_kind: last.kind,
-                last_command_value: last.value,
-                commands_requested: mission.requested(),
-                resumes,
-            })?;
+        // The status goes out when it changed, and again every
+        // STATUS_EVERY for late joiners that missed nothing else.
+        let state = match mission.phase() {
+            Phase::Completed => MissionState::Completed,
+            Phase::Manual => MissionState::Idle,
+            Phase::Planning | Phase::Driving => MissionState::Running,
+        };
+        let last = mission.last_request().unwrap_or_default();
+        let status = MissionStatus {
+            state: state as u8,
+            autopilot: !matches!(mission.phase(), Phase::Manual),
+            planner: FixedText::new(mission.planner_name()),
+            waypoints_done: next as u32,
+            waypoints_total: plan.len() as u32,
+            last_command_id: last.id,
+            last_command_kind: last.kind,
+            last_command_value: last.value,
+            commands_requested: mission.requested(),
+            resumes,
+        };
+        if status_due || last_status != Some(status) {
+            last_status = Some(status);
+            mission_pub.send_copy(status)?;
         }
         if beat {
             beats.beat()?;

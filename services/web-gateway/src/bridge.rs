@@ -38,8 +38,10 @@ pub const SNAPSHOT_EVERY: Duration = Duration::from_millis(20);
 pub use tankerino_ipc_types::open::HEARTBEAT_PERIOD;
 /// Operator commands waiting for the thread at most.
 const COMMAND_QUEUE: usize = 64;
-/// Samples taken from one subscriber per poll at most.
+/// Samples taken from one subscriber per wake-up at most.
 const MAX_DRAIN: usize = 1024;
+/// The topics the bridge subscribes to (see `Endpoints::wake_sources`).
+const TOPICS: usize = 9;
 
 /// Why the IPC side could not be set up.
 #[derive(Debug, thiserror::Error)]
@@ -311,18 +313,6 @@ impl Endpoints {
         ]
     }
 
-    fn clear_wakeups(&self) {
-        self.pose.clear_wakeups();
-        self.mission.clear_wakeups();
-        self.link.clear_wakeups();
-        self.services.clear_wakeups();
-        self.truth.clear_wakeups();
-        self.sensors.clear_wakeups();
-        self.requests.clear_wakeups();
-        self.path.clear_wakeups();
-        self.tiles.clear_wakeups();
-    }
-
     /// The loop; returns when stopped or signalled.
     fn run(
         self,
@@ -357,6 +347,8 @@ impl Endpoints {
                 return BridgeExit::Stopped;
             }
         };
+        // One guard a topic, in the order of `wake_sources`, then the
+        // web side's wake-up: a wake-up names the topics to take from.
         let sources = self.wake_sources();
         let attached: Result<Vec<_>, _> = sources
             .iter()
@@ -364,54 +356,89 @@ impl Endpoints {
             .chain([waits.attach_notification(wakeup)])
             .collect();
         let beat_tick = waits.attach_interval(HEARTBEAT_PERIOD);
-        let (Ok(_woken_by), Ok(beat_tick)) = (attached, beat_tick) else {
+        let (Ok(woken_by), Ok(beat_tick)) = (attached, beat_tick) else {
             tracing::error!("cannot attach the bridge's inputs to its WaitSet");
             return BridgeExit::Stopped;
         };
         tracing::info!("IPC bridge running");
         let mut beat_due = true;
+        // Which inputs to take from: all at first (a topic's history
+        // arrives without a wake-up), then those that woke the loop, and
+        // those a batch left samples in.
+        let mut due = [true; TOPICS + 1];
         loop {
             if stop.load(Ordering::Acquire) {
                 return BridgeExit::Stopped;
             }
-            wakeup.clear();
-            self.clear_wakeups();
             let now = Instant::now();
-            drain(&self.pose, names::POSE, &mut health[0], |v| {
-                mirror.pose(v, now)
-            });
-            drain(&self.mission, names::MISSION_STATUS, &mut health[1], |v| {
-                mirror.mission(v, now)
-            });
-            drain(&self.link, names::LINK_STATS, &mut health[2], |v| {
-                mirror.link(v, now)
-            });
-            drain(&self.services, names::SERVICE_TABLE, &mut health[3], |v| {
-                mirror.services(v, now)
-            });
-            drain(&self.truth, names::GROUND_TRUTH, &mut health[4], |v| {
-                mirror.truth(v, now)
-            });
-            drain(&self.sensors, names::SENSOR_REPORTS, &mut health[5], |v| {
-                mirror.sensors(v, now)
-            });
-            drain(
-                &self.requests,
-                names::COMMAND_REQUESTS,
-                &mut health[8],
-                |v| mirror.command_request(&v),
-            );
-            drain_slices(&self.path, names::PLAN_PATH, &mut health[6], |h, points| {
-                mirror.path(*h, points)
-            });
-            drain_slices(&self.tiles, names::MAP_TILES, &mut health[7], |h, cells| {
-                if let Err(error) = mirror.tile(h, cells) {
-                    bad_tiles += 1;
-                    if bad_tiles.is_power_of_two() {
-                        tracing::warn!(%error, count = bad_tiles, "dropped a bad map tile");
-                    }
-                }
-            });
+            let mut more = [false; TOPICS];
+            if due[0] {
+                self.pose.clear_wakeups();
+                more[0] = drain(&self.pose, names::POSE, &mut health[0], |v| {
+                    mirror.pose(v, now)
+                });
+            }
+            if due[1] {
+                self.mission.clear_wakeups();
+                more[1] = drain(&self.mission, names::MISSION_STATUS, &mut health[1], |v| {
+                    mirror.mission(v, now)
+                });
+            }
+            if due[2] {
+                self.link.clear_wakeups();
+                more[2] = drain(&self.link, names::LINK_STATS, &mut health[2], |v| {
+                    mirror.link(v, now)
+                });
+            }
+            if due[3] {
+                self.services.clear_wakeups();
+                more[3] = drain(&self.services, names::SERVICE_TABLE, &mut health[3], |v| {
+                    mirror.services(v, now)
+                });
+            }
+            if due[4] {
+                self.truth.clear_wakeups();
+                more[4] = drain(&self.truth, names::GROUND_TRUTH, &mut health[4], |v| {
+                    mirror.truth(v, now)
+                });
+            }
+            if due[5] {
+                self.sensors.clear_wakeups();
+                more[5] = drain(&self.sensors, names::SENSOR_REPORTS, &mut health[5], |v| {
+                    mirror.sensors(v, now)
+                });
+            }
+            if due[6] {
+                self.requests.clear_wakeups();
+                more[6] = drain(
+                    &self.requests,
+                    names::COMMAND_REQUESTS,
+                    &mut health[8],
+                    |v| mirror.command_request(&v),
+                );
+            }
+            if due[7] {
+                self.path.clear_wakeups();
+                more[7] =
+                    drain_slices(&self.path, names::PLAN_PATH, &mut health[6], |h, points| {
+                        mirror.path(*h, points)
+                    });
+            }
+            if due[8] {
+                self.tiles.clear_wakeups();
+                more[8] =
+                    drain_slices(&self.tiles, names::MAP_TILES, &mut health[7], |h, cells| {
+                        if let Err(error) = mirror.tile(h, cells) {
+                            bad_tiles += 1;
+                            if bad_tiles.is_power_of_two() {
+                                tracing::warn!(%error, count = bad_tiles, "dropped a bad map tile");
+                            }
+                        }
+                    });
+            }
+            if due[TOPICS] {
+                wakeup.clear();
+            }
             while let Ok(job) = jobs.try_recv() {
                 seq += 1;
                 let command = OperatorCommand {
@@ -450,11 +477,20 @@ impl Endpoints {
                     last_snapshot = Some(now);
                 }
             }
-            let timeout = mirror
-                .has_changes()
-                .then(|| snapshot_at(last_snapshot).saturating_duration_since(Instant::now()));
+            let timeout = if more.contains(&true) {
+                Some(Duration::ZERO)
+            } else {
+                mirror
+                    .has_changes()
+                    .then(|| snapshot_at(last_snapshot).saturating_duration_since(Instant::now()))
+            };
+            due = [false; TOPICS + 1];
+            due[..TOPICS].copy_from_slice(&more);
             match wait(&waits, timeout, |id| {
-                beat_due |= id.has_event_from(&beat_tick)
+                beat_due |= id.has_event_from(&beat_tick);
+                for (d, guard) in due.iter_mut().zip(&woken_by) {
+                    *d |= id.has_event_from(guard);
+                }
             }) {
                 Ok(true) => {}
                 Ok(false) => {
@@ -470,40 +506,50 @@ impl Endpoints {
     }
 }
 
-/// Takes the waiting samples of a fixed-size topic.
+/// Takes the waiting samples of a fixed-size topic, at most
+/// [`MAX_DRAIN`]; true when it left some.
 fn drain<T: Debug + Copy + ZeroCopySend>(
     sub: &Sub<T>,
     topic: &str,
     health: &mut Health,
     mut f: impl FnMut(T),
-) {
+) -> bool {
     for _ in 0..MAX_DRAIN {
         match sub.receive() {
             Ok(Some(sample)) => f(*sample),
             Ok(None) => {
                 health.ok(topic);
-                return;
+                return false;
             }
-            Err(e) => return health.failed(topic, &e),
+            Err(e) => {
+                health.failed(topic, &e);
+                return false;
+            }
         }
     }
+    true
 }
 
-/// Takes the waiting samples of a slice topic.
+/// Takes the waiting samples of a slice topic, at most [`MAX_DRAIN`];
+/// true when it left some.
 fn drain_slices<T: Debug + ZeroCopySend, H: Debug + ZeroCopySend>(
     sub: &SliceSub<T, H>,
     topic: &str,
     health: &mut Health,
     mut f: impl FnMut(&H, &[T]),
-) {
+) -> bool {
     for _ in 0..MAX_DRAIN {
         match sub.receive() {
             Ok(Some(sample)) => f(sample.user_header(), sample.payload()),
             Ok(None) => {
                 health.ok(topic);
-                return;
+                return false;
             }
-            Err(e) => return health.failed(topic, &e),
+            Err(e) => {
+                health.failed(topic, &e);
+                return false;
+            }
         }
     }
+    true
 }
