@@ -19,7 +19,7 @@ if [ ! -x "$VENV/bin/python" ]; then
     python3 -m venv "$VENV"
     "$VENV/bin/pip" install -q -r bench/requirements.txt
 fi
-cargo build --release -q -p tankerino-planner --example planner_bench
+cargo build --release -q -p tankerino-coverage --example planner_bench
 BIN="${CARGO_TARGET_DIR:-target}/release/examples/planner_bench"
 
 echo "## Every planner on every map (cut 0.25 m)"

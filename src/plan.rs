@@ -4,11 +4,11 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use tankerino_config::CUT_WIDTH_M;
+use tankerino_coverage::garden::Garden;
+use tankerino_coverage::report::{plan_garden_report, plan_report, write_path_csv};
+use tankerino_coverage::{planner_by_name, DEFAULT_PLANNER, PLANNER_NAMES};
 use tankerino_map::GridMap;
 use tankerino_map::{load_map, LoadLimits};
-use tankerino_planner::coverage::garden::Garden;
-use tankerino_planner::report::{plan_garden_report, plan_report, write_path_csv};
-use tankerino_planner::{planner_by_name, DEFAULT_PLANNER, PLANNER_NAMES};
 
 use crate::cli::PlanArgs;
 use crate::UsageError;

@@ -158,7 +158,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
             .mission
             .planner
             .clone()
-            .unwrap_or_else(|| tankerino_planner::DEFAULT_PLANNER.to_string()),
+            .unwrap_or_else(|| tankerino_coverage::DEFAULT_PLANNER.to_string()),
         localizer: robot
             .mission
             .localizer

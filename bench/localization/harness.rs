@@ -21,6 +21,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use tankerino_config::start_pose;
+use tankerino_coverage::mission_planner_by_name;
 use tankerino_firmware::control::Controller;
 use tankerino_firmware::hal::{Compass, Encoders, Lidar, RobotParams, Ultrasonic};
 use tankerino_firmware::link::Command;
@@ -33,7 +34,6 @@ use tankerino_localizer::service::thread_cpu_time;
 use tankerino_localizer::timing::{Histogram, TimingSummary};
 use tankerino_map::GridMap;
 use tankerino_mapper::grid::Layers;
-use tankerino_planner::coverage::mission_planner_by_name;
 use tankerino_planner::mission::{IdSource, Mission, Output, Phase};
 use tankerino_serial_gateway::service::wire_command;
 use tankerino_simulator::board::SimBoard;

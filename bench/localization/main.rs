@@ -91,7 +91,7 @@ fn main() -> ExitCode {
                 noise,
                 seed,
                 localizer: localizer.clone(),
-                planner: tankerino_planner::coverage::DEFAULT_PLANNER.into(),
+                planner: tankerino_coverage::DEFAULT_PLANNER.into(),
                 max_sim_s: minutes * 60.0,
                 cut_width: tankerino_config::CUT_WIDTH_M,
                 guard,

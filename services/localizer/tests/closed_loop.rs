@@ -14,7 +14,7 @@ fn setup(localizer: &str, minutes: f64) -> harness::Setup {
         noise: NoiseModel::REALISTIC,
         seed: 7,
         localizer: localizer.into(),
-        planner: tankerino_planner::coverage::DEFAULT_PLANNER.into(),
+        planner: tankerino_coverage::DEFAULT_PLANNER.into(),
         max_sim_s: minutes * 60.0,
         cut_width: tankerino_config::CUT_WIDTH_M,
         guard: false,

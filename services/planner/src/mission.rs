@@ -18,16 +18,15 @@
 
 use std::sync::Arc;
 
+use tankerino_coverage::astar::transit;
+use tankerino_coverage::clearance::ClearanceGrid;
+use tankerino_coverage::moves::{moves_to, Move, Pose};
+use tankerino_coverage::{CoveragePlanner, PlanError};
 use tankerino_ipc_types::{
     CommandKind, CommandOutcome, CommandRequest, CommandState, CommandStatus, OperatorAction,
 };
 use tankerino_map::GridMap;
 use tankerino_model::angle::wrap;
-
-use crate::astar::transit;
-use crate::clearance::ClearanceGrid;
-use crate::coverage::{CoveragePlanner, PlanError};
-use crate::moves::{moves_to, Move, Pose};
 
 /// A waypoint nearer than this is reached, metres.
 pub const REACHED_M: f64 = 0.05;
@@ -582,7 +581,7 @@ fn line_step(pose: Pose, from: (f64, f64), target: (f64, f64)) -> Option<Move> {
         }
     };
     let distance = (target.0 - pose.x).hypot(target.1 - pose.y);
-    let step = distance.min(crate::moves::MAX_STEP_M);
+    let step = distance.min(tankerino_coverage::moves::MAX_STEP_M);
     let (ex, ey) = (
         pose.x + step * pose.theta.cos(),
         pose.y + step * pose.theta.sin(),
@@ -600,7 +599,9 @@ fn line_step(pose: Pose, from: (f64, f64), target: (f64, f64)) -> Option<Move> {
         || distance < LATERAL_TOLERANCE_M;
     match moves.first() {
         Some(&turn @ Move::Turn { .. }) if !straight_on => Some(turn),
-        _ if distance >= crate::moves::MIN_DISTANCE_M => Some(Move::Forward { distance_m: step }),
+        _ if distance >= tankerino_coverage::moves::MIN_DISTANCE_M => {
+            Some(Move::Forward { distance_m: step })
+        }
         _ => None,
     }
 }
@@ -668,7 +669,7 @@ fn plan_error_text(e: &PlanError) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::coverage::planner_by_name;
+    use tankerino_coverage::planner_by_name;
     use tankerino_map::Cell;
 
     struct Counter(u64);

@@ -10,6 +10,7 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
 use tankerino_config::{write_atomic, MissionConfig};
+use tankerino_coverage::mission_planner_by_name;
 use tankerino_ipc_types::open::{create_node, Heartbeats, Ports, HEARTBEAT_PERIOD};
 use tankerino_ipc_types::wake::{wait, waitset, wake_pair};
 use tankerino_ipc_types::{
@@ -19,7 +20,6 @@ use tankerino_ipc_types::{
 use tankerino_map::tiles::{GridAssembler, MapGeometry, TileRect};
 use tankerino_map::GridMap;
 
-use crate::coverage::mission_planner_by_name;
 use crate::mission::{IdSource, Mission, Output, Phase};
 
 /// The mission status is published when it changes, and again this often

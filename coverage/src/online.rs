@@ -11,7 +11,7 @@
 //!
 //! - `estar` and `grid` repair by carrying on their own algorithm from the
 //!   mower's position over what is still unmowed
-//!   ([`crate::coverage::estar::EstarSession`], [`GridSession`]).
+//!   ([`crate::estar::EstarSession`], [`GridSession`]).
 //! - Any other planner gets a [`RepairSession`]: the remaining path is kept
 //!   where it is still clear, blocked legs are driven round the new obstacle,
 //!   and the grass the old path would have cut beside it is swept by a short

@@ -11,7 +11,7 @@
 //!   map. A point at distance `d` from every blocked square also keeps `d`
 //!   from every blocked cell's centre, so a path with clearance `cut / 2` in
 //!   this field passes [`crate::clearance::passes_clearance`] everywhere.
-//! - [`crate::coverage::garden::PolygonField`]: a lawn given as polygons.
+//! - [`crate::garden::PolygonField`]: a lawn given as polygons.
 //!
 //! Distances are exact while they are small (below
 //! [`ClearanceField::exact_below`]), which is where planners compare them;

@@ -9,7 +9,7 @@
 //! where the path passes nearest to it, and driven the way that turns
 //! least on the way in.
 
-use crate::coverage::field::{segment_is_clear, ClearanceField, SegmentIndex};
+use crate::field::{segment_is_clear, ClearanceField, SegmentIndex};
 
 use super::cells::{Block, Frame};
 use super::samples::{Samples, Scratch};
@@ -583,7 +583,7 @@ pub(crate) fn insert_laps(
     if path.is_empty() {
         return path;
     }
-    let segs: Vec<crate::coverage::field::Segment> = if path.len() >= 2 {
+    let segs: Vec<crate::field::Segment> = if path.len() >= 2 {
         path.windows(2).map(|w| (w[0], w[1])).collect()
     } else {
         vec![(path[0], path[0])]

@@ -6,7 +6,7 @@
 //!   at all from the start: the cells passing clearance
 //!   ([`crate::clearance`]) that are 8-connected to the start's cell, and
 //!   then every free cell whose centre is within `cut_width / 2` of such a
-//!   cell's centre. The start's cell is the one [`crate::coverage::start_cell`]
+//!   cell's centre. The start's cell is the one [`crate::start_cell`]
 //!   picks (the start's own cell, or the nearest clear cell close by).
 //!   A diagonal step counts only when both cells beside it pass clearance
 //!   too, as for the planners' moves ([`crate::astar`]): between two clear
@@ -33,8 +33,8 @@
 use tankerino_map::{Cell, GridMap};
 
 use crate::clearance::ClearanceGrid;
-use crate::coverage::start_snap_radius;
 use crate::geom;
+use crate::start_snap_radius;
 
 /// The scores of one path; see the module documentation for each field.
 #[derive(Clone, Debug, PartialEq)]

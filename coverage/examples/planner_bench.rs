@@ -28,12 +28,12 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{bail, Context};
+use tankerino_coverage::garden::Garden;
+use tankerino_coverage::metrics::{clearance_violations, reachable_mask, score_path, swept_mask};
+use tankerino_coverage::report::{plan_report, write_path_csv};
+use tankerino_coverage::{default_start, SwathPlanner};
+use tankerino_coverage::{planner_by_name, PLANNER_NAMES};
 use tankerino_map::{load_map, Cell, GridMap, LoadLimits};
-use tankerino_planner::coverage::garden::Garden;
-use tankerino_planner::coverage::{default_start, SwathPlanner};
-use tankerino_planner::metrics::{clearance_violations, reachable_mask, score_path, swept_mask};
-use tankerino_planner::report::{plan_report, write_path_csv};
-use tankerino_planner::{planner_by_name, PLANNER_NAMES};
 
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();

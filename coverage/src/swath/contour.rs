@@ -9,7 +9,7 @@
 
 use std::collections::HashMap;
 
-use crate::coverage::field::{segment_is_clear, ClearanceField};
+use crate::field::{segment_is_clear, ClearanceField};
 
 use super::samples::Samples;
 
@@ -227,7 +227,7 @@ fn simplify_loop(field: &dyn ClearanceField, pts: &[(f64, f64)], level: f64) -> 
         let (a, b) = (at(i), at(j));
         let mut worst = (0.0f64, i + 1);
         for k in i + 1..j {
-            let d = crate::coverage::field::point_segment(at(k), a, b).0;
+            let d = crate::field::point_segment(at(k), a, b).0;
             if d > worst.0 {
                 worst = (d, k);
             }
@@ -244,7 +244,7 @@ fn simplify_loop(field: &dyn ClearanceField, pts: &[(f64, f64)], level: f64) -> 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::coverage::field::RasterField;
+    use crate::field::RasterField;
     use tankerino_map::{Cell, GridMap};
 
     #[test]

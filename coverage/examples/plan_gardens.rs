@@ -4,7 +4,7 @@
 //! and with `--out DIR` writes each path there as CSV.
 //!
 //! ```text
-//! cargo run --release -p tankerino-planner --example plan_gardens -- \
+//! cargo run --release -p tankerino-coverage --example plan_gardens -- \
 //!     [--cut 0.25] [--out DIR] [--row-weight W] [--no-clean-up] MAP...
 //! ```
 //!
@@ -13,11 +13,11 @@
 
 use std::path::{Path, PathBuf};
 
+use tankerino_coverage::metrics::clearance_violations;
+use tankerino_coverage::report::{plan_report, write_path_csv};
+use tankerino_coverage::GridPlanner;
+use tankerino_coverage::{planner_by_name, CoveragePlanner, PLANNER_NAMES};
 use tankerino_map::{load_map, LoadLimits};
-use tankerino_planner::coverage::GridPlanner;
-use tankerino_planner::metrics::clearance_violations;
-use tankerino_planner::report::{plan_report, write_path_csv};
-use tankerino_planner::{planner_by_name, CoveragePlanner, PLANNER_NAMES};
 
 fn main() -> anyhow::Result<()> {
     let mut args = std::env::args().skip(1);

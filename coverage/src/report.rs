@@ -11,9 +11,9 @@ use std::time::Instant;
 use serde::Serialize;
 use tankerino_map::GridMap;
 
-use crate::coverage::garden::Garden;
-use crate::coverage::{default_start, CoveragePlanner, PlanError, SwathPlanner};
+use crate::garden::Garden;
 use crate::metrics::score_path;
+use crate::{default_start, CoveragePlanner, PlanError, SwathPlanner};
 
 /// The JSON object `tankerino plan --json` prints, field for field as
 /// CONTRACT.md names them.
@@ -99,7 +99,7 @@ fn timed_plan(
     start: Option<(f64, f64)>,
     plan: impl FnOnce((f64, f64)) -> Result<Vec<(f64, f64)>, PlanError>,
 ) -> Result<(PlanReport, Vec<(f64, f64)>), PlanError> {
-    crate::coverage::validate(map, start.unwrap_or(map.origin()), cut_width)?;
+    crate::validate(map, start.unwrap_or(map.origin()), cut_width)?;
     let start = match start {
         Some(s) => s,
         None => default_start(map, cut_width).ok_or(PlanError::NoClearance {
@@ -155,7 +155,7 @@ pub fn write_path_csv(path: &[(f64, f64)], mut w: impl Write) -> std::io::Result
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::coverage::GridPlanner;
+    use crate::GridPlanner;
     use tankerino_map::Cell;
 
     #[test]

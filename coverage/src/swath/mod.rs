@@ -29,7 +29,7 @@
 //!    with the least length plus [`TURN_COST_M`] per turn wins.
 //!
 //! Every segment of the result keeps the clearance all along (checked by
-//! sphere tracing, [`crate::coverage::field::segment_is_clear`]).
+//! sphere tracing, [`crate::field::segment_is_clear`]).
 
 pub(crate) mod cells;
 pub(crate) mod contour;

@@ -1,7 +1,7 @@
 //! Development probe: the 300 m x 200 m lawn with 60 trees, planned once.
 use std::time::Instant;
+use tankerino_coverage::{default_start, planner_by_name};
 use tankerino_map::{Cell, GridMap};
-use tankerino_planner::coverage::{default_start, planner_by_name};
 
 fn main() {
     let name = std::env::args().nth(1).unwrap_or_else(|| "swath".into());
@@ -44,6 +44,6 @@ fn main() {
     println!(
         "{name}: {} points, {:.0} m, {ms:.0} ms, {hwm}",
         path.len(),
-        tankerino_planner::metrics::path_length(&path)
+        tankerino_coverage::metrics::path_length(&path)
     );
 }

@@ -7,7 +7,7 @@
 //! sphere tracing). Transits are shortest paths on that graph, then
 //! straightened with [`segment_is_clear`].
 
-use crate::coverage::field::{segment_is_clear, ClearanceField};
+use crate::field::{segment_is_clear, ClearanceField};
 use crate::scratch::{Entry, SearchScratch};
 
 /// A point this little below the level still has it (a line exactly on a
@@ -532,7 +532,7 @@ pub(crate) fn straighten(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::coverage::field::RasterField;
+    use crate::field::RasterField;
     use tankerino_map::{Cell, GridMap};
 
     /// A 4 m x 2 m lawn with a wall from the bottom to 1.5 m at x = 2 m.

@@ -4,16 +4,16 @@
 
 use std::path::{Path, PathBuf};
 
+use tankerino_coverage::metrics::{clearance_violations, score_path};
+use tankerino_coverage::moves::{path_to_moves, Move, Pose, MAX_STEP_M};
+use tankerino_coverage::CoveragePlanner;
+use tankerino_coverage::{default_start, GridPlanner};
 use tankerino_map::{load_map, LoadLimits};
-use tankerino_planner::coverage::{default_start, GridPlanner};
-use tankerino_planner::metrics::{clearance_violations, score_path};
-use tankerino_planner::moves::{path_to_moves, Move, Pose, MAX_STEP_M};
-use tankerino_planner::CoveragePlanner;
 
 const CUT: f64 = 0.25;
 
 fn gardens() -> Vec<PathBuf> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/maps/gardens");
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/maps/gardens");
     let mut maps: Vec<PathBuf> = std::fs::read_dir(&dir)
         .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
         .map(|e| e.expect("directory entry").path())

@@ -1,5 +1,11 @@
-//! Coverage planners: the [`CoveragePlanner`] trait, its errors, the
-//! registry of planners by name, and the checks every planner shares.
+//! Coverage planning for Tankerino: the algorithms, sans-IO.
+//!
+//! Planners take a map, a start and a cut width as values and return the
+//! path of the mower's centre; they never read a clock, sleep, spawn
+//! threads or touch files (the one exception, timing a plan for the
+//! offline report, is [`report::plan_report`]). The planner service
+//! (`tankerino-planner`) drives them on a mission; `tankerino plan` runs
+//! them offline.
 //!
 //! A planner turns a known map, a start point and a cut width into the path
 //! of the mower's centre: every point in order, transits included. The
@@ -7,12 +13,35 @@
 //! its centre on cells that pass clearance ([`crate::clearance`]), unknown
 //! cells counting as blocked. Planners are pure: no clock, no I/O, no
 //! threads; the same input gives the same path.
+//!
+//! - The crate root: the [`CoveragePlanner`] trait, its errors, the registry
+//!   of planners by name and the checks every planner shares.
+//! - [`swath`] (the default: cells with a swath angle each, wall laps, a
+//!   short tour; on a raster or exactly on a polygon [`garden`] through the
+//!   clearance [`field`]), [`grid`] (the thesis planner), [`estar`] (e-star
+//!   on multiscale potential surfaces).
+//! - [`online`]: sessions that repair a plan when an obstacle appears.
+//! - [`clearance`]: where the mower's centre may be (the one clearance test).
+//! - [`astar`]: shortest paths on the clearance grid, for transits.
+//! - `scratch`: the searches' reusable costs, parents and open list; `geom`:
+//!   the grid planners' shared geometry.
+//! - [`moves`]: from path points to robot moves (turn, forward), fillet
+//!   arcs at corners.
+//! - [`metrics`]: scores of a path, as CONTRACT.md defines them.
+//! - [`report`]: the `tankerino plan --json` report and the path CSV.
 
+pub mod astar;
+pub mod clearance;
 pub mod estar;
 pub mod field;
 pub mod garden;
+mod geom;
 pub mod grid;
+pub mod metrics;
+pub mod moves;
 pub mod online;
+pub mod report;
+mod scratch;
 pub mod swath;
 
 use tankerino_map::GridMap;

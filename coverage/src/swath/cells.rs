@@ -16,7 +16,7 @@
 //! the line, at a merge the cell above, so neighbouring cells never leave
 //! more than a swath between their lines.
 
-use crate::coverage::field::{ClearanceField, SegmentIndex};
+use crate::field::{ClearanceField, SegmentIndex};
 
 use super::samples::Samples;
 

@@ -1,10 +1,10 @@
 //! Development helper: plans gardens (JSON polygons, or map YAML) with
 //! `swath` and writes the paths.
 use std::time::Instant;
-use tankerino_planner::coverage::garden::Garden;
-use tankerino_planner::coverage::SwathPlanner;
-use tankerino_planner::report::write_path_csv;
-use tankerino_planner::CoveragePlanner;
+use tankerino_coverage::garden::Garden;
+use tankerino_coverage::report::write_path_csv;
+use tankerino_coverage::CoveragePlanner;
+use tankerino_coverage::SwathPlanner;
 
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -29,15 +29,15 @@ fn main() -> anyhow::Result<()> {
             planner.plan_garden(&g, g.start.unwrap_or((0.3, 0.3)), 0.25)?
         } else {
             let map = tankerino_map::load_map(std::path::Path::new(f), 0.1, &Default::default())?;
-            let s = tankerino_planner::coverage::default_start(&map, 0.25).unwrap();
+            let s = tankerino_coverage::default_start(&map, 0.25).unwrap();
             planner.plan(&map, s, 0.25)?
         };
         let ms = t.elapsed().as_secs_f64() * 1000.0;
-        let (deg, turns) = tankerino_planner::metrics::turning(&path);
+        let (deg, turns) = tankerino_coverage::metrics::turning(&path);
         println!(
             "{name}: {} points, {:.1} m, {turns} turns, {deg:.0} deg, {ms:.0} ms",
             path.len(),
-            tankerino_planner::metrics::path_length(&path)
+            tankerino_coverage::metrics::path_length(&path)
         );
         write_path_csv(
             &path,
