@@ -26,6 +26,8 @@
 //! Everything here is a pure function of the map, the pose and its
 //! covariance (sans-IO).
 
+use nalgebra::Matrix2;
+
 use crate::{distance_to_blocked, Cell, GridMap};
 
 /// The rule's parameters.
@@ -93,10 +95,12 @@ impl Uncertainty {
         let (a, b, d) = (cov[0], 0.5 * (cov[1] + cov[3]), cov[4]);
         let sane = [a, b, d].iter().all(|v| v.is_finite()) && a >= 0.0 && d >= 0.0;
         let worst = if sane {
-            // Largest eigenvalue of [[a, b], [b, d]].
-            let mean = 0.5 * (a + d);
-            let diff = 0.5 * (a - d);
-            (mean + (diff * diff + b * b).sqrt()).max(0.0)
+            // The variance along the worst direction: the position block's
+            // largest eigenvalue.
+            Matrix2::new(a, b, b, d)
+                .symmetric_eigenvalues()
+                .max()
+                .max(0.0)
         } else {
             f64::INFINITY
         };

@@ -43,6 +43,7 @@
 
 use std::sync::Arc;
 
+use nalgebra::{Matrix3, Vector3};
 use rand::rngs::SmallRng;
 use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
@@ -697,20 +698,16 @@ impl Mcl {
             return;
         }
         let (mx, my, mt) = (mx / sw, my / sw, ms.atan2(mc));
-        let mut cov = [0.0; 9];
+        let mut cov = Matrix3::zeros();
         for q in &self.particles {
             let w = q.log_w.exp() / sw;
-            let d = [q.x - mx, q.y - my, wrap(q.theta - mt)];
-            for r in 0..3 {
-                for col in 0..3 {
-                    cov[r * 3 + col] += w * d[r] * d[col];
-                }
-            }
+            let d = Vector3::new(q.x - mx, q.y - my, wrap(q.theta - mt));
+            cov += w * d * d.transpose();
         }
         self.est.x = mx;
         self.est.y = my;
         self.est.theta = mt;
-        self.est.covariance = cov;
+        self.est.set_covariance(&cov);
     }
 
     fn learn_compass(&mut self, m: &Measurement) {

@@ -78,6 +78,17 @@ impl Estimate {
             device_time_ms: 0,
         }
     }
+
+    /// The covariance of (x, y, theta) as a matrix.
+    pub fn covariance_matrix(&self) -> Matrix3<f64> {
+        Matrix3::from_row_slice(&self.covariance)
+    }
+
+    /// Sets the covariance of (x, y, theta) from a matrix.
+    pub fn set_covariance(&mut self, p: &Matrix3<f64>) {
+        // `as_slice` is column-major; the record is row-major.
+        self.covariance.copy_from_slice(p.transpose().as_slice());
+    }
 }
 
 /// The dead-reckoning estimator.
@@ -136,7 +147,7 @@ impl Odometry {
         self.est.theta = wrap(self.est.theta + dtheta);
         // Propagate the covariance: P = G P G^T + V M V^T.
         let g = Matrix3::new(1.0, 0.0, -ds * s, 0.0, 1.0, ds * c, 0.0, 0.0, 1.0);
-        let p = Matrix3::from_row_slice(&self.est.covariance);
+        let p = self.est.covariance_matrix();
         let q_trans = (self.params.sigma_per_m * ds.abs()).powi(2);
         let q_rot = (self.params.sigma_per_rad * dtheta.abs()).powi(2)
             + (self.params.drift_per_m * ds.abs()).powi(2);
@@ -144,9 +155,7 @@ impl Odometry {
         let q = dir * dir.transpose() * q_trans
             + Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, q_rot);
         let p = g * p * g.transpose() + q;
-        self.est
-            .covariance
-            .copy_from_slice(p.transpose().as_slice());
+        self.est.set_covariance(&p);
         &self.est
     }
 }
