@@ -16,6 +16,8 @@
 //! the line, at a merge the cell above, so neighbouring cells never leave
 //! more than a swath between their lines.
 
+use std::collections::HashMap;
+
 use crate::field::{ClearanceField, SegmentIndex};
 
 use super::samples::Samples;
@@ -372,10 +374,121 @@ enum End {
     Child(usize),
 }
 
+/// A cell's bottom or top.
+#[derive(Clone, Copy, Debug)]
+struct Edge {
+    /// How the cell ends there.
+    end: End,
+    /// The level of the edge (unused for a child, whose level is its
+    /// owner's line).
+    v: f64,
+    /// Whether the cell gets a line exactly on the edge: a wall, or a step
+    /// the cell owns.
+    on_wall: bool,
+}
+
+/// Each interval's neighbours on the next line (up or down): for every
+/// scan line, for every interval, the indices of those it overlaps.
+type Links = Vec<Vec<Vec<usize>>>;
+
+/// The fine scan of the region the cells are read from.
+struct Scan {
+    /// The level of the lowest scan line.
+    vmin: f64,
+    /// The scan lines' levels, from `vmin` up, `fine` apart.
+    vs: Vec<f64>,
+    /// Each scan line's free intervals, in order.
+    ivs: Vec<Vec<(f64, f64)>>,
+    /// For each interval, the overlapping intervals of the line above.
+    up: Links,
+    /// For each interval, the overlapping intervals of the line below.
+    down: Links,
+}
+
+/// A step between two scan lines: an interval's end jumps by more than a
+/// swath (a wall parallel to the lines ends there).
+#[derive(Clone, Copy, Debug)]
+struct Step {
+    /// The level of the step.
+    v: f64,
+    /// The lower interval reaches farther out (a wall above its overhang):
+    /// the lower cell owns the line there.
+    lower_owns: bool,
+    /// The upper interval reaches farther out: the upper cell owns it.
+    upper_owns: bool,
+}
+
+/// The cells: chains of intervals with one neighbour each way, broken at
+/// steps, numbered bottom first.
+struct Cells {
+    /// For each interval of the scan, its cell.
+    cell_of: Vec<Vec<usize>>,
+    /// The steps a chain was broken at, by the interval `(line, index)`
+    /// just above the step.
+    steps: HashMap<(usize, usize), Step>,
+    /// Each cell's intervals `(line, index)`, bottom to top.
+    chains: Vec<Vec<(usize, usize)>>,
+}
+
+/// Locates levels exactly (tops, bottoms, splits, merges, steps) with
+/// local scans around the intervals of the fine scan.
+struct Levels<'r, 'a> {
+    region: &'r Region<'a>,
+    /// The most the lines of a cell are apart.
+    spacing: f64,
+    /// The spacing of the scan lines.
+    fine: f64,
+    /// How far beyond an interval a local scan looks: four scan lines.
+    slack: f64,
+}
+
+/// Whether the intervals `x` and `y` share a point.
+fn overlap(x: (f64, f64), y: (f64, f64)) -> bool {
+    x.0.max(y.0) <= x.1.min(y.1)
+}
+
+/// The level in `[lo, hi]` where `pred` turns true (false at `lo`, true at
+/// `hi`), by bisection to [`EXACT_V`]; the value returned is on the true
+/// side.
+fn bisect(mut lo: f64, mut hi: f64, pred: &dyn Fn(f64) -> bool) -> f64 {
+    while hi - lo > EXACT_V {
+        let m = (lo + hi) / 2.0;
+        if pred(m) {
+            hi = m;
+        } else {
+            lo = m;
+        }
+    }
+    hi
+}
+
 /// The decomposition of the region into cells with their lines, for lines
 /// `spacing` apart at most, scanning every `fine` metres.
 pub(crate) fn decompose(region: &Region<'_>, spacing: f64, fine: f64) -> Vec<Block> {
-    // The span of v over the reachable samples.
+    let Some(scan) = Scan::new(region, fine) else {
+        return Vec::new();
+    };
+    let levels = Levels {
+        region,
+        spacing,
+        fine,
+        slack: 4.0 * fine,
+    };
+    let cells = chain_cells(&scan, &levels);
+    let (bottom, top): (Vec<Edge>, Vec<Edge>) = (0..cells.chains.len())
+        .map(|c| {
+            (
+                cell_bottom(&scan, &cells, &levels, c),
+                cell_top(&scan, &cells, &levels, c),
+            )
+        })
+        .unzip();
+    lay_lines(&scan, &cells, &bottom, &top, &levels)
+}
+
+/// The range of `v` the reachable samples span, widened by one sample
+/// spacing each way; `None` when no sample is reachable.
+fn reachable_span(region: &Region<'_>) -> Option<(f64, f64)> {
     let s = region.samples;
     let (mut vmin, mut vmax) = (f64::INFINITY, f64::NEG_INFINITY);
     for (i, &r) in s.reach.iter().enumerate() {
@@ -386,18 +499,17 @@ pub(crate) fn decompose(region: &Region<'_>, spacing: f64, fine: f64) -> Vec<Blo
         }
     }
     if vmin > vmax {
-        return Vec::new();
+        return None;
     }
-    vmin -= s.h;
-    vmax += s.h;
-    let nlines = ((vmax - vmin) / fine).ceil() as usize + 1;
-    let vs: Vec<f64> = (0..nlines).map(|j| vmin + j as f64 * fine).collect();
-    let ivs: Vec<Vec<(f64, f64)>> = vs.iter().map(|&v| region.scan_line(v)).collect();
-    // Neighbours between consecutive lines.
-    let overlap = |x: (f64, f64), y: (f64, f64)| x.0.max(y.0) <= x.1.min(y.1);
-    let mut up: Vec<Vec<Vec<usize>>> = ivs.iter().map(|l| vec![Vec::new(); l.len()]).collect();
-    let mut down: Vec<Vec<Vec<usize>>> = up.clone();
-    for j in 0..nlines.saturating_sub(1) {
+    Some((vmin - s.h, vmax + s.h))
+}
+
+/// For each interval of `ivs` (scan lines bottom to top), the intervals it
+/// overlaps on the line above and on the line below.
+fn link_neighbours(ivs: &[Vec<(f64, f64)>]) -> (Links, Links) {
+    let mut up: Links = ivs.iter().map(|l| vec![Vec::new(); l.len()]).collect();
+    let mut down: Links = up.clone();
+    for j in 0..ivs.len().saturating_sub(1) {
         for (k, &x) in ivs[j].iter().enumerate() {
             for (m, &y) in ivs[j + 1].iter().enumerate() {
                 if overlap(x, y) {
@@ -407,22 +519,35 @@ pub(crate) fn decompose(region: &Region<'_>, spacing: f64, fine: f64) -> Vec<Blo
             }
         }
     }
-    let slack = 4.0 * fine;
-    // Bisect a level in [lo, hi] where `pred` is false at lo and true at hi.
-    let bisect = |mut lo: f64, mut hi: f64, pred: &dyn Fn(f64) -> bool| -> f64 {
-        while hi - lo > EXACT_V {
-            let m = (lo + hi) / 2.0;
-            if pred(m) {
-                hi = m;
-            } else {
-                lo = m;
-            }
-        }
-        hi
-    };
-    // A level found just inside a wall, moved onto it (at `u`, the wall
-    // being towards `sign` n).
-    let snap = |v: f64, u: f64, sign: f64| -> f64 {
+    (up, down)
+}
+
+impl Scan {
+    /// Scans the region along lines `fine` apart across the reachable
+    /// span and links each interval to those it overlaps on the lines
+    /// below and above; `None` when nothing is reachable.
+    fn new(region: &Region<'_>, fine: f64) -> Option<Self> {
+        let (vmin, vmax) = reachable_span(region)?;
+        let nlines = ((vmax - vmin) / fine).ceil() as usize + 1;
+        let vs: Vec<f64> = (0..nlines).map(|j| vmin + j as f64 * fine).collect();
+        let ivs: Vec<Vec<(f64, f64)>> = vs.iter().map(|&v| region.scan_line(v)).collect();
+        let (up, down) = link_neighbours(&ivs);
+        Some(Self {
+            vmin,
+            vs,
+            ivs,
+            up,
+            down,
+        })
+    }
+}
+
+impl Levels<'_, '_> {
+    /// A level `v` found just inside a wall, moved onto it (at `u`, the
+    /// wall being towards `sign` n); `v` itself when the wall is not met
+    /// within a few [`EXACT_V`].
+    fn snap(&self, v: f64, u: f64, sign: f64) -> f64 {
+        let region = self.region;
         let n = region.frame.n;
         let q = region.onto_wall(region.frame.world(u, v), (sign * n.0, sign * n.1));
         let w = region.frame.uv(q).1;
@@ -431,23 +556,30 @@ pub(crate) fn decompose(region: &Region<'_>, spacing: f64, fine: f64) -> Vec<Blo
         } else {
             v
         }
-    };
-    // Where the gaps between neighbouring intervals `ivs` (sorted, at one
-    // end of [lo, hi]) close: each gap is watched in a window of its own.
-    // With `opening`, gaps are closed at `lo` and open at `hi`: the level
-    // where the first opens (the split); else open at `lo`, closed at
-    // `hi`: where the last closes (the merge). Also the middle of that gap.
-    let gaps_close = |ivs: &[(f64, f64)], lo: f64, hi: f64, opening: bool| -> (f64, Option<f64>) {
+    }
+
+    /// Where the gaps between neighbouring intervals `ivs` (sorted, at one
+    /// end of [lo, hi]) close: each gap is watched in a window of its own.
+    /// With `opening`, gaps are closed at `lo` and open at `hi`: the level
+    /// where the first opens (the split); else open at `lo`, closed at
+    /// `hi`: where the last closes (the merge). Also the middle of that gap.
+    fn gaps_close(
+        &self,
+        ivs: &[(f64, f64)],
+        lo: f64,
+        hi: f64,
+        opening: bool,
+    ) -> (f64, Option<f64>) {
         let mut best: Option<(f64, f64)> = None;
         for w in ivs.windows(2) {
             let (g0, g1) = (w[0].1, w[1].0);
             if g1 < g0 {
                 continue;
             }
-            let (x0, x1) = (g0 - slack, g1 + slack);
+            let (x0, x1) = (g0 - self.slack, g1 + self.slack);
             // Closed: one interval spans the whole window.
             let closed = |v: f64| {
-                let got = region.scan(v, x0, x1);
+                let got = self.region.scan(v, x0, x1);
                 got.len() == 1 && got[0].0 <= x0 + EXACT && got[0].1 >= x1 - EXACT
             };
             let v = if opening {
@@ -470,11 +602,13 @@ pub(crate) fn decompose(region: &Region<'_>, spacing: f64, fine: f64) -> Vec<Blo
             Some((v, m)) => (v, Some(m)),
             None => (if opening { lo } else { hi }, None),
         }
-    };
-    // A step: between two lines an interval's end jumps by more than a
-    // swath (a wall parallel to the lines ends there). Returns the level
-    // and which side is wider there (lower, upper).
-    let step = |j: usize, lower: (f64, f64), upper: (f64, f64)| -> Option<(f64, bool, bool)> {
+    }
+
+    /// The step between the interval `lower` on the scan line at `v0` and
+    /// the interval `upper` on the one at `v1` above it, if an end jumps by
+    /// more than the spacing there: its level and which side owns the line.
+    fn step(&self, v0: f64, v1: f64, lower: (f64, f64), upper: (f64, f64)) -> Option<Step> {
+        let (region, fine, slack) = (self.region, self.fine, self.slack);
         let common = (lower.0.max(upper.0), lower.1.min(upper.1));
         // Only the neighbourhood of the end is scanned: the interval that
         // reaches into the common part is the one.
@@ -491,49 +625,59 @@ pub(crate) fn decompose(region: &Region<'_>, spacing: f64, fine: f64) -> Vec<Blo
                 ivs.into_iter().find(|iv| iv.0 <= common.1).map(|iv| iv.1)
             }
         };
-        let mut found: Option<(f64, bool, bool)> = None;
+        let mut found: Option<Step> = None;
         for left in [true, false] {
             let (x0, x1) = if left {
                 (lower.0, upper.0)
             } else {
                 (lower.1, upper.1)
             };
-            if (x1 - x0).abs() <= spacing {
+            if (x1 - x0).abs() <= self.spacing {
                 continue;
             }
             // Where does the end go from near x0 to near x1?
             let near_upper =
                 |v: f64| end_at(v, left).is_none_or(|x| (x - x1).abs() < (x - x0).abs());
-            let v = bisect(vs[j], vs[j + 1], &near_upper);
+            let v = bisect(v0, v1, &near_upper);
             let (below, above) = (end_at(v - EXACT_V, left), end_at(v, left));
             if let (Some(b), Some(a)) = (below, above) {
-                if (a - b).abs() > spacing {
+                if (a - b).abs() > self.spacing {
                     // The lower interval reaches farther out at this end: a
                     // wall above its overhang, the lower cell owns the line.
                     let lower_wider = if left { b < a } else { b > a };
-                    let f = found.get_or_insert((v, false, false));
-                    f.0 = f.0.min(v);
+                    let f = found.get_or_insert(Step {
+                        v,
+                        lower_owns: false,
+                        upper_owns: false,
+                    });
+                    f.v = f.v.min(v);
                     if lower_wider {
-                        f.1 = true;
+                        f.lower_owns = true;
                     } else {
-                        f.2 = true;
+                        f.upper_owns = true;
                     }
                 }
             }
         }
         found
-    };
-    // Cells: chains of intervals with one neighbour each way, broken at steps.
+    }
+}
+
+/// Chains the scan's intervals into cells: an interval continues the cell
+/// of the one below when each is the other's only neighbour and no step
+/// lies between them; any other interval starts a cell.
+fn chain_cells(scan: &Scan, levels: &Levels<'_, '_>) -> Cells {
+    let (ivs, up, down) = (&scan.ivs, &scan.up, &scan.down);
     let mut cell_of: Vec<Vec<usize>> = ivs.iter().map(|l| vec![usize::MAX; l.len()]).collect();
-    let mut steps: std::collections::HashMap<(usize, usize), (f64, bool, bool)> =
-        std::collections::HashMap::new();
+    let mut steps: HashMap<(usize, usize), Step> = HashMap::new();
     let mut chains: Vec<Vec<(usize, usize)>> = Vec::new();
-    for j in 0..nlines {
+    for j in 0..ivs.len() {
         for k in 0..ivs[j].len() {
             let d = &down[j][k];
             let mut cont = d.len() == 1 && up[j - 1][d[0]].len() == 1;
             if cont {
-                if let Some(st) = step(j - 1, ivs[j - 1][d[0]], ivs[j][k]) {
+                let (v0, v1) = (scan.vs[j - 1], scan.vs[j]);
+                if let Some(st) = levels.step(v0, v1, ivs[j - 1][d[0]], ivs[j][k]) {
                     steps.insert((j, k), st);
                     cont = false;
                 }
@@ -548,102 +692,164 @@ pub(crate) fn decompose(region: &Region<'_>, spacing: f64, fine: f64) -> Vec<Blo
             chains[c].push((j, k));
         }
     }
-    let ncells = chains.len();
-    let mut bottom = vec![(End::Closed, 0.0, true); ncells];
-    let mut top = vec![(End::Closed, 0.0, true); ncells];
-    for (c, chain) in chains.iter().enumerate() {
-        let (j0, k0) = chain[0];
-        let (j1, k1) = chain[chain.len() - 1];
-        let (a0, b0) = ivs[j0][k0];
-        let (a1, b1) = ivs[j1][k1];
-        let below = vs[j0] - fine;
-        let above = vs[j1] + fine;
-        // Bottom.
-        let d = &down[j0][k0];
-        bottom[c] = if d.is_empty() {
-            let v = bisect(below, vs[j0], &|v| region.probe(v, a0 - slack, b0 + slack));
-            let v = (v + EXACT_V).min(vs[j0]);
-            let mid = region.scan(v, a0 - slack, b0 + slack);
-            let m = mid
-                .iter()
-                .find(|iv| overlap(**iv, (a0, b0)))
-                .map_or((a0 + b0) / 2.0, |iv| (iv.0 + iv.1) / 2.0);
-            let wall = region.wall_bound(region.frame.world(m, v));
-            (End::Closed, if wall { snap(v, m, -1.0) } else { v }, wall)
-        } else if d.len() >= 2 {
-            // A merge: each gap between the merging intervals closes at some
-            // level; the merge is where the last one does.
-            let below_ivs: Vec<(f64, f64)> = d.iter().map(|&k| ivs[j0 - 1][k]).collect();
-            let (v, mid) = gaps_close(&below_ivs, below, vs[j0], false);
-            let wall =
-                mid.is_none_or(|m| region.wall_bound(region.frame.world(m, v - 2.0 * EXACT_V)));
-            let v = (v + EXACT_V).min(vs[j0]);
-            let v = match mid {
-                Some(m) if wall => snap(v, m, -1.0),
-                _ => v,
-            };
-            (End::Owner, v, wall)
-        } else if let Some(&(v, _, upper_owns)) = steps.get(&(j0, k0)) {
-            if upper_owns {
-                (End::Owner, (v + EXACT_V).min(vs[j0]), true)
-            } else {
-                (End::Child(cell_of[j0 - 1][d[0]]), 0.0, false)
-            }
-        } else {
-            (End::Child(cell_of[j0 - 1][d[0]]), 0.0, false)
-        };
-        // Top.
-        let u = &up[j1][k1];
-        top[c] = if u.is_empty() {
-            let v = bisect(-above, -vs[j1], &|w| {
-                region.probe(-w, a1 - slack, b1 + slack)
-            });
-            let v = (-v - EXACT_V).max(vs[j1]);
-            let mid = region.scan(v, a1 - slack, b1 + slack);
-            let m = mid
-                .iter()
-                .find(|iv| overlap(**iv, (a1, b1)))
-                .map_or((a1 + b1) / 2.0, |iv| (iv.0 + iv.1) / 2.0);
-            let wall = region.wall_bound(region.frame.world(m, v));
-            (End::Closed, if wall { snap(v, m, 1.0) } else { v }, wall)
-        } else if u.len() >= 2 {
-            // A split: each gap between the intervals above opens at some
-            // level; the split is where the first one does.
-            let above_ivs: Vec<(f64, f64)> = u.iter().map(|&k| ivs[j1 + 1][k]).collect();
-            let (v, mid) = gaps_close(&above_ivs, vs[j1], above, true);
-            let wall =
-                mid.is_none_or(|m| region.wall_bound(region.frame.world(m, v + 2.0 * EXACT_V)));
-            let v = (v - EXACT_V).max(vs[j1]);
-            let v = match mid {
-                Some(m) if wall => snap(v, m, 1.0),
-                _ => v,
-            };
-            (End::Owner, v, wall)
-        } else if let Some(&(v, lower_owns, _)) = steps.get(&(j1 + 1, u[0])) {
-            if lower_owns {
-                (End::Owner, (v - 2.0 * EXACT_V).max(vs[j1]), true)
-            } else {
-                (End::Child(cell_of[j1 + 1][u[0]]), 0.0, false)
-            }
-        } else {
-            (End::Child(cell_of[j1 + 1][u[0]]), 0.0, false)
-        };
+    Cells {
+        cell_of,
+        steps,
+        chains,
     }
-    // A child's range starts where its owner's line is. Lines follow one
-    // phase, from the lowest bottom, except that a wall gets a line on it
-    // and a cell between two walls spreads its lines evenly.
-    let bottom_level = |c: usize| match bottom[c].0 {
-        End::Child(o) => top[o].1,
-        _ => bottom[c].1,
+}
+
+/// The bottom of cell `c`: the region's edge below its first interval
+/// (located by bisection, snapped onto a wall), a merge it owns (where the
+/// last gap between the intervals below closes), a step, or the top of the
+/// cell below it.
+fn cell_bottom(scan: &Scan, cells: &Cells, levels: &Levels<'_, '_>, c: usize) -> Edge {
+    let (region, slack) = (levels.region, levels.slack);
+    let (ivs, vs) = (&scan.ivs, &scan.vs);
+    let chain = &cells.chains[c];
+    let (j0, k0) = chain[0];
+    let (a0, b0) = ivs[j0][k0];
+    let below = vs[j0] - levels.fine;
+    let d = &scan.down[j0][k0];
+    let child = || Edge {
+        end: End::Child(cells.cell_of[j0 - 1][d[0]]),
+        v: 0.0,
+        on_wall: false,
     };
-    let top_level = |c: usize| match top[c].0 {
-        End::Child(o) => bottom[o].1,
-        _ => top[c].1,
+    if d.is_empty() {
+        let v = bisect(below, vs[j0], &|v| region.probe(v, a0 - slack, b0 + slack));
+        let v = (v + EXACT_V).min(vs[j0]);
+        let mid = region.scan(v, a0 - slack, b0 + slack);
+        let m = mid
+            .iter()
+            .find(|iv| overlap(**iv, (a0, b0)))
+            .map_or((a0 + b0) / 2.0, |iv| (iv.0 + iv.1) / 2.0);
+        let wall = region.wall_bound(region.frame.world(m, v));
+        Edge {
+            end: End::Closed,
+            v: if wall { levels.snap(v, m, -1.0) } else { v },
+            on_wall: wall,
+        }
+    } else if d.len() >= 2 {
+        // A merge: each gap between the merging intervals closes at some
+        // level; the merge is where the last one does.
+        let below_ivs: Vec<(f64, f64)> = d.iter().map(|&k| ivs[j0 - 1][k]).collect();
+        let (v, mid) = levels.gaps_close(&below_ivs, below, vs[j0], false);
+        let wall = mid.is_none_or(|m| region.wall_bound(region.frame.world(m, v - 2.0 * EXACT_V)));
+        let v = (v + EXACT_V).min(vs[j0]);
+        let v = match mid {
+            Some(m) if wall => levels.snap(v, m, -1.0),
+            _ => v,
+        };
+        Edge {
+            end: End::Owner,
+            v,
+            on_wall: wall,
+        }
+    } else if let Some(st) = cells.steps.get(&(j0, k0)) {
+        if st.upper_owns {
+            Edge {
+                end: End::Owner,
+                v: (st.v + EXACT_V).min(vs[j0]),
+                on_wall: true,
+            }
+        } else {
+            child()
+        }
+    } else {
+        child()
+    }
+}
+
+/// The top of cell `c`: the region's edge above its last interval (located
+/// by bisection, snapped onto a wall), a split it owns (where the first gap
+/// between the intervals above opens), a step, or the bottom of the cell
+/// above it.
+fn cell_top(scan: &Scan, cells: &Cells, levels: &Levels<'_, '_>, c: usize) -> Edge {
+    let (region, slack) = (levels.region, levels.slack);
+    let (ivs, vs) = (&scan.ivs, &scan.vs);
+    let chain = &cells.chains[c];
+    let (j1, k1) = chain[chain.len() - 1];
+    let (a1, b1) = ivs[j1][k1];
+    let above = vs[j1] + levels.fine;
+    let u = &scan.up[j1][k1];
+    let child = || Edge {
+        end: End::Child(cells.cell_of[j1 + 1][u[0]]),
+        v: 0.0,
+        on_wall: false,
+    };
+    if u.is_empty() {
+        let v = bisect(-above, -vs[j1], &|w| {
+            region.probe(-w, a1 - slack, b1 + slack)
+        });
+        let v = (-v - EXACT_V).max(vs[j1]);
+        let mid = region.scan(v, a1 - slack, b1 + slack);
+        let m = mid
+            .iter()
+            .find(|iv| overlap(**iv, (a1, b1)))
+            .map_or((a1 + b1) / 2.0, |iv| (iv.0 + iv.1) / 2.0);
+        let wall = region.wall_bound(region.frame.world(m, v));
+        Edge {
+            end: End::Closed,
+            v: if wall { levels.snap(v, m, 1.0) } else { v },
+            on_wall: wall,
+        }
+    } else if u.len() >= 2 {
+        // A split: each gap between the intervals above opens at some
+        // level; the split is where the first one does.
+        let above_ivs: Vec<(f64, f64)> = u.iter().map(|&k| ivs[j1 + 1][k]).collect();
+        let (v, mid) = levels.gaps_close(&above_ivs, vs[j1], above, true);
+        let wall = mid.is_none_or(|m| region.wall_bound(region.frame.world(m, v + 2.0 * EXACT_V)));
+        let v = (v - EXACT_V).max(vs[j1]);
+        let v = match mid {
+            Some(m) if wall => levels.snap(v, m, 1.0),
+            _ => v,
+        };
+        Edge {
+            end: End::Owner,
+            v,
+            on_wall: wall,
+        }
+    } else if let Some(st) = cells.steps.get(&(j1 + 1, u[0])) {
+        if st.lower_owns {
+            Edge {
+                end: End::Owner,
+                v: (st.v - 2.0 * EXACT_V).max(vs[j1]),
+                on_wall: true,
+            }
+        } else {
+            child()
+        }
+    } else {
+        child()
+    }
+}
+
+/// Lays every cell's lines, bottom cells first. A child's range starts
+/// where its owner's line is. Lines follow one phase, from the lowest
+/// bottom, except that a wall gets a line on it and a cell between two
+/// walls spreads its lines evenly.
+fn lay_lines(
+    scan: &Scan,
+    cells: &Cells,
+    bottom: &[Edge],
+    top: &[Edge],
+    levels: &Levels<'_, '_>,
+) -> Vec<Block> {
+    let ncells = cells.chains.len();
+    let spacing = levels.spacing;
+    let bottom_level = |c: usize| match bottom[c].end {
+        End::Child(o) => top[o].v,
+        _ => bottom[c].v,
+    };
+    let top_level = |c: usize| match top[c].end {
+        End::Child(o) => bottom[o].v,
+        _ => top[c].v,
     };
     // The cells below each cell's bottom (its children when it owns a merge).
     let mut below_of: Vec<Vec<usize>> = vec![Vec::new(); ncells];
     for (c, t) in top.iter().enumerate() {
-        if let End::Child(o) = t.0 {
+        if let End::Child(o) = t.end {
             below_of[o].push(c);
         }
     }
@@ -652,18 +858,16 @@ pub(crate) fn decompose(region: &Region<'_>, spacing: f64, fine: f64) -> Vec<Blo
     let mut last_line = vec![f64::NEG_INFINITY; ncells];
     let mut blocks = Vec::with_capacity(ncells);
     // Cells on one phase share their line levels: each level is scanned once.
-    let mut scanned: std::collections::HashMap<u64, Vec<(f64, f64)>> =
-        std::collections::HashMap::new();
-    for (c, chain) in chains.iter().enumerate() {
+    let mut scanned: HashMap<u64, Vec<(f64, f64)>> = HashMap::new();
+    for (c, chain) in cells.chains.iter().enumerate() {
         let (lo, hi) = (bottom_level(c), top_level(c));
-        let (own_lo, own_hi) = (bottom[c].2, top[c].2);
-        let tiny = 1e-6;
+        let (own_lo, own_hi) = (bottom[c].on_wall, top[c].on_wall);
         // The first line: on a wall; else one swath above the last line
         // below (the lowest of several, at a merge), or above a lap.
         let first = if own_lo {
             lo
         } else {
-            let from_below = match bottom[c].0 {
+            let from_below = match bottom[c].end {
                 End::Child(o) => last_line[o],
                 _ => below_of[c]
                     .iter()
@@ -676,56 +880,89 @@ pub(crate) fn decompose(region: &Region<'_>, spacing: f64, fine: f64) -> Vec<Blo
                 lo + spacing
             }
         };
-        let mut levels = Vec::new();
-        if own_hi {
-            // Spread evenly from the first line to the wall at the top.
-            if hi - first <= tiny {
-                levels.push(hi);
-            } else {
-                let n = ((hi - first) / spacing - 1e-9).ceil().max(1.0) as usize;
-                let step = (hi - first) / n as f64;
-                levels.extend((0..=n).map(|i| first + i as f64 * step));
-            }
-        } else {
-            let mut v = first;
-            while v < hi - tiny || (v <= hi + tiny && own_lo && levels.is_empty()) {
-                levels.push(v);
-                v += spacing;
-            }
-        }
-        last_line[c] = levels.last().copied().unwrap_or(first - spacing);
-        let (jfirst, jlast) = (chain[0].0, chain[chain.len() - 1].0);
-        let mut lines = Vec::with_capacity(levels.len());
-        for v in levels {
-            let j = (((v - vmin) / fine).round().max(0.0) as usize).clamp(jfirst, jlast);
-            let k = chain[j - jfirst].1;
-            let want = ivs[j][k];
-            let got = scanned
-                .entry(v.to_bits())
-                .or_insert_with(|| region.scan_line(v));
-            let best = got
-                .iter()
-                .map(|&iv| (iv.1.min(want.1) - iv.0.max(want.0), iv))
-                .filter(|(o, _)| *o >= 0.0)
-                .max_by(|x, y| x.0.total_cmp(&y.0));
-            if let Some((_, (a, b))) = best {
-                let on_wall = |u: f64| {
-                    let p = region.frame.world(u, v);
-                    let (w, l) = region.parts(p);
-                    w.abs() < 1e-3 && w < l && region.wall_bound(p)
-                };
-                lines.push(Line {
-                    v,
-                    a,
-                    b,
-                    wall_a: on_wall(a),
-                    wall_b: on_wall(b),
-                });
-            }
-        }
+        let line_levels = cell_levels(first, hi, own_lo, own_hi, spacing);
+        last_line[c] = line_levels.last().copied().unwrap_or(first - spacing);
+        let lines = cell_lines(
+            levels.region,
+            scan,
+            chain,
+            line_levels,
+            levels.fine,
+            &mut scanned,
+        );
         if !lines.is_empty() {
             blocks.push(Block { lines });
         }
     }
     blocks
+}
+
+/// The levels of a cell's lines from `first` up to its top at `hi`: with
+/// a wall at the top (`own_hi`) spread evenly, at most `spacing` apart,
+/// from `first` to the wall; else `spacing` apart below `hi` (at least the
+/// one line at `first` when it lies on a wall at the bottom, `own_lo`).
+fn cell_levels(first: f64, hi: f64, own_lo: bool, own_hi: bool, spacing: f64) -> Vec<f64> {
+    let tiny = 1e-6;
+    let mut levels = Vec::new();
+    if own_hi {
+        // Spread evenly from the first line to the wall at the top.
+        if hi - first <= tiny {
+            levels.push(hi);
+        } else {
+            let n = ((hi - first) / spacing - 1e-9).ceil().max(1.0) as usize;
+            let step = (hi - first) / n as f64;
+            levels.extend((0..=n).map(|i| first + i as f64 * step));
+        }
+    } else {
+        let mut v = first;
+        while v < hi - tiny || (v <= hi + tiny && own_lo && levels.is_empty()) {
+            levels.push(v);
+            v += spacing;
+        }
+    }
+    levels
+}
+
+/// The lines of the cell with intervals `chain` at `levels`: each level's
+/// full scan (kept in `scanned`, shared by the cells on one phase), the
+/// interval overlapping the cell's own interval nearest that level the
+/// most, and whether each end lies on a wall.
+fn cell_lines(
+    region: &Region<'_>,
+    scan: &Scan,
+    chain: &[(usize, usize)],
+    levels: Vec<f64>,
+    fine: f64,
+    scanned: &mut HashMap<u64, Vec<(f64, f64)>>,
+) -> Vec<Line> {
+    let (jfirst, jlast) = (chain[0].0, chain[chain.len() - 1].0);
+    let mut lines = Vec::with_capacity(levels.len());
+    for v in levels {
+        let j = (((v - scan.vmin) / fine).round().max(0.0) as usize).clamp(jfirst, jlast);
+        let k = chain[j - jfirst].1;
+        let want = scan.ivs[j][k];
+        let got = scanned
+            .entry(v.to_bits())
+            .or_insert_with(|| region.scan_line(v));
+        let best = got
+            .iter()
+            .map(|&iv| (iv.1.min(want.1) - iv.0.max(want.0), iv))
+            .filter(|(o, _)| *o >= 0.0)
+            .max_by(|x, y| x.0.total_cmp(&y.0));
+        if let Some((_, (a, b))) = best {
+            let on_wall = |u: f64| {
+                let p = region.frame.world(u, v);
+                let (w, l) = region.parts(p);
+                w.abs() < 1e-3 && w < l && region.wall_bound(p)
+            };
+            lines.push(Line {
+                v,
+                a,
+                b,
+                wall_a: on_wall(a),
+                wall_b: on_wall(b),
+            });
+        }
+    }
+    lines
 }
