@@ -20,6 +20,10 @@ use tankerino_ipc_types::{
     CommandState, GroundTruth, LinkStats, MissionState, MissionStatus, SERVICE_NAMES,
 };
 use tankerino_map::{load_map, LoadLimits};
+use tankerino_report::{
+    Coverage, Link, Localization, PathStats, Report, ReportData, Safety, SupervisorStats,
+    REPORT_FILE,
+};
 use tankerino_supervisor::{
     ChildSpec, Deadlines, RestartPolicy, RestartType, Strategy, Supervisor,
 };
@@ -27,7 +31,7 @@ use tankerino_supervisor::{
 use crate::cli::{Noise, SimArgs};
 use crate::history;
 use crate::kill::{KillSchedule, KillSpec};
-use crate::report::{Coverage, Link, Localization, PathStats, Report, Safety, SupervisorStats};
+use crate::report::summary;
 use crate::supervision::Supervision;
 use crate::UsageError;
 use tankerino_model::link::LinkCounters;
@@ -323,7 +327,7 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
                 wall_start.elapsed(),
             );
             let path = write_report(&report_dir, &data_dir, &report)?;
-            println!("{}", report.summary());
+            println!("{}", summary(&report));
             println!("report: {}", path.display());
             eprintln!("tankerino: the dashboard stays up; Ctrl-C ends the mission");
         }
@@ -367,7 +371,7 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
         wall_start.elapsed(),
     );
     let report_path = write_report(&report_dir, &data_dir, &report)?;
-    println!("{}", report.summary());
+    println!("{}", summary(&report));
     println!("report: {}", report_path.display());
     Ok(if completed {
         ExitCode::SUCCESS
@@ -390,15 +394,10 @@ fn restarts_of(supervisor: &Supervisor) -> BTreeMap<String, u64> {
 /// `report.html` (readable offline), atomically; returns the JSON's path.
 fn write_report(dir: &Path, data_dir: &Path, report: &Report) -> anyhow::Result<PathBuf> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    let path = dir.join("report.json");
-    let value = serde_json::to_value(report).context("formatting the report")?;
-    let json = serde_json::to_string_pretty(&value).context("formatting the report")?;
-    tankerino_config::write_atomic(&path, json.as_bytes())
+    let path = dir.join(REPORT_FILE);
+    tankerino_config::write_atomic(&path, report.to_json().as_bytes())
         .with_context(|| format!("writing {}", path.display()))?;
-    let html = tankerino_web_gateway::report_html(
-        &value,
-        &tankerino_web_gateway::ReportData::load(data_dir),
-    );
+    let html = tankerino_report::report_html(report, &ReportData::load(data_dir));
     let html_path = dir.join("report.html");
     tankerino_config::write_atomic(&html_path, html.as_bytes())
         .with_context(|| format!("writing {}", html_path.display()))?;
@@ -542,5 +541,51 @@ impl Progress {
 
     fn finish(&self) {
         self.0.finish_and_clear();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_written_report_reads_back_with_the_report_crate() {
+        let dir = tempfile::tempdir().unwrap();
+        let data = tempfile::tempdir().unwrap();
+        let report = Report {
+            map: BUILTIN_MAP.into(),
+            planner: "grid".into(),
+            noise: "realistic".into(),
+            seed: 11,
+            completed: true,
+            sim_time_s: 90.5,
+            wall_time_s: 4.25,
+            coverage: Coverage {
+                reachable_cells: 100,
+                mowed_cells: 90,
+                coverage_pct: 90.0,
+                explored_pct: 75.5,
+            },
+            link: Link {
+                commands: 30,
+                deadman_trips: 1,
+                ..Link::default()
+            },
+            supervisor: SupervisorStats {
+                kills_injected: 1,
+                restarts: [("mapper".to_string(), 1)].into_iter().collect(),
+                safe_stopped: true,
+                ..SupervisorStats::default()
+            },
+            ..Report::default()
+        };
+        let path = write_report(dir.path(), data.path(), &report).unwrap();
+        assert_eq!(path, dir.path().join(REPORT_FILE));
+        assert_eq!(Report::read(&path).unwrap(), report);
+        let html = std::fs::read_to_string(dir.path().join("report.html")).unwrap();
+        assert!(
+            html.contains("\"seed\":11"),
+            "the offline page has the report"
+        );
     }
 }

@@ -4,11 +4,13 @@
 //! with ([`encode_gray8`], [`encode_gray16`], [`encode_indexed`]); and
 //! [`write_atomic`], the one way every crate replaces a file. [`tiles`]
 //! assembles a map sent in tiles, under the one size limit [`MAX_CELLS`].
+//! [`b64`] writes an image as a `data:` URI.
 //!
 //! Frame (ROS REP 103): x right, y up, metres. Cell `(0, 0)` is the
 //! bottom-left cell; its lower-left corner sits at [`GridMap::origin`].
 //! A PNG's top row is therefore the grid's last row.
 
+pub mod b64;
 mod distance;
 mod files;
 mod image;

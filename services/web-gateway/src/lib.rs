@@ -11,25 +11,27 @@
 //!
 //! The supervisor starts it as its own process; the binary calls [`run`].
 //! Tests and embedders use [`start`] and the [`Gateway`] handle, or
-//! [`serve`]. [`report_html`] writes the offline report from a mission's
-//! data directory ([`ReportData::load`]).
+//! [`serve`]. The mission record, its files and the report page are the
+//! `tankerino-report` crate's, which the supervisor also uses for
+//! `report.json` and the offline report; the gateway feeds the record and
+//! serves the page live.
 //!
 //! # Layout
 //!
 //! - `bridge`: the one thread that owns the iceoryx2 node and ports, bridged
 //!   to tokio by a `watch` of state snapshots and an `mpsc`
 //!   of operator commands.
-//! - `mirror`, `map`: the mirrored state and the assembled map with its
-//!   layer images (sans-IO).
-//! - `record`, `recording`: the mission record (sans-IO) and the task that
-//!   feeds and persists it.
+//! - `mirror`: the mirrored state (sans-IO); `map` is
+//!   [`tankerino_map_layers::assembled`], the map assembled from the tiles
+//!   with its layer images.
+//! - `record` ([`tankerino_report::record`], sans-IO), `recording`: the
+//!   mission record and the task that feeds and persists it.
 //! - `store`: saved maps and the checked decoding of uploads.
-//! - `report`: the report document and the offline page.
 //! - `view`: the JSON shapes.
 //! - `routes`, `map_routes`, `record_routes`, `live`, `page`: the HTTP
 //!   endpoints, the WebSocket, the pages.
-//! - `auth`, `token`, `rate_limit`, `error`, `b64`: the token and its
-//!   checks, the flood limit, the error answer, `data:` URIs.
+//! - `auth`, `token`, `rate_limit`, `error`: the token and its checks, the
+//!   flood limit, the error answer.
 //! - `server`: start and stop.
 //!
 //! # Security
@@ -52,19 +54,15 @@ use std::path::PathBuf;
 use anyhow::Context;
 
 mod auth;
-mod b64;
 mod bridge;
 mod error;
 mod live;
-mod map;
 mod map_routes;
 mod mirror;
 mod page;
 mod rate_limit;
-mod record;
 mod record_routes;
 mod recording;
-mod report;
 mod routes;
 mod serve;
 mod server;
@@ -72,11 +70,13 @@ mod store;
 mod token;
 mod view;
 
+// Used here as the gateway's own modules.
+use tankerino_map_layers::assembled as map;
+use tankerino_report::record;
+
 pub use bridge::{BridgeError, HEARTBEAT_PERIOD, NODE_NAME};
 pub use live::{MIN_PUSH_PERIOD, PUSH_PERIOD};
 pub use map_routes::UPLOAD_BODY_LIMIT;
-pub use recording::{RECORD_DIR, RECORD_FILE};
-pub use report::{report_html, ReportData};
 pub use routes::BODY_LIMIT;
 pub use server::{start, Gateway, StartError, StopError};
 pub use store::MAPS_DIR;

@@ -33,6 +33,7 @@ use axum::http::{header, HeaderValue, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::Json;
 use serde::{Deserialize, Serialize};
+use tankerino_map::b64::png_data_uri;
 use tankerino_map::manage::{
     blank, check_name, decode_upload, ManageError, Upload, MAX_MAPS_IN_PROGRESS, MAX_NAME_LEN,
     MAX_UPLOAD_FILE,
@@ -40,7 +41,6 @@ use tankerino_map::manage::{
 use tankerino_map::{GridMap, MapError};
 use tokio::sync::{OwnedSemaphorePermit, Semaphore};
 
-use crate::b64::png_data_uri;
 use crate::error::ApiError;
 use crate::routes::AppState;
 use crate::store::{SavedMap, StoreError, MAPS_DIR};

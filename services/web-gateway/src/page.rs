@@ -22,7 +22,7 @@ pub const MAPS: &str = include_str!("maps.html");
 const SCRIPTS: [(&str, &str); 3] = [
     ("dashboard.js", include_str!("dashboard.js")),
     ("maps.js", include_str!("maps.js")),
-    ("report.js", crate::report::REPORT_SCRIPT),
+    ("report.js", tankerino_report::page::REPORT_SCRIPT),
 ];
 
 /// What the page may load and run: only itself and this gateway.
@@ -72,7 +72,7 @@ pub async fn maps() -> Response {
 
 /// `GET /report`: the live mission report.
 pub async fn report() -> Response {
-    html(crate::report::REPORT_PAGE.to_owned())
+    html(tankerino_report::page::REPORT_PAGE.to_owned())
 }
 
 /// Serves the dashboard, or logs in with `?token=`.

@@ -6,7 +6,7 @@
 //! | `GET /api/trajectory?from=K`        | `{"generation", "total", "from", "points": [[x, y], ...]}`: the estimated trajectory from point K on |
 //! | `GET /api/history`                  | `{"snapshots": [{"id", "t_s", "pose", "track_len", "counts"}...]}`, oldest first |
 //! | `GET /api/history/{id}/{layer}.png` | a snapshot's layer |
-//! | `GET /api/report`                   | the report document (see [`crate::report`]) |
+//! | `GET /api/report`                   | the report document (see [`tankerino_report::page`]) |
 //!
 //! None needs the token: they only read.
 
@@ -21,13 +21,15 @@ use axum::Json;
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 
+use tankerino_report::page;
+use tankerino_report::recording::SnapshotError;
+
 use crate::error::ApiError;
 use crate::map::Layer;
 use crate::map_routes::png_response;
 use crate::record::{Sample, SnapshotMeta};
-use crate::recording::SnapshotError;
-use crate::report;
 use crate::routes::AppState;
+use crate::view::{CoverageView, TruthView};
 
 fn internal(e: impl std::fmt::Display) -> ApiError {
     ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string())
@@ -186,43 +188,67 @@ pub async fn history_layer(
     Ok(png_response(png))
 }
 
+/// The top of the live report.
+#[derive(Debug, Serialize)]
+pub struct LiveHeading<'a> {
+    /// The map's name.
+    pub map: &'a str,
+    /// The planner.
+    pub planner: String,
+    /// "simulation" or "arduino".
+    pub run_mode: &'a str,
+    /// The mission's state ("idle", "running", ...).
+    pub state: &'static str,
+    /// "automatic" or "manual".
+    pub mode: &'static str,
+    /// The supervisor stopped the robot safely.
+    pub safe_stopped: bool,
+    /// The simulator's ground truth, null without one.
+    pub truth: Option<TruthView>,
+    /// Coverage counted on the map, null before a map.
+    pub coverage: Option<CoverageView>,
+    /// Notes for the reader (none live).
+    pub notes: Vec<String>,
+}
+
 /// `GET /api/report`: the live report document.
 pub async fn report_document(State(state): State<AppState>) -> Response {
     let snapshot = Arc::clone(&state.snapshots.borrow());
     let now = std::time::Instant::now();
     let t = state.recorder.mission_time_s(&snapshot, now);
     let view = crate::view::state(&snapshot, &state.info, now);
-    let heading = json!({
-        "map": state.info.map_name,
-        "planner": view.mission.planner,
-        "run_mode": state.info.run_mode,
-        "state": view.mission.state,
-        "mode": view.mode,
-        "safe_stopped": view.safe_stopped,
-        "truth": view.truth,
-        "coverage": view.coverage,
-        "notes": [],
-    });
-    let recorder = state.recorder.lock();
-    let record = recorder.record();
+    let heading = LiveHeading {
+        map: &state.info.map_name,
+        planner: view.mission.planner,
+        run_mode: &state.info.run_mode,
+        state: view.mission.state,
+        mode: view.mode,
+        safe_stopped: view.safe_stopped,
+        truth: view.truth,
+        coverage: view.coverage,
+        notes: Vec::new(),
+    };
     let link = snapshot
         .link
         .map(|l| tankerino_model::link::LinkCounters::from(&l.value));
-    let messages = report::messages(t, link.as_ref(), &snapshot.commands);
+    let messages = page::messages(t, link.as_ref(), &snapshot.commands);
     let geometry = snapshot.map.as_ref().map(|m| m.geometry());
     let layers = snapshot
         .map
         .as_ref()
-        .map_or_else(Vec::new, |m| report::live_layers(m.version()));
-    let doc = report::document(
+        .map_or_else(Vec::new, |m| page::live_layers(m.version()));
+    let recorder = state.recorder.lock();
+    let doc = page::document(
         true,
         heading,
         None,
-        record,
+        recorder.record(),
         messages,
         layers,
         geometry.as_ref(),
     );
+    // Serialized while the record is locked; the lock is released at once.
+    let response = Json(doc).into_response();
     drop(recorder);
-    Json(doc).into_response()
+    response
 }

@@ -1,38 +1,32 @@
 //! The shell around the [`Recorder`]: a tokio task that feeds it the
 //! mirror's snapshots, writes the snapshot images it asks for, and persists
 //! the record, so that a restarted gateway (or the report at the end of the
-//! mission) continues from it.
-//!
-//! Files, in the mission state folder `DATA_DIR/state/web-gateway/` (the
-//! supervisor clears `DATA_DIR/state/` when a new mission starts):
-//!
-//! - `record.json`: the [`Record`], written atomically every few seconds
-//!   when it changed, and on shutdown;
-//! - `snapshot-NNNNNN.png`: map snapshots as cells images
-//!   ([`MapGrid::to_cells_png`]), each written atomically before the
-//!   record that names it is saved, and dropped from the record if it
-//!   cannot be written.
+//! mission) continues from it. The files and where they are kept
+//! (`DATA_DIR/state/web-gateway/`) are [`tankerino_report::recording`]'s:
+//! the record is written every few seconds when it changed, and on
+//! shutdown; a snapshot image is written before the record that names it
+//! is saved, and dropped from the record if it cannot be written.
 
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
+use tankerino_ipc_types::MissionState;
+use tankerino_map_layers::assembled::MapGrid;
+use tankerino_model::link::LinkCounters;
+use tankerino_report::record::{Effects, Observation, Recorder, SnapshotMeta};
+use tankerino_report::recording::{
+    delete_snapshot, load_record, read_snapshot, save_record, write_snapshot, SnapshotError,
+    RECORD_DIR,
+};
 use tokio::sync::watch;
 
-use crate::map::{CellsError, MapGrid};
 use crate::mirror::Snapshot;
-use crate::record::{Effects, Record, Recorder, SnapshotMeta};
 
-/// The record's folder inside the data directory.
-pub const RECORD_DIR: &str = "state/web-gateway";
-/// The record's file in that folder.
-pub const RECORD_FILE: &str = "record.json";
 /// How often the recorder looks at the mirror.
 const OBSERVE_EVERY: Duration = Duration::from_millis(100);
 /// How often a changed record is persisted.
 const PERSIST_EVERY: Duration = Duration::from_secs(3);
-/// Largest record file read back, bytes.
-const MAX_RECORD_BYTES: u64 = 32 << 20;
 
 /// The recorder shared by the recording task and the handlers.
 #[derive(Debug, Clone)]
@@ -43,65 +37,17 @@ pub struct SharedRecorder {
     base_t_s: f64,
 }
 
-/// Why a snapshot image could not be served.
-#[derive(Debug, thiserror::Error)]
-pub enum SnapshotError {
-    /// No snapshot has that ID.
-    #[error("no map snapshot {0}")]
-    Unknown(u64),
-    /// Its file could not be read.
-    #[error("cannot read map snapshot {id}: {source}")]
-    Io {
-        /// The snapshot.
-        id: u64,
-        /// What the operating system said.
-        source: std::io::Error,
-    },
-    /// Its file is not a cells image of its geometry.
-    #[error("map snapshot {id} is damaged: {source}")]
-    Damaged {
-        /// The snapshot.
-        id: u64,
-        /// What is wrong with it.
-        source: CellsError,
-    },
-}
-
-/// Reads the record kept in `data_dir`, or an empty one when there is none
-/// or it is unreadable (a damaged record is logged and replaced).
-pub fn load_record(data_dir: &Path) -> Record {
-    let path = data_dir.join(RECORD_DIR).join(RECORD_FILE);
-    let too_big = std::fs::metadata(&path).is_ok_and(|m| m.len() > MAX_RECORD_BYTES);
-    if too_big {
-        tracing::warn!(path = %path.display(), "mission record too large; starting a new one");
-        return Record::default();
+/// What the recorder follows of a mirror snapshot.
+fn observation(snapshot: &Snapshot) -> Observation {
+    Observation {
+        map: snapshot.map.clone(),
+        pose: snapshot.pose.map(|p| p.value),
+        mission: snapshot
+            .mission
+            .map(|m| MissionState::from_u8(m.value.state)),
+        link: snapshot.link.map(|l| LinkCounters::from(&l.value)),
+        commands: snapshot.commands,
     }
-    match std::fs::read(&path) {
-        Ok(bytes) => match serde_json::from_slice(&bytes) {
-            Ok(record) => record,
-            Err(error) => {
-                tracing::warn!(path = %path.display(), %error, "mission record unreadable; starting a new one");
-                Record::default()
-            }
-        },
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Record::default(),
-        Err(error) => {
-            tracing::warn!(path = %path.display(), %error, "cannot read the mission record");
-            Record::default()
-        }
-    }
-}
-
-/// Reads snapshot `meta` from the record folder `dir`.
-pub fn read_snapshot(dir: &Path, meta: &SnapshotMeta) -> Result<MapGrid, SnapshotError> {
-    let bytes = std::fs::read(dir.join(meta.file_name())).map_err(|source| SnapshotError::Io {
-        id: meta.id,
-        source,
-    })?;
-    MapGrid::from_cells_png(meta.geometry, &bytes).map_err(|source| SnapshotError::Damaged {
-        id: meta.id,
-        source,
-    })
 }
 
 impl SharedRecorder {
@@ -149,7 +95,7 @@ impl SharedRecorder {
     /// Observes `snapshot` and does the file work it asks for.
     fn observe(&self, snapshot: &Snapshot, force: bool) {
         let t = self.mission_time_s(snapshot, Instant::now());
-        let effects = self.lock().observe(snapshot, t, force);
+        let effects = self.lock().observe(&observation(snapshot), t, force);
         let save_now = effects.save_now;
         self.apply(effects);
         if save_now {
@@ -160,42 +106,28 @@ impl SharedRecorder {
     /// Writes and deletes snapshot images.
     fn apply(&self, effects: Effects) {
         if let Some(job) = effects.write {
-            let written = std::fs::create_dir_all(self.dir.as_path())
-                .map_err(|e| e.to_string())
-                .and_then(|()| job.map.to_cells_png().map_err(|e| e.to_string()))
-                .and_then(|png| {
-                    tankerino_config::write_atomic(&self.dir.join(&job.file), &png)
-                        .map_err(|e| e.to_string())
-                });
-            if let Err(error) = written {
+            if let Err(error) = write_snapshot(&self.dir, &job) {
                 tracing::warn!(file = %job.file, %error, "cannot write a map snapshot");
                 self.lock().drop_snapshot(&job.file);
             }
         }
         for file in effects.delete {
-            let _ = std::fs::remove_file(self.dir.join(file));
+            if let Err(error) = delete_snapshot(&self.dir, &file) {
+                tracing::warn!(%file, %error, "cannot delete an old map snapshot");
+            }
         }
     }
 
     /// Persists the record if it changed.
     fn persist(&self) {
-        let json = {
+        let record = {
             let recorder = self.lock();
             if !recorder.is_dirty() {
                 return;
             }
-            serde_json::to_vec(recorder.record())
+            recorder.record().clone()
         };
-        let json = match json {
-            Ok(j) => j,
-            Err(error) => {
-                tracing::warn!(%error, "cannot encode the mission record");
-                return;
-            }
-        };
-        let written = std::fs::create_dir_all(self.dir.as_path())
-            .and_then(|()| tankerino_config::write_atomic(&self.dir.join(RECORD_FILE), &json));
-        match written {
+        match save_record(&self.dir, &record) {
             Ok(()) => self.lock().mark_saved(),
             Err(error) => tracing::warn!(%error, "cannot save the mission record"),
         }

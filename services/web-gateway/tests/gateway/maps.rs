@@ -10,9 +10,8 @@ use reqwest::StatusCode;
 use serde_json::{json, Value};
 use tankerino_ipc_types::open::Ports;
 use tankerino_ipc_types::{cell_bits, CommandKind, CommandRequest, Pose, TileHeader};
-use tankerino_web_gateway::{
-    report_html, start, ReportData, MAPS_DIR, MAX_UPLOAD_FILE, UPLOAD_BODY_LIMIT,
-};
+use tankerino_report::{report_html, Report, ReportData};
+use tankerino_web_gateway::{start, MAPS_DIR, MAX_UPLOAD_FILE, UPLOAD_BODY_LIMIT};
 use tokio_tungstenite::tungstenite::client::IntoClientRequest;
 use tokio_tungstenite::tungstenite::Message;
 
@@ -542,10 +541,12 @@ async fn layers_record_and_report_follow_the_robot_and_survive_a_restart() {
         data.map.is_some(),
         "the last snapshot stands in for the mapper's layers"
     );
-    let html = report_html(
-        &json!({"map": "test", "completed": false, "sim_time_s": 3.0}),
-        &data,
-    );
+    let report = Report {
+        map: "test".into(),
+        sim_time_s: 3.0,
+        ..Report::default()
+    };
+    let html = report_html(&report, &data);
     assert_eq!(html.matches("data:image/png;base64,").count(), 4);
     assert!(html.contains("Messages overview"));
 

@@ -1,5 +1,5 @@
-//! The mission record: what the gateway keeps over time for the report and
-//! the dashboard's history, beyond the latest values that the mirror holds.
+//! The mission record: what is kept over time for the report and the
+//! dashboard's history, beyond the latest values.
 //!
 //! - the map's cell counts over time (the thesis' "maps overview" and
 //!   "visited map percentage" tables and their charts),
@@ -8,20 +8,19 @@
 //! - the commands the planner requested, counted by kind (the thesis'
 //!   "messages overview"; see [`CommandCounts`]).
 //!
-//! [`Recorder`] is sans-IO: it takes snapshots of the mirror and the mission
-//! time as values and says which snapshot images to write or delete; the
-//! shell in [`crate::recording`] does the file work. Every list is bounded:
-//! when one is full, every other entry is dropped and the interval doubles,
-//! so a long mission keeps an even, coarser history.
+//! [`Recorder`] is sans-IO: it takes [`Observation`]s of the robot's state
+//! and the mission time as values and says which snapshot images to write
+//! or delete; [`crate::recording`] has the files, and the web gateway's
+//! recording task does the file work as the mission goes. Every list is
+//! bounded: when one is full, every other entry is dropped and the
+//! interval doubles, so a long mission keeps an even, coarser history.
 
 use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
-use tankerino_ipc_types::{CommandKind, CommandRequest, MissionState};
+use tankerino_ipc_types::{CommandKind, CommandRequest, MissionState, Pose};
+use tankerino_map_layers::assembled::{MapGeometry, MapGrid};
 use tankerino_model::link::LinkCounters;
-
-use crate::map::{MapGeometry, MapGrid};
-use crate::mirror::Snapshot;
 
 /// Most samples of the cell counts kept.
 pub const MAX_SAMPLES: usize = 1200;
@@ -224,7 +223,22 @@ fn thin<T>(v: &mut Vec<T>) -> Vec<T> {
     dropped
 }
 
-/// Keeps the [`Record`] of a mission up to date from mirror snapshots.
+/// The robot's state at one moment, as far as the record follows it.
+#[derive(Debug, Clone, Default)]
+pub struct Observation {
+    /// The map assembled from the mapper's tiles, once a tile arrived.
+    pub map: Option<Arc<MapGrid>>,
+    /// The localizer's pose.
+    pub pose: Option<Pose>,
+    /// The planner's mission state.
+    pub mission: Option<MissionState>,
+    /// The serial gateway's link counters.
+    pub link: Option<LinkCounters>,
+    /// The planner's command requests, counted by kind.
+    pub commands: CommandCounts,
+}
+
+/// Keeps the [`Record`] of a mission up to date from [`Observation`]s.
 #[derive(Debug)]
 pub struct Recorder {
     record: Record,
@@ -265,28 +279,26 @@ impl Recorder {
         self.dirty = false;
     }
 
-    /// Takes in the mirror's state at mission time `t_s`. `force` takes a
-    /// sample and a snapshot now (at the end, or when asked to).
-    pub fn observe(&mut self, snapshot: &Snapshot, t_s: f64, force: bool) -> Effects {
+    /// Takes in the state at mission time `t_s`. `force` takes a sample and
+    /// a snapshot now (at the end, or when asked to).
+    pub fn observe(&mut self, seen: &Observation, t_s: f64, force: bool) -> Effects {
         let mut effects = Effects::default();
         let t_s = if t_s.is_finite() { t_s.max(0.0) } else { 0.0 };
         self.record.last_t_s = self.record.last_t_s.max(t_s);
-        if snapshot.commands != self.record.commands {
-            self.record.commands = snapshot.commands;
+        if seen.commands != self.record.commands {
+            self.record.commands = seen.commands;
             self.dirty = true;
         }
-        let link = snapshot.link.map(|l| LinkCounters::from(&l.value));
+        let link = seen.link;
         if link.is_some() && link != self.record.link {
             self.record.link = link;
             self.dirty = true;
         }
-        if let Some(pose) = snapshot.pose.map(|p| p.value) {
+        if let Some(pose) = seen.pose {
             self.track(pose.x, pose.y);
         }
         // The mission's end (or a safe stop) is worth a sample and a snapshot.
-        let state = snapshot
-            .mission
-            .map(|m| MissionState::from_u8(m.value.state));
+        let state = seen.mission;
         let ended = state != self.last_mission_state
             && matches!(
                 state,
@@ -295,7 +307,7 @@ impl Recorder {
         self.last_mission_state = state;
         effects.save_now = ended;
         let force = force || ended;
-        let Some(map) = snapshot.map.as_ref() else {
+        let Some(map) = seen.map.as_ref() else {
             return effects;
         };
         let c = map.counts();
@@ -330,7 +342,7 @@ impl Recorder {
             .is_none_or(|s| t_s - s.t_s >= self.record.snapshot_every_s || t_s < s.t_s);
         if changed && (snapshot_due || force) {
             self.last_map_version = Some(map.version());
-            let pose = snapshot.pose.map(|p| p.value).unwrap_or_default();
+            let pose = seen.pose.unwrap_or_default();
             let meta = SnapshotMeta {
                 id: self.record.next_snapshot,
                 t_s,
@@ -395,12 +407,9 @@ impl Recorder {
 
 #[cfg(test)]
 mod tests {
-    use std::time::Instant;
-
     use super::*;
-    use crate::map::apply_tile;
-    use crate::mirror::Stamped;
-    use tankerino_ipc_types::{MissionStatus, Pose, TileHeader};
+    use tankerino_ipc_types::TileHeader;
+    use tankerino_map_layers::assembled::apply_tile;
 
     fn req(id: u64, kind: CommandKind, value: u32) -> CommandRequest {
         CommandRequest {
@@ -434,14 +443,15 @@ mod tests {
         assert_eq!(c.max_id, 9);
     }
 
-    /// Builds snapshots of one map that changes, as the mirror does.
+    /// Builds observations of one map that changes, as the gateway's mirror
+    /// does.
     #[derive(Default)]
     struct World {
         map: Option<Arc<MapGrid>>,
     }
 
     impl World {
-        fn snapshot(&mut self, cells: &[u8], x: f64) -> Snapshot {
+        fn snapshot(&mut self, cells: &[u8], x: f64) -> Observation {
             let header = TileHeader {
                 map_width: cells.len() as u32,
                 map_height: 1,
@@ -451,16 +461,13 @@ mod tests {
                 ..TileHeader::default()
             };
             apply_tile(&mut self.map, &header, cells).unwrap();
-            Snapshot {
+            Observation {
                 map: self.map.clone(),
-                pose: Some(Stamped {
-                    value: Pose {
-                        x,
-                        ..Pose::default()
-                    },
-                    at: Instant::now(),
+                pose: Some(Pose {
+                    x,
+                    ..Pose::default()
                 }),
-                ..Snapshot::default()
+                ..Observation::default()
             }
         }
     }
@@ -506,14 +513,8 @@ mod tests {
         let mut w = World::default();
         let mut s = w.snapshot(&[1, 1], 0.0);
         r.observe(&s, 0.0, false);
-        s = Snapshot {
-            mission: Some(Stamped {
-                value: MissionStatus {
-                    state: MissionState::Completed as u8,
-                    ..MissionStatus::default()
-                },
-                at: Instant::now(),
-            }),
+        s = Observation {
+            mission: Some(MissionState::Completed),
             ..w.snapshot(&[1 | 4, 1], 0.0)
         };
         let e = r.observe(&s, 0.5, false);

@@ -1,6 +1,7 @@
 //! The occupancy map, assembled from the mapper's tiles, and its images for
-//! the dashboard's canvases: the combined map, one image per [`Layer`], and
-//! the lossless "cells" image that map snapshots are kept in.
+//! the web gateway's canvases and the report: the combined map, one image
+//! per [`Layer`], and the lossless "cells" image that the report's map
+//! snapshots are kept in.
 //!
 //! Tiles may come in any order and any size; each names the whole map's
 //! geometry, and a tile with another geometry starts a new map. A tile is
@@ -10,7 +11,7 @@
 //! occupancy grid, this one keeps every cell bit and shows a map before all
 //! of its tiles have come. Cells are
 //! stored in 64 x 64 chunks behind `Arc`s, so a snapshot of the map for the
-//! web side is a cheap clone and a new tile copies only the chunks it
+//! gateway's web side is a cheap clone and a new tile copies only the chunks it
 //! touches.
 
 use std::sync::Arc;

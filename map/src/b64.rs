@@ -1,5 +1,6 @@
-//! Base64 (RFC 4648, standard alphabet, padded) for `data:` URIs: map
-//! previews in JSON answers and the images inside the offline report.
+//! Base64 (RFC 4648, standard alphabet, padded) for `data:` URIs: the web
+//! gateway's map previews in JSON answers and the images inside the offline
+//! report.
 
 const ALPHABET: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
 

@@ -1,0 +1,382 @@
+//! `report.json` of a simulated mission: [`Report`] and its sections, with
+//! CONTRACT.md's fields (never renamed or dropped). The supervisor writes it
+//! at the end of `tankerino sim` ([`Report::to_json`]); the offline report
+//! reads it back ([`Report::read`]).
+//!
+//! A field added after the first version of the file is
+//! `#[serde(default)]`, so a `report.json` written before it still reads
+//! (the field then reads as zero or false); fields this version does not
+//! know are ignored, so a newer file reads too.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+/// The report's file name in the report folder.
+pub const REPORT_FILE: &str = "report.json";
+
+/// Why `report.json` could not be read.
+#[derive(Debug, thiserror::Error)]
+pub enum ReadError {
+    /// The file could not be read.
+    #[error("cannot read {path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// What the operating system said.
+        source: std::io::Error,
+    },
+    /// The file is not a report.
+    #[error("{path} is not a report: {source}")]
+    Json {
+        /// The file.
+        path: String,
+        /// What is wrong with it.
+        source: serde_json::Error,
+    },
+}
+
+/// The whole report.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Report {
+    /// Map file, or `builtin:garden`.
+    pub map: String,
+    /// Planner name.
+    pub planner: String,
+    /// `ideal` or `realistic`.
+    pub noise: String,
+    /// Seed of the simulation.
+    pub seed: u64,
+    /// Whether the planner reported the mission complete.
+    pub completed: bool,
+    /// Simulated seconds.
+    pub sim_time_s: f64,
+    /// Wall-clock seconds.
+    pub wall_time_s: f64,
+    /// Coverage from ground truth.
+    pub coverage: Coverage,
+    /// The true path.
+    pub path: PathStats,
+    /// Safety from ground truth.
+    pub safety: Safety,
+    /// Estimate against ground truth.
+    pub localization: Localization,
+    /// The serial link and the history check.
+    pub link: Link,
+    /// Supervision.
+    pub supervisor: SupervisorStats,
+}
+
+/// Coverage section.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Coverage {
+    /// Free cells a mower disk can sweep at all from the start.
+    pub reachable_cells: u64,
+    /// Of those, cells the cutting disk swept.
+    pub mowed_cells: u64,
+    /// mowed / reachable, percent.
+    pub coverage_pct: f64,
+    /// Cells the range sensors have seen, percent of the map (the mapper's layer).
+    pub explored_pct: f64,
+}
+
+/// Path section.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct PathStats {
+    /// Distance the centre travelled, metres.
+    pub length_m: f64,
+    /// Heading changes over 30 degrees.
+    pub turns: u64,
+}
+
+/// Safety section.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Safety {
+    /// Contacts with obstacles.
+    pub collisions: u64,
+    /// Distinct non-lawn cells the centre was over.
+    pub outside_area_cells: u64,
+}
+
+/// Localization section.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Localization {
+    /// RMS position error of the published estimate, metres.
+    pub rms_error_m: f64,
+    /// Largest error, metres.
+    pub max_error_m: f64,
+}
+
+/// Link section.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Link {
+    /// Distinct commands the planner requested.
+    pub commands: u64,
+    /// Frames the gateway sent.
+    pub sent: u64,
+    /// Valid frames the gateway received.
+    pub received: u64,
+    /// ACKs.
+    pub acks: u64,
+    /// NAKs.
+    pub naks: u64,
+    /// Retransmissions.
+    pub retransmits: u64,
+    /// Duplicates the firmware answered from its cache without running them.
+    pub duplicates_suppressed: u64,
+    /// Requested commands whose end the planner never heard.
+    pub lost: u64,
+    /// Commands made indeterminate by a board reset.
+    pub indeterminate: u64,
+    /// Command IDs the firmware executed more than once.
+    pub executed_twice: u64,
+    /// Commands reported done that the firmware never executed.
+    #[serde(default)]
+    pub done_not_executed: u64,
+    /// Frames the gateway could not decode.
+    #[serde(default)]
+    pub bad_frames: u64,
+    /// Commands the gateway gave up after its retries.
+    #[serde(default)]
+    pub undelivered: u64,
+    /// Frames the simulator's fault injector dropped, corrupted,
+    /// duplicated, reordered or split.
+    #[serde(default)]
+    pub faults_injected: u64,
+    /// Board resets injected.
+    #[serde(default)]
+    pub board_resets: u64,
+    /// Times the firmware's dead-man switch stopped the motors.
+    #[serde(default)]
+    pub deadman_trips: u64,
+    /// Longest time from the last valid host frame to the dead-man stop,
+    /// simulated ms.
+    #[serde(default)]
+    pub deadman_latency_max_ms: u64,
+}
+
+/// Supervisor section.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SupervisorStats {
+    /// SIGKILLs injected by `--kill`.
+    pub kills_injected: u64,
+    /// Restarts per service.
+    pub restarts: BTreeMap<String, u64>,
+    /// Restarted services that sent their first heartbeat.
+    #[serde(default)]
+    pub recoveries: u64,
+    /// Median time from a service's death to its successor's first
+    /// heartbeat, ms (wall clock).
+    #[serde(default)]
+    pub recovery_ms_p50: u64,
+    /// 99th percentile of those times, ms.
+    #[serde(default)]
+    pub recovery_ms_p99: u64,
+    /// Longest such time, ms.
+    #[serde(default)]
+    pub recovery_ms_max: u64,
+    /// Commands sent again after a gateway restart.
+    #[serde(default)]
+    pub replayed: u64,
+    /// Services killed for missing their heartbeat deadline.
+    #[serde(default)]
+    pub hung_killed: u64,
+    /// Whether the robot was stopped safely because a service kept failing.
+    #[serde(default)]
+    pub safe_stopped: bool,
+}
+
+impl Report {
+    /// The text of `report.json`: the report as pretty-printed JSON, the
+    /// fields in the order of this schema.
+    pub fn to_json(&self) -> String {
+        // Every field is a plain value or a map with string keys.
+        serde_json::to_string_pretty(self).expect("a report serializes")
+    }
+
+    /// The report in `text` (the contents of a `report.json`).
+    pub fn from_json(text: &str) -> Result<Self, serde_json::Error> {
+        serde_json::from_str(text)
+    }
+
+    /// Reads the `report.json` at `path`.
+    pub fn read(path: &Path) -> Result<Self, ReadError> {
+        let shown = || path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| ReadError::Io {
+            path: shown(),
+            source,
+        })?;
+        Self::from_json(&text).map_err(|source| ReadError::Json {
+            path: shown(),
+            source,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A report with a value in every field.
+    fn full() -> Report {
+        Report {
+            map: "builtin:garden".into(),
+            planner: "swath".into(),
+            noise: "realistic".into(),
+            seed: 7,
+            completed: true,
+            sim_time_s: 812.5,
+            wall_time_s: 41.25,
+            coverage: Coverage {
+                reachable_cells: 4000,
+                mowed_cells: 3900,
+                coverage_pct: 97.5,
+                explored_pct: 88.0,
+            },
+            path: PathStats {
+                length_m: 321.5,
+                turns: 57,
+            },
+            safety: Safety {
+                collisions: 1,
+                outside_area_cells: 2,
+            },
+            localization: Localization {
+                rms_error_m: 0.031,
+                max_error_m: 0.09,
+            },
+            link: Link {
+                commands: 900,
+                sent: 5000,
+                received: 4800,
+                acks: 900,
+                naks: 3,
+                retransmits: 12,
+                duplicates_suppressed: 4,
+                lost: 0,
+                indeterminate: 1,
+                executed_twice: 0,
+                done_not_executed: 0,
+                bad_frames: 5,
+                undelivered: 0,
+                faults_injected: 30,
+                board_resets: 1,
+                deadman_trips: 2,
+                deadman_latency_max_ms: 510,
+            },
+            supervisor: SupervisorStats {
+                kills_injected: 3,
+                restarts: [("mapper".to_string(), 2), ("planner".to_string(), 1)]
+                    .into_iter()
+                    .collect(),
+                recoveries: 3,
+                recovery_ms_p50: 120,
+                recovery_ms_p99: 400,
+                recovery_ms_max: 410,
+                replayed: 2,
+                hung_killed: 0,
+                safe_stopped: false,
+            },
+        }
+    }
+
+    #[test]
+    fn a_written_report_reads_back() {
+        let report = full();
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join(REPORT_FILE);
+        std::fs::write(&path, report.to_json()).unwrap();
+        assert_eq!(Report::read(&path).unwrap(), report);
+    }
+
+    #[test]
+    fn the_contract_fields_keep_their_names() {
+        let value = serde_json::to_value(full()).unwrap();
+        for top in [
+            "map",
+            "planner",
+            "noise",
+            "seed",
+            "completed",
+            "sim_time_s",
+            "wall_time_s",
+        ] {
+            assert!(value.get(top).is_some(), "{top}");
+        }
+        for (section, fields) in [
+            (
+                "coverage",
+                &[
+                    "reachable_cells",
+                    "mowed_cells",
+                    "coverage_pct",
+                    "explored_pct",
+                ][..],
+            ),
+            ("path", &["length_m", "turns"][..]),
+            ("safety", &["collisions", "outside_area_cells"][..]),
+            ("localization", &["rms_error_m", "max_error_m"][..]),
+            (
+                "link",
+                &[
+                    "commands",
+                    "sent",
+                    "received",
+                    "acks",
+                    "naks",
+                    "retransmits",
+                    "duplicates_suppressed",
+                    "lost",
+                    "indeterminate",
+                    "executed_twice",
+                    "deadman_trips",
+                ][..],
+            ),
+            ("supervisor", &["kills_injected", "restarts"][..]),
+        ] {
+            for field in fields {
+                assert!(value[section].get(field).is_some(), "{section}.{field}");
+            }
+        }
+        assert_eq!(value["supervisor"]["restarts"]["mapper"], 2);
+    }
+
+    /// A `report.json` of the first version, before the link's extras and
+    /// the supervisor's recovery times, with a field of some later version.
+    const OLDER: &str = r#"{
+        "map": "garden.png", "planner": "grid", "noise": "ideal", "seed": 1,
+        "completed": false, "sim_time_s": 60.0, "wall_time_s": 3.5,
+        "coverage": {"reachable_cells": 10, "mowed_cells": 5, "coverage_pct": 50.0,
+                     "explored_pct": 70.0},
+        "path": {"length_m": 12.0, "turns": 4},
+        "safety": {"collisions": 0, "outside_area_cells": 0},
+        "localization": {"rms_error_m": 0.02, "max_error_m": 0.05},
+        "link": {"commands": 20, "sent": 40, "received": 38, "acks": 20, "naks": 0,
+                 "retransmits": 1, "duplicates_suppressed": 0, "lost": 0,
+                 "indeterminate": 0, "executed_twice": 0, "in_flight_at_end": 0},
+        "supervisor": {"kills_injected": 1, "restarts": {"mapper": 1}},
+        "throughput": {"cruise_mps": 0.2}
+    }"#;
+
+    #[test]
+    fn an_older_report_without_the_newer_fields_reads() {
+        let report = Report::from_json(OLDER).unwrap();
+        assert_eq!(report.map, "garden.png");
+        assert_eq!(report.link.retransmits, 1);
+        assert_eq!(report.coverage.explored_pct, 70.0);
+        assert_eq!(report.supervisor.restarts["mapper"], 1);
+        // Added later: read as zero.
+        assert_eq!(report.link.deadman_trips, 0);
+        assert_eq!(report.link.bad_frames, 0);
+        assert_eq!(report.supervisor.recoveries, 0);
+        assert_eq!(report.supervisor.recovery_ms_p99, 0);
+        assert!(!report.supervisor.safe_stopped);
+    }
+
+    #[test]
+    fn a_report_without_a_contract_field_is_refused() {
+        let text = OLDER.replace(r#""completed": false,"#, "");
+        assert!(Report::from_json(&text).is_err());
+    }
+}
