@@ -110,6 +110,11 @@ pub struct SimArgs {
     /// Start in manual mode instead of mowing at once.
     #[arg(long)]
     pub manual: bool,
+    /// Check every straight move with the safety rule: shorten or refuse
+    /// moves that the pose's uncertainty leaves too little room for, and
+    /// scan first while the pose is too uncertain to mow.
+    #[arg(long)]
+    pub safety_guard: bool,
     /// Mower cutting width in metres.
     #[arg(long)]
     pub cut_width: Option<f64>,

@@ -173,6 +173,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         serial_device: robot.robot.serial_device.clone(),
         autostart: false,
         mode: "arduino".into(),
+        safety_guard: false,
     };
     std::fs::create_dir_all(cfg.state_dir())
         .with_context(|| format!("creating {}", cfg.state_dir().display()))?;

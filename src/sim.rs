@@ -196,6 +196,7 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
         serial_device: data_dir.join("robot.tty"),
         autostart: !args.manual,
         mode: "simulation".into(),
+        safety_guard: args.safety_guard,
     };
     let kill = args
         .kill

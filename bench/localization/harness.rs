@@ -59,73 +59,10 @@ pub struct Setup {
     pub max_sim_s: f64,
     /// Cutting width, metres.
     pub cut_width: f64,
-    /// Check each command with the safety rule (`tankerino_map::safety`)
-    /// as the planner is asked to: refuse unsafe moves (as obstructed),
-    /// scan before moving while the pose is too uncertain.
+    /// Check each straight move with the safety rule, as the planner
+    /// service does (`tankerino_planner::guard`): shorten or refuse unsafe
+    /// moves, scan before moving while the pose is too uncertain.
     pub guard: bool,
-}
-
-/// What the guard makes of a command.
-enum Guarded {
-    Pass,
-    Refuse,
-    ScanFirst,
-}
-
-/// The safety rule applied to the mission's commands.
-struct Guard {
-    map: tankerino_map::safety::SafetyMap,
-    policy: tankerino_map::safety::SafetyPolicy,
-    state: tankerino_map::safety::Localization,
-    scans: u32,
-}
-
-impl Guard {
-    fn new(map: &GridMap) -> Self {
-        Self {
-            map: tankerino_map::safety::SafetyMap::new(map),
-            policy: tankerino_map::safety::SafetyPolicy::default(),
-            state: tankerino_map::safety::Localization::Good,
-            scans: 0,
-        }
-    }
-
-    fn filter(
-        &mut self,
-        kind: CommandKind,
-        request: &mut tankerino_ipc_types::CommandRequest,
-        e: Estimate,
-    ) -> Guarded {
-        use tankerino_map::safety::{Localization, Uncertainty};
-        let u = Uncertainty::from_covariance(&e.covariance);
-        self.state = self.policy.localization(self.state, &u);
-        if self.state == Localization::Relocalize && self.scans < 3 {
-            self.scans += 1;
-            return Guarded::ScanFirst;
-        }
-        if self.state == Localization::Good {
-            self.scans = 0;
-        }
-        match kind {
-            CommandKind::Forward | CommandKind::Backward => {
-                let d = request.value as f64 / 1000.0;
-                let d = if kind == CommandKind::Backward { -d } else { d };
-                let safe = self
-                    .policy
-                    .safe_distance(&self.map, (e.x, e.y, e.theta), &u, d);
-                if std::env::var_os("GUARD_DEBUG").is_some() {
-                    eprintln!("guard {kind:?} {d:.3} at ({:.3},{:.3},{:.1}) u {:.3} {:.3} -> {safe:.3} ({:?})", e.x, e.y, e.theta.to_degrees(), u.sigma_m, u.sigma_rad, self.policy.check_move(&self.map, (e.x, e.y, e.theta), &u, d).err());
-                }
-                if safe.abs() < 0.03 {
-                    Guarded::Refuse
-                } else {
-                    request.value = (safe.abs() * 1000.0).round() as u32;
-                    Guarded::Pass
-                }
-            }
-            _ => Guarded::Pass,
-        }
-    }
 }
 
 /// What happened, from ground truth.
@@ -237,6 +174,12 @@ pub fn run(setup: &Setup) -> Outcome {
     let mut layers = Layers::from_map(&map);
     let planner = mission_planner_by_name(&setup.planner).expect("a known planner");
     let mut mission = Mission::new(planner, setup.cut_width);
+    mission.set_safety(setup.guard.then(|| {
+        tankerino_map::safety::SafetyPolicy::for_mower(
+            setup.cut_width,
+            tankerino_config::CONTACT_TOLERANCE_M,
+        )
+    }));
     let mut ids = Ids(0);
     mission.set_map(layers.occupancy());
     let mut outputs = mission.operator(OperatorAction::AutopilotOn, 0, &mut ids);
@@ -254,9 +197,6 @@ pub fn run(setup: &Setup) -> Outcome {
     let mut last_pose = (sx, sy);
     let mut last_estimate = Estimate::at(sx, sy, sth);
     let mut first_error_over: Option<f64> = None;
-    let mut guard = setup.guard.then(|| Guard::new(&map));
-    let mut scanning = false;
-    let mut pending_after_scan: Option<tankerino_ipc_types::CommandRequest> = None;
     let mut trace = std::env::var_os("HARNESS_TRACE")
         .and_then(|p| std::fs::File::create(p).ok())
         .map(std::io::BufWriter::new);
@@ -280,28 +220,7 @@ pub fn run(setup: &Setup) -> Outcome {
                             outputs_status(&mut mission, f.id, f.outcome as u8);
                         }
                     }
-                    Some(kind) if active.is_none() => {
-                        let mut request = request;
-                        if let Some(guard) = guard.as_mut() {
-                            match guard.filter(kind, &mut request, last_estimate) {
-                                Guarded::Pass => {}
-                                Guarded::Refuse => {
-                                    // As if the firmware's obstacle stop had ended it.
-                                    outputs_status(&mut mission, request.id, 2);
-                                    continue;
-                                }
-                                Guarded::ScanFirst => {
-                                    pending_after_scan = Some(request);
-                                    let id = 1_000_000_000 + now;
-                                    if controller.start(id, Command::Scan, now, &mut board).is_ok()
-                                    {
-                                        active = Some(id);
-                                        scanning = true;
-                                    }
-                                    continue;
-                                }
-                            }
-                        }
+                    Some(_) if active.is_none() => {
                         if let Some(cmd) = wire_command(&request, &params) {
                             if !matches!(cmd, Command::Stop)
                                 && controller.start(request.id, cmd, now, &mut board).is_ok()
@@ -318,18 +237,7 @@ pub fn run(setup: &Setup) -> Outcome {
         let out = controller.step(now, &mut board);
         if let Some(f) = out.finished {
             active = None;
-            if scanning {
-                // The guard's own scan: then the mission's command, checked again.
-                scanning = false;
-                if let Some(r) = pending_after_scan.take() {
-                    outputs.push(Output::Request {
-                        request: r,
-                        first: false,
-                    });
-                }
-            } else {
-                outputs_status(&mut mission, f.id, f.outcome as u8);
-            }
+            outputs_status(&mut mission, f.id, f.outcome as u8);
         }
         let step = physics.step(
             &mut board.state,
@@ -426,6 +334,7 @@ pub fn run(setup: &Setup) -> Outcome {
             max_heading = max_heading
                 .max(tankerino_localizer::sensors::wrap(e.theta - board.state.theta).abs());
             mission.set_pose(e.x, e.y, e.theta);
+            mission.set_covariance(e.covariance);
             let sigma_m = e.covariance[0].max(e.covariance[4]).max(0.0).sqrt();
             let sigma_rad = e.covariance[8].max(0.0).sqrt();
             layers.mow_segment(last_pose, (e.x, e.y), radius, 0.5);

@@ -13,6 +13,10 @@ use tankerino_map::{builtin_garden, load_map, GridMap, LoadLimits, MapError};
 pub const CUT_WIDTH_M: f64 = 0.25;
 /// Radius of the robot's body for collisions, metres (the cutting disk).
 pub const BODY_RADIUS_M: f64 = CUT_WIDTH_M / 2.0;
+/// The body touches an obstacle when its centre is this much closer to a
+/// solid cell's centre than [`BODY_RADIUS_M`] (the give of its bumper),
+/// metres.
+pub const CONTACT_TOLERANCE_M: f64 = 0.03;
 /// Name of the map built into the binary.
 pub const BUILTIN_MAP: &str = "builtin:garden";
 
@@ -77,6 +81,13 @@ pub struct MissionConfig {
     pub autostart: bool,
     /// "simulation" or "arduino".
     pub mode: String,
+    /// Whether the planner checks every straight move with the safety rule
+    /// (`tankerino_map::safety`: shortened or refused where the pose's
+    /// uncertainty leaves too little room, a scan first while it is too
+    /// uncertain). Off unless asked for: it costs coverage in tight
+    /// gardens, and the localizer holds on walled lawns without it.
+    #[serde(default)]
+    pub safety_guard: bool,
 }
 
 /// Why the configuration could not be read.
@@ -234,6 +245,7 @@ mod tests {
             serial_device: dir.join("robot.tty"),
             autostart: true,
             mode: "simulation".into(),
+            safety_guard: true,
         };
         c.save().unwrap();
         assert_eq!(MissionConfig::load(&dir).unwrap(), c);

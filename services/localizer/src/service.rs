@@ -367,6 +367,7 @@ mod tests {
             serial_device: dir.join("robot.tty"),
             autostart: true,
             mode: "simulation".into(),
+            safety_guard: false,
         };
         std::fs::create_dir_all(cfg.state_dir()).unwrap();
         let compass = CompassCalibration::default();

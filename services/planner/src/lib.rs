@@ -5,10 +5,12 @@
 //! plan report) live in `tankerino-coverage`; this crate drives them on a
 //! mission.
 //!
+//! - [`guard`]: the safety rule on the mission's straight moves (sans-IO).
 //! - [`mission`]: the mission executor: manual and automatic mode, the
 //!   plan driven one move at a time (sans-IO).
 //! - [`service`]: the planner service's process shell.
 
+pub mod guard;
 pub mod mission;
 pub mod service;
 

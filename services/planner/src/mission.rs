@@ -15,6 +15,12 @@
 //! A command whose outcome it has not heard of after a while is requested
 //! again with the same ID: the gateway and the firmware answer a repeat
 //! from what they know, and never run it twice.
+//!
+//! With a [`SafetyPolicy`] set ([`Mission::set_safety`]), every straight
+//! move it drives passes the [`Guard`] first: shortened where the pose's
+//! uncertainty leaves too little room, refused (as if an obstacle had
+//! stopped it) where none is left, and preceded by a scan while the
+//! estimate is too uncertain to mow.
 
 use std::sync::Arc;
 
@@ -25,8 +31,11 @@ use tankerino_coverage::{CoveragePlanner, PlanError};
 use tankerino_ipc_types::{
     CommandKind, CommandOutcome, CommandRequest, CommandState, CommandStatus, OperatorAction,
 };
+use tankerino_map::safety::SafetyPolicy;
 use tankerino_map::GridMap;
 use tankerino_model::angle::wrap;
+
+use crate::guard::{Guard, Verdict};
 
 /// A waypoint nearer than this is reached, metres.
 pub const REACHED_M: f64 = 0.05;
@@ -179,6 +188,23 @@ pub struct Mission {
     /// decided once the robot has settled.
     obstructed: bool,
     back_off: bool,
+    /// The safety rule, when one is set.
+    safety: Option<SafetyPolicy>,
+    guard: Option<Guard>,
+    /// The pose estimate's covariance of (x, y, theta), row-major.
+    covariance: [f64; 9],
+    guarded: GuardCounts,
+}
+
+/// What the safety rule did to the mission's moves.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct GuardCounts {
+    /// Moves driven shorter than planned.
+    pub shortened: u32,
+    /// Moves not driven at all.
+    pub refused: u32,
+    /// Scans made before a move because the pose was too uncertain.
+    pub scans: u32,
 }
 
 impl Mission {
@@ -206,7 +232,26 @@ impl Mission {
             obstructions: 0,
             obstructed: false,
             back_off: false,
+            safety: None,
+            guard: None,
+            covariance: [0.0; 9],
+            guarded: GuardCounts::default(),
         }
+    }
+
+    /// Checks every straight move with `policy` before it is driven
+    /// (see [`Guard`]), or with nothing (`None`, the default).
+    pub fn set_safety(&mut self, policy: Option<SafetyPolicy>) {
+        self.safety = policy;
+        self.guard = match (policy, &self.map) {
+            (Some(p), Some(m)) => Some(Guard::new(m, p)),
+            _ => None,
+        };
+    }
+
+    /// What the safety rule did so far.
+    pub fn guarded(&self) -> GuardCounts {
+        self.guarded
     }
 
     /// Continues a mission from a saved plan and progress.
@@ -281,6 +326,12 @@ impl Mission {
         self.map_changed = true;
     }
 
+    /// The covariance of (x, y, theta), row-major, of the last pose
+    /// estimate given to [`Mission::set_pose`].
+    pub fn set_covariance(&mut self, covariance: [f64; 9]) {
+        self.covariance = covariance;
+    }
+
     /// A new pose estimate.
     pub fn set_pose(&mut self, x: f64, y: f64, theta: f64) {
         self.pose = Some(Pose::new(x, y, theta));
@@ -344,6 +395,11 @@ impl Mission {
         ids: &mut dyn IdSource,
         out: &mut Vec<Output>,
     ) {
+        let Some((kind, value)) = self.guard_move(kind, value) else {
+            // Refused: what an obstacle stopping the move would have meant.
+            self.obstructed = true;
+            return;
+        };
         let request = CommandRequest {
             id: ids.next_id(),
             kind: kind as u8,
@@ -362,6 +418,32 @@ impl Mission {
             request,
             first: true,
         });
+    }
+
+    /// The move to drive instead of `kind` with `value` under the safety
+    /// rule (the same one when there is none or it is not a straight
+    /// move while driving the plan), or `None` when it is refused.
+    fn guard_move(&mut self, kind: CommandKind, value: u32) -> Option<(CommandKind, u32)> {
+        let (Some(g), Some(p), Phase::Driving) = (self.guard.as_mut(), self.pose, self.phase)
+        else {
+            return Some((kind, value));
+        };
+        match g.check(kind, value, (p.x, p.y, p.theta), &self.covariance) {
+            Verdict::Drive(v) => {
+                if v < value {
+                    self.guarded.shortened += 1;
+                }
+                Some((kind, v))
+            }
+            Verdict::Refuse => {
+                self.guarded.refused += 1;
+                None
+            }
+            Verdict::ScanFirst => {
+                self.guarded.scans += 1;
+                Some((CommandKind::Scan, 0))
+            }
+        }
     }
 
     /// A command's status from the gateway.
@@ -428,6 +510,11 @@ impl Mission {
             self.map_changed = false;
             if let Some(m) = &self.map {
                 self.grid = Some(ClearanceGrid::new(m, self.cut_width));
+                match (&mut self.guard, self.safety) {
+                    (Some(g), _) => g.set_map(m),
+                    (None, Some(p)) => self.guard = Some(Guard::new(m, p)),
+                    (None, None) => {}
+                }
             }
         }
         match self.phase {
@@ -892,6 +979,87 @@ mod tests {
             next_before + 1,
             "the waypoint counts as reached"
         );
+    }
+
+    #[test]
+    fn under_the_safety_rule_an_unsure_robot_scans_and_a_sure_one_mows_whole_lanes() {
+        let map = GridMap::new(20, 12, 0.1, (0.0, 0.0), Cell::Free);
+        let mut m = Mission::new(planner_by_name("grid").unwrap(), 0.25);
+        m.set_safety(Some(SafetyPolicy::default()));
+        let mut ids = Counter(0);
+        let mut t = 0;
+        m.set_map(map);
+        let pose = Pose::new(1.0, 0.6, 0.0);
+        let lost = [0.09, 0.0, 0.0, 0.0, 0.09, 0.0, 0.0, 0.0, 0.01];
+        m.set_covariance(lost);
+        m.set_pose(pose.x, pose.y, pose.theta);
+        m.operator(OperatorAction::AutopilotOn, 0, &mut ids);
+        // 30 cm of spread: a scan before the first straight move.
+        let first = loop {
+            let r = next_request(&mut m, &mut t, &mut ids);
+            if r.kind != CommandKind::TurnLeft as u8 && r.kind != CommandKind::TurnRight as u8 {
+                break r;
+            }
+            m.status(&done(r.id));
+            let p = ideal_after(pose, r);
+            for _ in 0..SETTLE_POSES {
+                m.set_pose(p.x, p.y, p.theta);
+            }
+        };
+        assert_eq!(first.kind, CommandKind::Scan as u8, "{first:?}");
+        assert_eq!(m.guarded().scans, 1);
+        // Sure again after the scan: the planned step, whole.
+        m.set_covariance([1e-4, 0.0, 0.0, 0.0, 1e-4, 0.0, 0.0, 0.0, 1e-4]);
+        m.status(&done(first.id));
+        for _ in 0..SETTLE_POSES {
+            m.set_pose(pose.x, pose.y, pose.theta);
+        }
+        let r = next_request(&mut m, &mut t, &mut ids);
+        assert_ne!(r.kind, CommandKind::Scan as u8, "{r:?}");
+        assert_eq!(m.guarded().scans, 1);
+    }
+
+    #[test]
+    fn under_the_safety_rule_a_move_towards_the_edge_is_shortened() {
+        let map = GridMap::new(20, 12, 0.1, (0.0, 0.0), Cell::Free);
+        let policy = SafetyPolicy::default();
+        let safety_map = tankerino_map::safety::SafetyMap::new(&map);
+        let mut m = Mission::new(planner_by_name("grid").unwrap(), 0.25);
+        m.set_safety(Some(policy));
+        let mut ids = Counter(0);
+        let mut t = 0;
+        m.set_map(map);
+        // 7 cm of spread along x, 1 cm along y: sure enough to mow, too
+        // unsure to drive every planned step whole.
+        let cov = [0.0049, 0.0, 0.0, 0.0, 1e-4, 0.0, 0.0, 0.0, 1e-4];
+        let u = tankerino_map::safety::Uncertainty::from_covariance(&cov);
+        m.set_covariance(cov);
+        let mut pose = Pose::new(0.15, 0.15, 0.0);
+        m.set_pose(pose.x, pose.y, pose.theta);
+        m.operator(OperatorAction::AutopilotOn, 0, &mut ids);
+        for _ in 0..200 {
+            let r = next_request(&mut m, &mut t, &mut ids);
+            assert_ne!(r.kind, CommandKind::Scan as u8, "sure enough to mow: {r:?}");
+            if r.kind == CommandKind::Forward as u8 {
+                // Every step driven is safe by the rule.
+                let d = r.value as f64 / 1000.0;
+                assert!(
+                    policy
+                        .check_move(&safety_map, (pose.x, pose.y, pose.theta), &u, d)
+                        .is_ok(),
+                    "{r:?} from {pose:?}"
+                );
+            }
+            pose = ideal_after(pose, r);
+            m.status(&done(r.id));
+            for _ in 0..SETTLE_POSES {
+                m.set_pose(pose.x, pose.y, pose.theta);
+            }
+            if m.guarded().shortened > 0 {
+                return;
+            }
+        }
+        panic!("no step was shortened: {:?}", m.guarded());
     }
 
     #[test]

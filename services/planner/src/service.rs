@@ -17,6 +17,7 @@ use tankerino_ipc_types::{
     CommandRequest, FixedText, MissionState, MissionStatus, OperatorAction, PathHeader, PathPoint,
     MAX_PATH_POINTS,
 };
+use tankerino_map::safety::SafetyPolicy;
 use tankerino_map::tiles::{GridAssembler, MapGeometry, TileRect};
 use tankerino_map::GridMap;
 
@@ -128,6 +129,11 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
     let planner = mission_planner_by_name(&cfg.planner)
         .with_context(|| format!("unknown planner `{}`", cfg.planner))?;
     let mut mission = Mission::new(planner, cfg.cut_width_m);
+    mission.set_safety(
+        cfg.safety_guard.then(|| {
+            SafetyPolicy::for_mower(cfg.cut_width_m, tankerino_config::CONTACT_TOLERANCE_M)
+        }),
+    );
     let plan_path = cfg.state_file("plan.json");
     let mut resumes = 0;
     match std::fs::read(&plan_path) {
@@ -270,6 +276,7 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
         }
         while let Some(p) = poses.receive().context("receiving poses")? {
             mission.set_pose(p.x, p.y, p.theta);
+            mission.set_covariance(p.covariance);
         }
         while let Some(s) = statuses.receive().context("receiving command status")? {
             outputs.extend(mission.status(&s));

@@ -33,7 +33,7 @@ impl Chassis {
 
 /// Contact tolerance: the body touches an obstacle when its centre is this
 /// much closer to a solid cell's centre than its radius.
-pub const CONTACT_TOLERANCE_M: f64 = 0.03;
+pub use tankerino_config::CONTACT_TOLERANCE_M;
 /// The body cannot push deeper than this into an obstacle.
 pub const MAX_PENETRATION_M: f64 = 0.06;
 
