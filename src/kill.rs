@@ -75,7 +75,7 @@ impl KillSchedule {
     pub fn new(spec: KillSpec, seed: u64) -> Self {
         let next_at = match &spec {
             KillSpec::Every(ms) => *ms,
-            KillSpec::At(v) => v.first().map(|(_, t)| *t).unwrap_or(u64::MAX),
+            KillSpec::At(v) => v.first().map_or(u64::MAX, |(_, t)| *t),
         };
         Self {
             spec,
@@ -102,7 +102,7 @@ impl KillSchedule {
                 KillSpec::At(v) => {
                     out.push(v[self.next].0.clone());
                     self.next += 1;
-                    self.next_at = v.get(self.next).map(|(_, t)| *t).unwrap_or(u64::MAX);
+                    self.next_at = v.get(self.next).map_or(u64::MAX, |(_, t)| *t);
                 }
             }
         }

@@ -287,7 +287,7 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
         while let Some(s) = link_sub.receive().context("receiving link stats")? {
             seen.add_link(*s);
         }
-        let sim_ms = seen.truth.map(|t| t.sim_time_ms).unwrap_or(0);
+        let sim_ms = seen.truth.map_or(0, |t| t.sim_time_ms);
         if let (Some(t), false) = (&seen.truth, reported_completion) {
             progress.show(t);
         }
@@ -387,7 +387,7 @@ fn restarts_of(supervisor: &Supervisor) -> BTreeMap<String, u64> {
         .restarts()
         .into_iter()
         .filter(|(n, _)| n != "simulator")
-        .map(|(n, r)| (n, r as u64))
+        .map(|(n, r)| (n, u64::from(r)))
         .collect()
 }
 
@@ -450,13 +450,12 @@ fn build_report(
     );
     let explored_pct =
         tankerino_mapper::persist::load(&cfg.state_file(tankerino_mapper::service::STATE_FILE))
-            .map(|l| l.percentages().0)
-            .unwrap_or(0.0);
+            .map_or(0.0, |l| l.percentages().0);
     let pct = |a: u32, b: u32| {
         if b == 0 {
             0.0
         } else {
-            100.0 * a as f64 / b as f64
+            100.0 * f64::from(a) / f64::from(b)
         }
     };
     Report {
@@ -468,18 +467,18 @@ fn build_report(
         sim_time_s: truth.sim_time_ms as f64 / 1000.0,
         wall_time_s: wall.as_secs_f64(),
         coverage: Coverage {
-            reachable_cells: truth.reachable_cells as u64,
-            mowed_cells: truth.mowed_cells as u64,
+            reachable_cells: u64::from(truth.reachable_cells),
+            mowed_cells: u64::from(truth.mowed_cells),
             coverage_pct: pct(truth.mowed_cells, truth.reachable_cells),
             explored_pct,
         },
         path: PathStats {
             length_m: truth.path_length_m,
-            turns: truth.turns as u64,
+            turns: u64::from(truth.turns),
         },
         safety: Safety {
-            collisions: truth.collisions as u64,
-            outside_area_cells: truth.outside_area_cells as u64,
+            collisions: u64::from(truth.collisions),
+            outside_area_cells: u64::from(truth.outside_area_cells),
         },
         localization: Localization {
             rms_error_m: truth.pose_rms_error_m,
@@ -492,7 +491,7 @@ fn build_report(
             acks: link.acks,
             naks: link.naks,
             retransmits: link.retransmits,
-            duplicates_suppressed: truth.duplicates_suppressed as u64,
+            duplicates_suppressed: u64::from(truth.duplicates_suppressed),
             lost: h.lost,
             indeterminate: h.indeterminate,
             executed_twice: h.executed_twice,
@@ -500,8 +499,8 @@ fn build_report(
             bad_frames: link.bad_frames,
             undelivered: link.undelivered,
             faults_injected: truth.faults_injected,
-            board_resets: truth.resets as u64,
-            deadman_trips: truth.deadman_trips as u64,
+            board_resets: u64::from(truth.resets),
+            deadman_trips: u64::from(truth.deadman_trips),
             deadman_latency_max_ms: truth.deadman_latency_max_ms,
         },
         supervisor: supervisor.clone(),
@@ -530,8 +529,8 @@ impl Progress {
     }
 
     fn show(&self, truth: &GroundTruth) {
-        let reachable = truth.reachable_cells.max(1) as f64;
-        let share = truth.mowed_cells as f64 / reachable;
+        let reachable = f64::from(truth.reachable_cells.max(1));
+        let share = f64::from(truth.mowed_cells) / reachable;
         self.0.set_position((share * 1000.0).round() as u64);
         self.0.set_message(format!(
             "{:.1} % mowed, {:.0} simulated minutes",

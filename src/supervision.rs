@@ -191,7 +191,7 @@ impl Supervision {
                     }
                 }
                 SupervisorEvent::SpawnFailed { name, error } => {
-                    tracing::error!(service = %name, "cannot start: {error}")
+                    tracing::error!(service = %name, "cannot start: {error}");
                 }
             }
         }
@@ -227,8 +227,7 @@ impl Supervision {
         self.stats.safe_stopped = true;
         let unix_ms = std::time::SystemTime::now()
             .duration_since(std::time::UNIX_EPOCH)
-            .map(|d| d.as_millis() as u64)
-            .unwrap_or(0);
+            .map_or(0, |d| d.as_millis() as u64);
         let stop = CommandRequest {
             id: STOP_ID_BASE | (unix_ms << 8),
             kind: CommandKind::Stop as u8,

@@ -113,9 +113,11 @@ async fn until<T, Fut: std::future::Future<Output = Option<T>>>(
         if let Some(v) = f().await {
             return v;
         }
-        if Instant::now() > deadline {
-            panic!("timed out waiting for {what}{}", diagnosis().await);
-        }
+        assert!(
+            Instant::now() <= deadline,
+            "timed out waiting for {what}{}",
+            diagnosis().await
+        );
         tokio::time::sleep(Duration::from_millis(100)).await;
     }
 }

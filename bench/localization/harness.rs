@@ -144,7 +144,7 @@ pub fn run(setup: &Setup) -> Outcome {
         world: &world,
         noise: setup.noise,
         rng: NoiseSource::new(setup.seed),
-        ticks_per_m: params.ticks_per_m as f64,
+        ticks_per_m: f64::from(params.ticks_per_m),
         sensor_radius: setup.cut_width / 2.0,
         lidar_angle_mdeg: 0,
         ultrasonic_cache: None,
@@ -412,7 +412,8 @@ pub fn run(setup: &Setup) -> Outcome {
     Outcome {
         sim_s: now as f64 / 1000.0,
         completed: mission.phase() == Phase::Completed,
-        coverage_pct: 100.0 * truth.mowed_count() as f64 / truth.reachable_count().max(1) as f64,
+        coverage_pct: 100.0 * f64::from(truth.mowed_count())
+            / f64::from(truth.reachable_count().max(1)),
         collisions: truth.collisions,
         outside_cells: truth.outside_count(),
         first_collision_s: truth.first_collision_ms.map(|t| t as f64 / 1000.0),

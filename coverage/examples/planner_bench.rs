@@ -175,7 +175,7 @@ fn scale_garden() -> Garden {
         obstacles.push(
             (0..24)
                 .map(|k| {
-                    let a = k as f64 * std::f64::consts::PI / 12.0;
+                    let a = f64::from(k) * std::f64::consts::PI / 12.0;
                     (cx + r * a.cos(), cy + r * a.sin())
                 })
                 .collect(),

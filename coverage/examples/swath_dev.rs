@@ -28,7 +28,11 @@ fn main() -> anyhow::Result<()> {
             let g = Garden::from_json(&std::fs::read_to_string(f)?)?;
             planner.plan_garden(&g, g.start.unwrap_or((0.3, 0.3)), 0.25)?
         } else {
-            let map = tankerino_map::load_map(std::path::Path::new(f), 0.1, &Default::default())?;
+            let map = tankerino_map::load_map(
+                std::path::Path::new(f),
+                0.1,
+                &tankerino_map::LoadLimits::default(),
+            )?;
             let s = tankerino_coverage::default_start(&map, 0.25).unwrap();
             planner.plan(&map, s, 0.25)?
         };

@@ -345,7 +345,7 @@ impl Etm {
     fn sweep_disk(&mut self, c: (usize, usize)) {
         let mut newly = Vec::new();
         geom::stamp_offsets(&mut self.swept, self.w, self.h, c, &self.disk, |i| {
-            newly.push(i)
+            newly.push(i);
         });
         for i in newly {
             self.swept_cell(i);
@@ -495,8 +495,8 @@ impl Etm {
                 if lv.unexplored[c] == 0 || lv.total[c] == 0 {
                     continue;
                 }
-                let p_u = lv.unexplored[c] as f64 / lv.total[c] as f64;
-                let mean_b = lv.sum_b[c] / lv.total[c] as f64;
+                let p_u = f64::from(lv.unexplored[c]) / f64::from(lv.total[c]);
+                let mean_b = lv.sum_b[c] / f64::from(lv.total[c]);
                 let pot = p_u * mean_b;
                 if best.is_none_or(|(bp, _)| pot > bp) {
                     best = Some((pot, c));

@@ -209,7 +209,7 @@ impl RasterField {
         let mut offsets = Vec::new();
         for dy in -k..=k {
             for dx in -k..=k {
-                let gap = |d: i32| (d.abs() - 1).max(0) as f64;
+                let gap = |d: i32| f64::from((d.abs() - 1).max(0));
                 let lb = crate::geom::norm(gap(dx), gap(dy)) * res;
                 if lb <= reach {
                     offsets.push((dx, dy, lb));
@@ -282,7 +282,7 @@ impl RasterField {
             if lb >= best {
                 break;
             }
-            let (nx, ny) = (cx as i64 + dx as i64, cy as i64 + dy as i64);
+            let (nx, ny) = (cx as i64 + i64::from(dx), cy as i64 + i64::from(dy));
             if nx < 0 || ny < 0 || nx >= self.width as i64 || ny >= self.height as i64 {
                 continue;
             }
@@ -470,7 +470,7 @@ fn chamfer_lower(d: u16) -> f64 {
     if d == u16::MAX {
         return f64::INFINITY;
     }
-    d as f64 / (3.0 * 1.0541)
+    f64::from(d) / (3.0 * 1.0541)
 }
 
 /// A spatial index of line segments: the exact distance from a point to the

@@ -72,15 +72,15 @@ pub(crate) fn supercover(
     } else {
         0
     };
-    let delta_x = if dx != 0.0 {
+    let delta_x = if dx == 0.0 {
+        f64::INFINITY
+    } else {
         1.0 / dx.abs()
-    } else {
-        f64::INFINITY
     };
-    let delta_y = if dy != 0.0 {
-        1.0 / dy.abs()
-    } else {
+    let delta_y = if dy == 0.0 {
         f64::INFINITY
+    } else {
+        1.0 / dy.abs()
     };
     let mut t_x = match step_x {
         1 => (cx as f64 + 1.0 - a.0) / dx,
@@ -414,7 +414,7 @@ mod tests {
             for cx in 0..w {
                 let inside = point_segment_distance(centre((cx, cy)), a, b) <= r + RADIUS_EPS;
                 assert_eq!(mask[cy * w + cx], inside, "({cx},{cy})");
-                expect += inside as usize;
+                expect += usize::from(inside);
             }
         }
         assert_eq!(count, expect);

@@ -484,14 +484,14 @@ impl<'a> Plan<'a> {
             for c in straighten(self.grid, &path).into_iter().skip(1) {
                 let a = geom::centre(self.cur);
                 geom::stamp_segment(&mut swept, w, h, a, geom::centre(c), r, |i| {
-                    left -= target[i] as usize
+                    left -= usize::from(target[i]);
                 });
                 self.push(c, |_| {});
             }
             // The goal's own disk, exactly as `wanted` saw it, so every
             // round sweeps at least one more target cell.
             geom::stamp_offsets(&mut swept, w, h, goal, &disk, |i| {
-                left -= target[i] as usize
+                left -= usize::from(target[i]);
             });
         }
     }

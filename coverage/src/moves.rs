@@ -234,7 +234,7 @@ mod tests {
                 (angle_rad - (-PI + 0.1f64.atan())).abs() < 1e-9,
                 "{angle_rad}"
             ),
-            m => panic!("{m:?}"),
+            m @ Move::Forward { .. } => panic!("{m:?}"),
         }
         assert!((end.x + 1.0).abs() < 1e-9 && (end.y + 0.1).abs() < 1e-9);
         // Facing -y (theta = -pi/2 ... written as 3pi/2), target to the +x: turn left.

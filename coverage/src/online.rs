@@ -408,7 +408,7 @@ mod tests {
         let rest = s.repair(&new, (0.15, 2.85)).unwrap().to_vec();
         let grid = ClearanceGrid::new(&new, 0.25);
         for w in rest.windows(2) {
-            assert!(grid.segment_is_clear(w[0], w[1]), "{:?}", w);
+            assert!(grid.segment_is_clear(w[0], w[1]), "{w:?}");
         }
         // Everything the old line would have cut that can still be cut is cut.
         let wanted = swept_mask(&map, &path, 0.25);

@@ -186,7 +186,7 @@ mod tests {
             .as_object()
             .unwrap()
             .keys()
-            .map(|k| k.as_str())
+            .map(std::string::String::as_str)
             .collect();
         let mut expect = vec![
             "planner",

@@ -111,13 +111,13 @@ impl Controller {
             return Err(NakReason::Busy);
         }
         let (sign_left, sign_right, target, watch_front) = match command {
-            Command::Forward { ticks } => (1, 1, ticks as i64, true),
-            Command::Backward { ticks } => (-1, -1, ticks as i64, false),
+            Command::Forward { ticks } => (1, 1, i64::from(ticks), true),
+            Command::Backward { ticks } => (-1, -1, i64::from(ticks), false),
             Command::Turn { left: true, mdeg } => {
-                (-1, 1, self.params.turn_ticks(mdeg) as i64, false)
+                (-1, 1, i64::from(self.params.turn_ticks(mdeg)), false)
             }
             Command::Turn { left: false, mdeg } => {
-                (1, -1, self.params.turn_ticks(mdeg) as i64, false)
+                (1, -1, i64::from(self.params.turn_ticks(mdeg)), false)
             }
             Command::Scan => {
                 board.set_angle_mdeg(-SCAN_HALF_SPAN_MDEG);
@@ -188,8 +188,8 @@ impl Controller {
                 best_ms,
             } => {
                 let (l, r) = board.ticks();
-                let progress_left = (l - start.0) * sign_left as i64;
-                let progress_right = (r - start.1) * sign_right as i64;
+                let progress_left = (l - start.0) * i64::from(sign_left);
+                let progress_right = (r - start.1) * i64::from(sign_right);
                 let mean = (progress_left + progress_right) / 2;
                 if mean >= target {
                     out.finished = self.stop(Outcome::Completed, board);
@@ -219,15 +219,18 @@ impl Controller {
                         return out;
                     }
                 }
-                let base = if target - mean < self.params.slow_zone_ticks as i64 {
+                let base = f32::from(if target - mean < i64::from(self.params.slow_zone_ticks) {
                     self.params.slow_duty
                 } else {
                     self.params.cruise_duty
-                } as f32;
+                });
                 let trim = self.params.balance_gain * (progress_left - progress_right) as f32;
                 let duty_left = (base - trim).clamp(0.0, 255.0) as i16;
                 let duty_right = (base + trim).clamp(0.0, 255.0) as i16;
-                board.set_duty(duty_left * sign_left as i16, duty_right * sign_right as i16);
+                board.set_duty(
+                    duty_left * i16::from(sign_left),
+                    duty_right * i16::from(sign_right),
+                );
             }
             Active::Scan {
                 id,
@@ -281,8 +284,8 @@ pub(crate) mod tests {
             }
         }
         pub fn physics(&mut self) {
-            self.ticks.0 += (self.duty.0 / 10) as i64;
-            self.ticks.1 += ((self.duty.1 / 10) as f32 * self.right_gain) as i64;
+            self.ticks.0 += i64::from(self.duty.0 / 10);
+            self.ticks.1 += (f32::from(self.duty.1 / 10) * self.right_gain) as i64;
         }
     }
 
@@ -421,7 +424,7 @@ pub(crate) mod tests {
         let mut t = 0;
         loop {
             let o = c.step(t, &mut b);
-            readings += o.scan_reading.is_some() as u32;
+            readings += u32::from(o.scan_reading.is_some());
             if o.finished.is_some() {
                 break;
             }

@@ -339,9 +339,9 @@ impl Device {
             Some(r) => r,
             None => (board.angle_mdeg(), board.range_mm()),
         };
-        let flags = self.armed as u32
-            | (self.controller.is_moving() as u32) << 1
-            | (self.obstacle_stop as u32) << 2;
+        let flags = u32::from(self.armed)
+            | u32::from(self.controller.is_moving()) << 1
+            | u32::from(self.obstacle_stop) << 2;
         let report = Report {
             seq: self.report_seq,
             time_ms: now_ms,

@@ -16,8 +16,8 @@ pub struct IdealBoard {
 impl IdealBoard {
     /// Advances the wheels by `ms` milliseconds at the current duties.
     pub fn advance(&mut self, ms: u64) {
-        self.ticks.0 += (self.duty.0 / 10) as i64 * ms as i64;
-        self.ticks.1 += (self.duty.1 / 10) as i64 * ms as i64;
+        self.ticks.0 += i64::from(self.duty.0 / 10) * ms as i64;
+        self.ticks.1 += i64::from(self.duty.1 / 10) * ms as i64;
     }
 }
 

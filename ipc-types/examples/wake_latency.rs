@@ -15,13 +15,14 @@ use tankerino_ipc_types::open::{create_node, Ports};
 use tankerino_ipc_types::wake::{wait, waitset};
 use tankerino_ipc_types::{config_for_instance, Heartbeat};
 
+#[allow(unsafe_code)]
 fn now_ns() -> u64 {
     let mut t = libc::timespec {
         tv_sec: 0,
         tv_nsec: 0,
     };
     // SAFETY: clock_gettime writes the time into the timespec it is given.
-    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut t) };
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &raw mut t) };
     t.tv_sec as u64 * 1_000_000_000 + t.tv_nsec as u64
 }
 

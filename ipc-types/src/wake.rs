@@ -80,6 +80,7 @@ impl Readable {
     /// attachment.
     ///
     /// [`Receiver`]: crate::channel::Receiver
+    #[allow(unsafe_code)]
     pub fn behind(source: &impl FileDescriptorBased) -> Self {
         // SAFETY: the number is only wrapped in a non-owning descriptor,
         // which never closes it; the caller keeps `source` (and so the

@@ -541,15 +541,15 @@ impl Layers {
                     None => {}
                 }
             }
-            if !explained {
+            if explained {
+                for (c, axis) in known {
+                    self.update(c, ARC_HIT * axis.max(0.5));
+                }
+            } else {
                 let share = (ARC_HIT * (res / (2.0 * h * r).max(res)) as f32).max(ARC_HIT_MIN)
                     * self.new_hit_weight(sigma);
                 for &(cx, cy, axis) in &arc {
                     self.update((cx, cy), share * axis);
-                }
-            } else {
-                for (c, axis) in known {
-                    self.update(c, ARC_HIT * axis.max(0.5));
                 }
             }
         }
@@ -619,7 +619,7 @@ impl Layers {
         for i in 0..self.log_odds.len() {
             if self.cell(i) == Cell::Free {
                 free += 1;
-                visited += self.visited[i] as usize;
+                visited += usize::from(self.visited[i]);
             }
         }
         (explored, visited as f64 / free.max(1) as f64 * 100.0)

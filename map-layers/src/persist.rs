@@ -153,7 +153,7 @@ fn decode_grey(bytes: &[u8], width: usize, height: usize) -> Result<Vec<u16>, Pe
     for row in 0..height {
         let line = &buf[row * frame.line_size..];
         match depth {
-            png::BitDepth::Eight => out.extend(line[..width].iter().map(|&b| b as u16 * 257)),
+            png::BitDepth::Eight => out.extend(line[..width].iter().map(|&b| u16::from(b) * 257)),
             png::BitDepth::Sixteen => out.extend(
                 line[..2 * width]
                     .chunks_exact(2)
@@ -170,7 +170,7 @@ fn encode_log_odds(v: f32) -> u16 {
 }
 
 fn decode_log_odds(v: u16) -> f32 {
-    v as f32 / 65535.0 * 2.0 * CLAMP - CLAMP
+    f32::from(v) / 65535.0 * 2.0 * CLAMP - CLAMP
 }
 
 /// Index into the grid of pixel `k` of an image whose rows run top-down.
@@ -196,8 +196,7 @@ fn read_limited(path: &Path, limit: u64) -> Result<Vec<u8>, PersistError> {
 /// name without the `.json` extension.
 fn prefix(meta: &Path) -> String {
     meta.file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "map-layers".into())
+        .map_or_else(|| "map-layers".into(), |s| s.to_string_lossy().into_owned())
 }
 
 /// Saves layers next to the metadata file `meta`, as a new generation.

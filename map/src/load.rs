@@ -386,7 +386,7 @@ pub fn parse_png(bytes: &[u8], yaml: &MapYaml, limits: &LoadLimits) -> Result<Gr
         let line = &buf[row * frame.line_size..row * frame.line_size + w * channels];
         for col in 0..w {
             let px = &line[col * channels..col * channels + colour];
-            let v = px.iter().map(|&b| b as f64).sum::<f64>() / colour as f64;
+            let v = px.iter().map(|&b| f64::from(b)).sum::<f64>() / colour as f64;
             let p = if yaml.negate {
                 v / 255.0
             } else {

@@ -109,7 +109,7 @@ pub struct Ray {
 /// beyond the sensor's maximum is treated as no echo too.
 pub fn beams(ultrasonic_mm: &[u16; 5], lidar_mm: u16, lidar_angle_mdeg: i32) -> [Beam; 6] {
     let range = |mm: u16, max: f64| {
-        let r = mm as f64 / 1000.0;
+        let r = f64::from(mm) / 1000.0;
         (mm != 0 && r <= max).then_some(r)
     };
     let us = |i: usize| {
@@ -132,7 +132,7 @@ pub fn beams(ultrasonic_mm: &[u16; 5], lidar_mm: u16, lidar_angle_mdeg: i32) -> 
             kind: SensorKind::Lidar,
             origin_forward: 0.0,
             origin_left: 0.0,
-            angle: (lidar_angle_mdeg as f64 / 1000.0).to_radians(),
+            angle: (f64::from(lidar_angle_mdeg) / 1000.0).to_radians(),
             range: range(lidar_mm, LIDAR_MAX_M),
         },
     ]

@@ -402,7 +402,10 @@ pub fn report_html(report: &Report, data: &ReportData) -> String {
             &data.record.commands,
         ),
         layers,
-        data.map.as_ref().map(|m| m.geometry()).as_ref(),
+        data.map
+            .as_ref()
+            .map(tankerino_map_layers::assembled::MapGrid::geometry)
+            .as_ref(),
     );
     page_with(&doc)
 }

@@ -13,6 +13,7 @@ use nix::unistd::Pid;
 /// Spawns `cmd` as a child that gets SIGKILL when the supervisor dies and
 /// sits in its own process group (a terminal's Ctrl-C reaches only the
 /// supervisor, which then stops the children in order).
+#[allow(unsafe_code)]
 pub fn spawn_child(mut cmd: Command) -> std::io::Result<Child> {
     let parent = std::process::id();
     // SAFETY: the closure runs in the forked child before exec and only
@@ -36,6 +37,7 @@ pub fn spawn_child(mut cmd: Command) -> std::io::Result<Child> {
 /// Waits until one of the processes `pids` (children of this process)
 /// has exited, at most `timeout`; returns at once when one already has.
 /// Sleeps on the processes' pidfds, so it wakes the moment one ends.
+#[allow(unsafe_code)]
 pub fn wait_for_exit(pids: &[u32], timeout: std::time::Duration) {
     use std::os::fd::{AsFd, FromRawFd, OwnedFd};
     let fds: Vec<OwnedFd> = pids
@@ -72,9 +74,8 @@ pub fn describe_exit(status: std::process::ExitStatus) -> String {
     if let Some(code) = status.code() {
         format!("exited with code {code}")
     } else if let Some(sig) = status.signal() {
-        let name = Signal::try_from(sig)
-            .map(|s| s.as_str())
-            .unwrap_or("an unknown signal");
+        let name =
+            Signal::try_from(sig).map_or("an unknown signal", nix::sys::signal::Signal::as_str);
         format!("killed by {name}")
     } else {
         "ended".into()

@@ -161,7 +161,7 @@ impl Supervisor {
     /// process `pid`.
     pub fn heartbeat(&mut self, name: &str, pid: u32, now: Instant) -> Option<SupervisorEvent> {
         let slot = self.slots.iter_mut().find(|s| s.spec.name == name)?;
-        if slot.child.as_ref().map(|c| c.id()) != Some(pid) {
+        if slot.child.as_ref().map(std::process::Child::id) != Some(pid) {
             return None; // a beat from a process that is gone
         }
         slot.last_beat = Some(now);
@@ -365,7 +365,7 @@ impl Supervisor {
         self.slots
             .iter()
             .find(|s| s.spec.name == name)
-            .and_then(|s| s.child.as_ref().map(|c| c.id()))
+            .and_then(|s| s.child.as_ref().map(std::process::Child::id))
     }
 
     /// Sends `sig` to a running child; false when it is not running.
@@ -403,11 +403,8 @@ impl Supervisor {
             *e = ServiceEntry {
                 name: FixedText::new(&s.spec.name),
                 state: state as u8,
-                pid: s.child.as_ref().map(|c| c.id()).unwrap_or(0),
-                uptime_ms: s
-                    .started
-                    .map(|t| t.elapsed().as_millis() as u64)
-                    .unwrap_or(0),
+                pid: s.child.as_ref().map_or(0, std::process::Child::id),
+                uptime_ms: s.started.map_or(0, |t| t.elapsed().as_millis() as u64),
                 restarts: s.restarts,
                 last_exit: FixedText::new(&s.last_exit),
             };

@@ -38,7 +38,7 @@ pub(crate) fn contours(
     // outline is traced; positive values are inside.
     let value = |i: usize| -> f64 {
         if samples.reach[i] {
-            samples.f[i] as f64 - target
+            f64::from(samples.f[i]) - target
         } else {
             -1.0
         }

@@ -232,7 +232,7 @@ impl SwathPlanner {
         }
         let safe = level + self.curve_margin;
         let mut samples = Samples::new(field, grid.origin, grid.h, grid.nx, grid.ny, level, safe);
-        if !samples.f.iter().any(|&f| f as f64 >= level) {
+        if !samples.f.iter().any(|&f| f64::from(f) >= level) {
             return Err(no_clearance);
         }
         // The start: its own position when it has clearance, else the
@@ -282,7 +282,7 @@ impl SwathPlanner {
                 best = Some((cost, path));
             }
         }
-        let path = best.map(|(_, p)| p).unwrap_or_else(|| vec![origin]);
+        let path = best.map_or_else(|| vec![origin], |(_, p)| p);
         Ok(crate::astar::remove_collinear(&path))
     }
 }
@@ -380,7 +380,7 @@ fn candidate_angles(curves: &[Vec<(f64, f64)>], few: bool) -> Vec<f64> {
         out.truncate(1);
     } else {
         for k in 0..6 {
-            let a = k as f64 * 30.0;
+            let a = f64::from(k) * 30.0;
             let near = |b: f64| {
                 let d = (a - b).rem_euclid(180.0);
                 d.min(180.0 - d) < 1.0
@@ -482,11 +482,10 @@ mod tests {
         let grid = ClearanceGrid::new(map, cut);
         let field = RasterField::new(map, 1.0);
         for w in path.windows(2) {
-            assert!(grid.segment_is_clear(w[0], w[1]), "{:?}", w);
+            assert!(grid.segment_is_clear(w[0], w[1]), "{w:?}");
             assert!(
                 super::super::field::segment_is_clear(&field, w[0], w[1], cut / 2.0),
-                "{:?}",
-                w
+                "{w:?}"
             );
         }
     }
@@ -513,7 +512,7 @@ mod tests {
                 .filter(|w| (w[1].0 - w[0].0).abs() > 3.0 && (w[1].1 - w[0].1).abs() < 1e-6)
                 .map(|w| (w[0].1 * 1000.0).round() as i64)
                 .collect();
-            ys.sort();
+            ys.sort_unstable();
             ys.dedup();
             ys
         };

@@ -153,7 +153,7 @@ impl Samples {
 
     /// Whether sample `i` has the level of clearance.
     pub fn valid(&self, i: usize) -> bool {
-        self.f[i] as f64 >= self.level
+        f64::from(self.f[i]) >= self.level
     }
 
     /// Whether the straight segment between samples `i` and `j` (or world
@@ -188,7 +188,7 @@ impl Samples {
 
     /// The 8-neighbours of `i` joined to it, with the step length.
     fn for_each_edge(&self, field: &dyn ClearanceField, i: usize, visit: impl FnMut(usize, f64)) {
-        self.for_each_edge_at(field, i, self.level, visit)
+        self.for_each_edge_at(field, i, self.level, visit);
     }
 
     /// [`Samples::for_each_edge`] at clearance `level`.
@@ -212,7 +212,7 @@ impl Samples {
         let mask = if shift < 32 && cached & known != 0 {
             (cached >> shift) & 0xff
         } else {
-            let (pa, fa) = (self.pos(i), self.f[i] as f64);
+            let (pa, fa) = (self.pos(i), f64::from(self.f[i]));
             let mut mask = 0u32;
             for (k, (dx, dy)) in NEIGHBOURS.iter().enumerate() {
                 let (nx, ny) = (x + dx, y + dy);
@@ -220,7 +220,7 @@ impl Samples {
                     continue;
                 }
                 let j = ny as usize * self.nx + nx as usize;
-                let fb = self.f[j] as f64;
+                let fb = f64::from(self.f[j]);
                 if fb >= level && self.joined_at(field, pa, fa, self.pos(j), fb, level) {
                     mask |= 1 << k;
                 }
@@ -313,7 +313,7 @@ impl Samples {
             .collect();
         near.sort_by(|a, b| a.0.total_cmp(&b.0));
         for &(_, i) in &near {
-            if self.joined(field, p, fp, self.pos(i), self.f[i] as f64) {
+            if self.joined(field, p, fp, self.pos(i), f64::from(self.f[i])) {
                 return Some(i);
             }
         }
@@ -342,9 +342,9 @@ impl Samples {
     pub fn is_reachable(&self, field: &dyn ClearanceField, p: (f64, f64)) -> bool {
         let fp = field.clearance(p);
         fp >= self.level - TOL
-            && self
-                .around(p)
-                .any(|i| self.reach[i] && self.joined(field, p, fp, self.pos(i), self.f[i] as f64))
+            && self.around(p).any(|i| {
+                self.reach[i] && self.joined(field, p, fp, self.pos(i), f64::from(self.f[i]))
+            })
     }
 
     /// Shortest path over reachable samples from `from` to the first
@@ -472,7 +472,7 @@ impl Samples {
         let goal = Some(self.pos(sb));
         // The safe graph may be cut where the lawn narrows: a search there
         // gives up after a while, and the level's search takes over.
-        let cells = if self.f[sa] as f64 >= self.safe && self.f[sb] as f64 >= self.safe {
+        let cells = if f64::from(self.f[sa]) >= self.safe && f64::from(self.f[sb]) >= self.safe {
             let d = crate::geom::norm(
                 self.pos(sa).0 - self.pos(sb).0,
                 self.pos(sa).1 - self.pos(sb).1,
@@ -563,7 +563,7 @@ mod tests {
         let mut scratch = Scratch::default();
         let path = s.transit(&f, &mut scratch, (0.5, 0.5), (3.5, 0.5)).unwrap();
         for w in path.windows(2) {
-            assert!(segment_is_clear(&f, w[0], w[1], 0.13), "{:?}", w);
+            assert!(segment_is_clear(&f, w[0], w[1], 0.13), "{w:?}");
         }
         assert!(path.len() <= 5, "{path:?}");
         assert!(path.iter().any(|p| p.1 > 1.6));

@@ -230,11 +230,11 @@ impl Tour<'_, '_> {
         let b = &self.blocks[v.block];
         let from_top = v.way & 2 != 0;
         let at_left = v.way & 1 == 0;
-        let entry = if from_top { 2 } else { 0 } + if at_left { 0 } else { 1 };
+        let entry = if from_top { 2 } else { 0 } + u8::from(!at_left);
         let even = b.lines.len().is_multiple_of(2);
         let exit_right = at_left ^ even;
-        let exit = if from_top { 0 } else { 2 } + if exit_right { 1 } else { 0 };
-        let id = |c: u8| (v.block * 4) as u32 + c as u32;
+        let exit = if from_top { 0 } else { 2 } + u8::from(exit_right);
+        let id = |c: u8| (v.block * 4) as u32 + u32::from(c);
         (id(entry), id(exit))
     }
 

@@ -63,7 +63,7 @@ impl CompassCalibration {
         let residual = wrap(measured - theta - base);
         let n = self.samples[nearest].saturating_add(1);
         self.samples[nearest] = n;
-        let gain = (1.0 / n as f64).max(MIN_GAIN);
+        let gain = (1.0 / f64::from(n)).max(MIN_GAIN);
         self.offset[nearest] = wrap(base + gain * residual);
     }
 
@@ -103,11 +103,11 @@ mod tests {
         assert_eq!(c.offset_at(1.0), (0.0, false));
         let bias = |th: f64| 0.05 + 0.03 * (th + 0.7).sin();
         for i in 0..4000 {
-            let th = wrap(i as f64 * 0.37);
+            let th = wrap(f64::from(i) * 0.37);
             c.learn(th, th + bias(th));
         }
         for k in 0..50 {
-            let th = wrap(k as f64 * 0.13);
+            let th = wrap(f64::from(k) * 0.13);
             let (o, ok) = c.offset_at(th);
             assert!(ok);
             assert!((o - bias(th)).abs() < 0.006, "{th}: {o} vs {}", bias(th));

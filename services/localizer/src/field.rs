@@ -151,7 +151,7 @@ impl DistanceField {
         if sx >= self.width || sy >= self.height {
             return OFF_FIELD_M;
         }
-        self.cm[sy * self.width + sx] as f32 * 0.01
+        f32::from(self.cm[sy * self.width + sx]) * 0.01
     }
 
     /// Whether the ray from `(x, y)` along the unit vector `(dx, dy)` meets
@@ -161,7 +161,7 @@ impl DistanceField {
     pub fn hits_within(&self, x: f64, y: f64, dx: f64, dy: f64, max: f64) -> bool {
         let mut t = 0.0;
         for _ in 0..128 {
-            let d = self.distance(x + dx * t, y + dy * t) as f64;
+            let d = f64::from(self.distance(x + dx * t, y + dy * t));
             if d <= 0.005 {
                 return true;
             }
@@ -181,7 +181,7 @@ impl DistanceField {
         let min_step = self.step * 0.5;
         let mut t = 0.0;
         for _ in 0..256 {
-            let d = self.distance(x + c * t, y + s * t) as f64;
+            let d = f64::from(self.distance(x + c * t, y + s * t));
             if d <= min_step * 0.5 {
                 return (t <= max).then_some(t);
             }

@@ -136,8 +136,8 @@ impl Default for MclParams {
     fn default() -> Self {
         Self {
             particles: 400,
-            ticks_per_m: TICKS_PER_M as f64,
-            wheel_base_m: WHEEL_BASE_M as f64,
+            ticks_per_m: f64::from(TICKS_PER_M),
+            wheel_base_m: f64::from(WHEEL_BASE_M),
             straight_slip: 0.06,
             straight_slip_sigma: 0.03,
             straight_slip_ramp_m: 0.2,
@@ -496,7 +496,7 @@ impl Mcl {
             self.params.compass_sigma
         };
         let compass = (
-            (m.heading_mdeg as f64 / 1000.0).to_radians() - offset,
+            (f64::from(m.heading_mdeg) / 1000.0).to_radians() - offset,
             sigma,
         );
         // Beam directions in the robot frame, once per report.
@@ -513,7 +513,7 @@ impl Mcl {
         if best.is_finite() {
             // Mean likelihood of the readings per term, for recovery.
             let mean_l = lls.iter().map(|l| (l - best).exp()).sum::<f64>() / lls.len() as f64;
-            let per_term = ((mean_l.ln() + best) / terms.max(1) as f64).exp();
+            let per_term = ((mean_l.ln() + best) / f64::from(terms.max(1))).exp();
             for (q, l) in self.particles.iter_mut().zip(&lls) {
                 q.log_w += l;
             }
@@ -568,7 +568,7 @@ impl Mcl {
                         let (wx, wy) = (c * dc - s * ds, s * dc + c * ds);
                         best = best.min(field.distance(ox + r * wx, oy + r * wy).abs());
                     }
-                    let z = best as f64 / b.kind.sigma_at(r);
+                    let z = f64::from(best) / b.kind.sigma_at(r);
                     range_l *= (1.0 - p.range_outlier) * (-0.5 * z * z).exp() + p.range_outlier;
                     terms += 1;
                 }
@@ -576,12 +576,12 @@ impl Mcl {
                     let (dc, ds) = d.dir[0];
                     let (wx, wy) = (c * dc - s * ds, s * dc + c * ds);
                     let max = b.kind.max_range() - MISSING_MARGIN_M;
-                    missing += field.hits_within(ox, oy, wx, wy, max) as i32;
+                    missing += i32::from(field.hits_within(ox, oy, wx, wy, max));
                     terms += 1;
                 }
             }
         }
-        let mut ll = p.range_weight * (range_l.ln() + missing as f64 * p.missing_echo.ln());
+        let mut ll = p.range_weight * (range_l.ln() + f64::from(missing) * p.missing_echo.ln());
         let (z, sigma) = compass;
         let nu = wrap(z - q.theta) / sigma;
         let l = (1.0 - p.compass_outlier) * (-0.5 * nu * nu).exp() + p.compass_outlier;
@@ -712,7 +712,7 @@ impl Mcl {
 
     fn learn_compass(&mut self, m: &Measurement) {
         if self.est.covariance[8].sqrt() < self.params.compass_learn_below {
-            let z = (m.heading_mdeg as f64 / 1000.0).to_radians();
+            let z = (f64::from(m.heading_mdeg) / 1000.0).to_radians();
             let (offset, _) = self.compass.offset_at(self.est.theta);
             // Spikes teach nothing.
             if wrap(z - self.est.theta - offset).abs() < 0.15 {
@@ -752,7 +752,7 @@ mod tests {
             // The nearest echo across the cone.
             let d = (0..=20)
                 .filter_map(|k| {
-                    let a = r.angle + r.half_cone * (k as f64 / 10.0 - 1.0);
+                    let a = r.angle + r.half_cone * (f64::from(k) / 10.0 - 1.0);
                     field.raycast(r.x, r.y, a, r.max)
                 })
                 .fold(f64::INFINITY, f64::min);

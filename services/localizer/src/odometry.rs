@@ -34,8 +34,8 @@ pub struct OdometryParams {
 impl Default for OdometryParams {
     fn default() -> Self {
         Self {
-            ticks_per_m: TICKS_PER_M as f64,
-            wheel_base_m: WHEEL_BASE_M as f64,
+            ticks_per_m: f64::from(TICKS_PER_M),
+            wheel_base_m: f64::from(WHEEL_BASE_M),
             sigma_per_m: 0.02,
             sigma_per_rad: 0.03,
             drift_per_m: 0.02,

@@ -75,13 +75,14 @@ pub struct Timing {
 
 /// CPU time this thread has used: an update's cost without the time the
 /// thread waited for a core (the machine is shared).
+#[allow(unsafe_code)]
 pub fn thread_cpu_time() -> Duration {
     let mut ts = libc::timespec {
         tv_sec: 0,
         tv_nsec: 0,
     };
     // SAFETY: `ts` is a valid timespec for the call to fill.
-    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &raw mut ts) };
     if rc != 0 {
         return Duration::ZERO;
     }
@@ -171,7 +172,7 @@ fn saved_state(cfg: &MissionConfig) -> anyhow::Result<Option<Saved>> {
                     }))
                 }
                 Err(e) => {
-                    tracing::warn!(file = %path.display(), "ignoring unreadable saved pose: {e}")
+                    tracing::warn!(file = %path.display(), "ignoring unreadable saved pose: {e}");
                 }
             }
         }

@@ -819,7 +819,7 @@ mod tests {
 
     /// Where an ideal robot at `pose` is after doing exactly `request`.
     fn ideal_after(pose: Pose, request: CommandRequest) -> Pose {
-        let v = request.value as f64 / 1000.0;
+        let v = f64::from(request.value) / 1000.0;
         match CommandKind::from_u8(request.kind).unwrap() {
             CommandKind::Forward => pose.after(Move::Forward { distance_m: v }),
             CommandKind::TurnLeft => pose.after(Move::Turn {
@@ -969,7 +969,7 @@ mod tests {
         };
         let next_before = m.plan().1;
         pose = pose.after(Move::Forward {
-            distance_m: last.value as f64 / 1000.0 - 0.004,
+            distance_m: f64::from(last.value) / 1000.0 - 0.004,
         });
         obstructed(&mut m, last, pose);
         let after = next_request(&mut m, &mut t, &mut ids);
@@ -1042,7 +1042,7 @@ mod tests {
             assert_ne!(r.kind, CommandKind::Scan as u8, "sure enough to mow: {r:?}");
             if r.kind == CommandKind::Forward as u8 {
                 // Every step driven is safe by the rule.
-                let d = r.value as f64 / 1000.0;
+                let d = f64::from(r.value) / 1000.0;
                 assert!(
                     policy
                         .check_move(&safety_map, (pose.x, pose.y, pose.theta), &u, d)

@@ -154,10 +154,10 @@ fn main() {
     println!("  DONE                    {:>3}", frame_len(&done));
     println!("  sensor report           {:>3}", frame_len(&report));
     let per_command = frame_len(&command) + frame_len(&ack) + frame_len(&done);
-    let report_load = frame_len(&report) as f64 * 20.0 / (BAUD as f64 / 10.0) * 100.0;
+    let report_load = frame_len(&report) as f64 * 20.0 / (f64::from(BAUD) / 10.0) * 100.0;
     println!(
         "  one command, ACK and DONE: {per_command} bytes = {:.1} ms at {BAUD} baud",
-        per_command as f64 * 10.0 / BAUD as f64 * 1000.0
+        per_command as f64 * 10.0 / f64::from(BAUD) * 1000.0
     );
     println!("  reports at 20 Hz use {report_load:.1} % of the line");
     println!();

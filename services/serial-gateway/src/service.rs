@@ -153,7 +153,7 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
             match wire_command(&req, &params) {
                 Some(cmd) => {
                     tracing::debug!(?cmd, "submitted to the link");
-                    link.submit(req.id, cmd, now)
+                    link.submit(req.id, cmd, now);
                 }
                 None => {
                     tracing::warn!(

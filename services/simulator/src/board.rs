@@ -33,7 +33,7 @@ pub struct SimBoard<'w> {
 }
 
 fn to_mm(d: f64) -> u16 {
-    (d * 1000.0).round().clamp(1.0, u16::MAX as f64) as u16
+    (d * 1000.0).round().clamp(1.0, f64::from(u16::MAX)) as u16
 }
 
 impl Motors for SimBoard<'_> {
@@ -103,7 +103,7 @@ impl Lidar for SimBoard<'_> {
 
     fn range_mm(&mut self) -> u16 {
         let n = self.noise;
-        let heading = self.state.theta + (self.lidar_angle_mdeg as f64 / 1000.0).to_radians();
+        let heading = self.state.theta + (f64::from(self.lidar_angle_mdeg) / 1000.0).to_radians();
         let hit = self
             .world
             .raycast(self.state.x, self.state.y, heading, LIDAR_MAX_M);

@@ -194,7 +194,7 @@ impl FaultyLine {
 
     /// The same line carrying at most `baud` / 10 bytes per second.
     pub fn with_baud(mut self, baud: u32) -> Self {
-        self.bytes_per_ms = Some(baud as f64 / 10.0 / 1000.0);
+        self.bytes_per_ms = Some(f64::from(baud) / 10.0 / 1000.0);
         self
     }
 
@@ -331,7 +331,7 @@ mod tests {
     fn split_frames(bytes: &[u8]) -> Vec<Vec<u8>> {
         bytes
             .split_inclusive(|&b| b == 0)
-            .map(|f| f.to_vec())
+            .map(<[u8]>::to_vec)
             .collect()
     }
 

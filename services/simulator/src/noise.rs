@@ -228,9 +228,7 @@ impl NoiseSource {
         if sigma <= 0.0 {
             return 0.0;
         }
-        Normal::new(0.0, sigma)
-            .map(|n| n.sample(&mut self.rng))
-            .unwrap_or(0.0)
+        Normal::new(0.0, sigma).map_or(0.0, |n| n.sample(&mut self.rng))
     }
 
     /// True with probability `p`.

@@ -203,8 +203,8 @@ fn step(
     world: &World,
     was_in_contact: bool,
 ) -> StepResult {
-    let target_left = duty.0 as f64 / 255.0 * chassis.max_wheel_speed;
-    let target_right = duty.1 as f64 / 255.0 * chassis.max_wheel_speed * noise.right_motor_gain;
+    let target_left = f64::from(duty.0) / 255.0 * chassis.max_wheel_speed;
+    let target_right = f64::from(duty.1) / 255.0 * chassis.max_wheel_speed * noise.right_motor_gain;
     let k = (dt / chassis.motor_tau).min(1.0);
     state.v_left += (target_left - state.v_left) * k;
     state.v_right += (target_right - state.v_right) * k;
@@ -338,7 +338,7 @@ mod tests {
                 world: &w,
             }
             .step(&mut s, (200, 200), 0.01, &mut rng, in_contact);
-            contacts += r.new_contact as u32;
+            contacts += u32::from(r.new_contact);
             in_contact = r.in_contact;
         }
         assert_eq!(contacts, 1);
@@ -367,7 +367,7 @@ mod tests {
             world: &w,
             noise,
             rng: NoiseSource::new(seed),
-            ticks_per_m: params.ticks_per_m as f64,
+            ticks_per_m: f64::from(params.ticks_per_m),
             sensor_radius: 0.125,
             lidar_angle_mdeg: 0,
             ultrasonic_cache: None,
@@ -387,7 +387,8 @@ mod tests {
             physics.step(&mut board.state, board.duty, 0.01, &mut board.rng, false);
         }
         let s = board.state;
-        let ticks = (s.wheel_left.abs() + s.wheel_right.abs()) / 2.0 * params.ticks_per_m as f64;
+        let ticks =
+            (s.wheel_left.abs() + s.wheel_right.abs()) / 2.0 * f64::from(params.ticks_per_m);
         ((ticks), (s.x - 5.0).hypot(s.y - 5.0), s.theta)
     }
 
@@ -407,7 +408,7 @@ mod tests {
                 dist += d / 20.0;
             }
             // The wheels coast past the target as the thesis' did (250 to 350 ticks).
-            let over = counted - ticks as f64;
+            let over = counted - f64::from(ticks);
             assert!((150.0..500.0).contains(&over), "{cm} cm: overshoot {over}");
             let ratio = dist / (counted / 68_000.0);
             assert!(

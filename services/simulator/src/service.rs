@@ -37,9 +37,8 @@ pub const TRUTH_PATH_FILE: &str = "truth-path.csv";
 fn new_epoch() -> u32 {
     let t = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_nanos() as u64)
-        .unwrap_or(0);
-    let mixed = t ^ (std::process::id() as u64).rotate_left(32);
+        .map_or(0, |d| d.as_nanos() as u64);
+    let mixed = t ^ u64::from(std::process::id()).rotate_left(32);
     ((mixed ^ (mixed >> 32)) as u32).max(1)
 }
 
@@ -82,7 +81,7 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
         world: &world,
         noise,
         rng: NoiseSource::new(cfg.seed),
-        ticks_per_m: device_cfg.params.ticks_per_m as f64,
+        ticks_per_m: f64::from(device_cfg.params.ticks_per_m),
         sensor_radius: ULTRASONIC_RADIUS_M,
         lidar_angle_mdeg: 0,
         ultrasonic_cache: None,

@@ -48,7 +48,7 @@ impl TurnCounter {
             if dh > 1.0 {
                 if let Some(at) = self.last_turn_at {
                     if self.travelled - at >= TURN_GAP_M {
-                        self.done_turns += (self.run_deg > 30.0) as u32;
+                        self.done_turns += u32::from(self.run_deg > 30.0);
                         self.run_deg = 0.0;
                     }
                 }
@@ -61,7 +61,7 @@ impl TurnCounter {
 
     /// Turns so far.
     pub fn turns(&self) -> u32 {
-        self.done_turns + (self.run_deg > 30.0) as u32
+        self.done_turns + u32::from(self.run_deg > 30.0)
     }
 }
 
@@ -137,7 +137,7 @@ impl Truth {
     /// Records the robot at `state` at sim time `now_ms`, after it moved `moved` metres.
     pub fn observe(&mut self, now_ms: u64, state: &RobotState, moved: f64, new_contact: bool) {
         self.path_length_m += moved;
-        self.collisions += new_contact as u32;
+        self.collisions += u32::from(new_contact);
         if new_contact && self.first_collision_ms.is_none() {
             self.first_collision_ms = Some(now_ms);
             tracing::warn!(

@@ -142,10 +142,16 @@ async fn main() -> anyhow::Result<()> {
         );
     }
     gateway.shutdown().await?;
+    remove_instance(&iox);
+    Ok(())
+}
+
+/// Removes the benchmark's iceoryx2 instance's global management segment.
+#[allow(unsafe_code)]
+fn remove_instance(iox: &iceoryx2::config::Config) {
     // SAFETY: the instance is this benchmark's own; no other process uses it.
     unsafe {
-        iceoryx2::testing::remove_global_mgmt_segment::<iceoryx2::prelude::ipc::Service>(&iox)
+        iceoryx2::testing::remove_global_mgmt_segment::<iceoryx2::prelude::ipc::Service>(iox)
     }
     .ok();
-    Ok(())
 }

@@ -375,37 +375,37 @@ impl Endpoints {
             if due[0] {
                 self.pose.clear_wakeups();
                 more[0] = drain(&self.pose, names::POSE, &mut health[0], |v| {
-                    mirror.pose(v, now)
+                    mirror.pose(v, now);
                 });
             }
             if due[1] {
                 self.mission.clear_wakeups();
                 more[1] = drain(&self.mission, names::MISSION_STATUS, &mut health[1], |v| {
-                    mirror.mission(v, now)
+                    mirror.mission(v, now);
                 });
             }
             if due[2] {
                 self.link.clear_wakeups();
                 more[2] = drain(&self.link, names::LINK_STATS, &mut health[2], |v| {
-                    mirror.link(v, now)
+                    mirror.link(v, now);
                 });
             }
             if due[3] {
                 self.services.clear_wakeups();
                 more[3] = drain(&self.services, names::SERVICE_TABLE, &mut health[3], |v| {
-                    mirror.services(v, now)
+                    mirror.services(v, now);
                 });
             }
             if due[4] {
                 self.truth.clear_wakeups();
                 more[4] = drain(&self.truth, names::GROUND_TRUTH, &mut health[4], |v| {
-                    mirror.truth(v, now)
+                    mirror.truth(v, now);
                 });
             }
             if due[5] {
                 self.sensors.clear_wakeups();
                 more[5] = drain(&self.sensors, names::SENSOR_REPORTS, &mut health[5], |v| {
-                    mirror.sensors(v, now)
+                    mirror.sensors(v, now);
                 });
             }
             if due[6] {
@@ -421,7 +421,7 @@ impl Endpoints {
                 self.path.clear_wakeups();
                 more[7] =
                     drain_slices(&self.path, names::PLAN_PATH, &mut health[6], |h, points| {
-                        mirror.path(*h, points)
+                        mirror.path(*h, points);
                     });
             }
             if due[8] {
@@ -446,7 +446,7 @@ impl Endpoints {
                     seq,
                 };
                 let result = match self.commands.send_copy(command) {
-                    Ok(_) => {
+                    Ok(()) => {
                         let sent = SentCommand {
                             action: job.action,
                             seq,

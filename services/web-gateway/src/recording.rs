@@ -65,7 +65,9 @@ impl SharedRecorder {
 
     /// The recorder, locked (a panic elsewhere does not lock it for good).
     pub fn lock(&self) -> MutexGuard<'_, Recorder> {
-        self.inner.lock().unwrap_or_else(|p| p.into_inner())
+        self.inner
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
     }
 
     /// The mission time of `snapshot` now: the simulator's time when there is

@@ -42,7 +42,7 @@ pub async fn serve(listener: TcpListener, app: Router, mut shutdown: watch::Rece
                     continue;
                 }
             },
-            _ = async { let _ = shutdown.wait_for(|d| *d).await; } => break,
+            () = async { let _ = shutdown.wait_for(|d| *d).await; } => break,
         };
         let Ok(permit) = Arc::clone(&open).try_acquire_owned() else {
             tracing::debug!(%remote, "connection refused: too many open");
@@ -80,7 +80,7 @@ pub async fn serve(listener: TcpListener, app: Router, mut shutdown: watch::Rece
                     }
                     true
                 }
-                _ = stopping => false,
+                () = stopping => false,
             };
             if !finished {
                 conn.as_mut().graceful_shutdown();

@@ -215,7 +215,9 @@ impl MapStore {
             let json = serde_json::to_vec_pretty(&meta)
                 .map_err(|e| StoreError::Io(std::io::Error::other(e)))?;
             write_atomic(&tmp.join("meta.json"), &json)?;
-            let _placing = PLACING.lock().unwrap_or_else(|e| e.into_inner());
+            let _placing = PLACING
+                .lock()
+                .unwrap_or_else(std::sync::PoisonError::into_inner);
             self.check_room()?;
             // rename(2) of a folder onto an existing, non-empty one fails:
             // a map saved meanwhile under the same name is kept.

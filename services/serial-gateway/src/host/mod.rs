@@ -239,7 +239,7 @@ impl HostLink {
 
     /// Commands not yet resolved.
     pub fn outstanding(&self) -> usize {
-        self.queue.len() + self.inflight.is_some() as usize + self.stops.len()
+        self.queue.len() + usize::from(self.inflight.is_some()) + self.stops.len()
     }
 
     /// Submits a command. A repeated ID is not sent twice: a pending one is

@@ -506,7 +506,7 @@ async fn bad_requests_floods_and_huge_bodies_are_refused() {
         ),
         // serde_json reports a non-string enum as a syntax error: 400.
         (r#"{"command": 7}"#.to_owned(), "application/json", 400),
-        (r#"{}"#.to_owned(), "application/json", 422),
+        (r"{}".to_owned(), "application/json", 422),
         (r#"{"command": "stop"}"#.to_owned(), "text/plain", 415),
         (
             format!(r#"{{"command": "{}"}}"#, "x".repeat(100_000)),
@@ -516,7 +516,7 @@ async fn bad_requests_floods_and_huge_bodies_are_refused() {
     ];
     for (body, content_type, expected) in cases {
         let r = send_raw(body.clone(), content_type).await.unwrap();
-        assert_eq!(r.status().as_u16(), expected, "body {:.60}", body);
+        assert_eq!(r.status().as_u16(), expected, "body {body:.60}");
         let answer: Value = r.json().await.unwrap();
         assert!(
             answer["error"].as_str().is_some_and(|m| !m.is_empty()),
@@ -677,7 +677,7 @@ async fn closed_within(stream: &mut tokio::net::TcpStream, limit: Duration) -> b
     loop {
         match tokio::time::timeout_at(deadline, stream.read(&mut buf)).await {
             Err(_) => return false,
-            Ok(Ok(0)) | Ok(Err(_)) => return true,
+            Ok(Ok(0) | Err(_)) => return true,
             Ok(Ok(_)) => {}
         }
     }

@@ -111,6 +111,7 @@ impl Harness {
 /// Removes the instance's global management segment (a node counter that
 /// iceoryx2 keeps per prefix on purpose), then checks that no file of the
 /// instance's prefix is left in /dev/shm or /tmp/iceoryx2.
+#[allow(unsafe_code)]
 fn assert_no_iceoryx_leftovers(instance: &str, iox: &Config) {
     // SAFETY: the instance is this test's own; no other process uses it.
     unsafe {
