@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use serde::Deserialize;
 use tankerino_config::{MissionConfig, NoiseLevel, CUT_WIDTH_M};
-use tankerino_ipc_types::open::{create_node, Ports};
+use tankerino_ipc_types::open::{create_node, Ports, HEARTBEAT_PERIOD};
 use tankerino_ipc_types::wake::{wait, waitset};
 use tankerino_supervisor::{Deadlines, RestartPolicy, Strategy, Supervisor};
 
@@ -120,11 +120,14 @@ pub fn load(path: &Path) -> Result<RobotConfig, UsageError> {
         .map_err(|e| UsageError(format!("{}: {e}", path.display())))?;
     let cfg: RobotConfig = toml::from_str(&text)
         .map_err(|e| UsageError(format!("{}: {}", path.display(), e.message())))?;
+    // A deadline shorter than two heartbeat periods would kill healthy
+    // services for one late beat.
+    let min_deadline_ms = 2 * HEARTBEAT_PERIOD.as_millis() as u64;
     if cfg.supervisor.max_backoff_ms < cfg.supervisor.base_backoff_ms
-        || cfg.supervisor.heartbeat_deadline_ms == 0
+        || cfg.supervisor.heartbeat_deadline_ms < min_deadline_ms
     {
         return Err(UsageError(format!(
-            "{}: [supervisor] needs base_backoff_ms <= max_backoff_ms and heartbeat_deadline_ms > 0",
+            "{}: [supervisor] needs base_backoff_ms <= max_backoff_ms and heartbeat_deadline_ms >= {min_deadline_ms} (two heartbeat periods)",
             path.display()
         )));
     }

@@ -253,9 +253,10 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
         .iter()
         .map(|s| waits.attach_notification(s))
         .collect::<Result<Vec<_>, _>>()?;
+    // The ground truth (10 Hz) only feeds the progress line and the
+    // report: it is read at every round, without waking one of its own.
     let inputs_ready = [
         waits.attach_notification(&mission_sub)?,
-        waits.attach_notification(&truth_sub)?,
         waits.attach_notification(&link_sub)?,
     ];
     let progress = Progress::new();

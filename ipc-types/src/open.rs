@@ -327,9 +327,10 @@ impl<'a> Ports<'a> {
     }
 }
 
-/// How often a service sends its heartbeat: six beats within the
-/// supervisor's 1.5 s deadline, and few wake-ups of the supervisor.
-pub const HEARTBEAT_PERIOD: std::time::Duration = std::time::Duration::from_millis(250);
+/// How often a service sends its heartbeat: three beats within the
+/// supervisor's 1.5 s deadline (so one late or lost beat kills nothing),
+/// and few wake-ups of the supervisor and of the services at rest.
+pub const HEARTBEAT_PERIOD: std::time::Duration = std::time::Duration::from_millis(500);
 
 /// A service's heartbeats to the supervisor: the first as soon as the
 /// service is ready (the supervisor times a restart by it), then one on

@@ -14,7 +14,8 @@ use tankerino_firmware::link::{
 use tankerino_ipc_types::open::{create_node, Heartbeats, Ports, HEARTBEAT_PERIOD};
 use tankerino_ipc_types::wake::{wait, waitset, Readable};
 use tankerino_ipc_types::{
-    CommandKind, CommandRequest, CommandState, CommandStatus, RefusalReason, SensorReport,
+    CommandKind, CommandRequest, CommandState, CommandStatus, LinkStats, RefusalReason,
+    SensorReport,
 };
 
 use crate::codes;
@@ -88,6 +89,30 @@ fn open_port(cfg: &MissionConfig) -> anyhow::Result<serialport::TTYPort> {
         .with_context(|| format!("opening serial device {}", cfg.serial_device.display()))
 }
 
+/// Changed link counters are published at most this often (mission ms).
+const STATS_MIN_GAP_MS: u64 = 200;
+/// Unchanged link counters are published again this often (mission ms),
+/// for subscribers that came late.
+const STATS_REPEAT_MS: u64 = 1_000;
+
+/// The link's counters as they would be published at `now`.
+fn current_stats(link: &HostLink, now: u64) -> LinkStats {
+    link.stats()
+        .to_stats(link.is_connected(now), link.epoch().unwrap_or(0))
+}
+
+/// When the link counters are next due: at once before the first, then
+/// [`STATS_MIN_GAP_MS`] after the last when they changed since, else
+/// [`STATS_REPEAT_MS`] after it. A robot at rest changes them only when a
+/// report comes, which wakes the loop anyway.
+fn next_stats_at(sent: Option<(u64, LinkStats)>, now_stats: LinkStats) -> u64 {
+    match sent {
+        None => 0,
+        Some((at, last)) if last != now_stats => at + STATS_MIN_GAP_MS,
+        Some((at, _)) => at + STATS_REPEAT_MS,
+    }
+}
+
 /// Runs the gateway until SIGTERM or SIGINT.
 pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
     let iox = cfg.iox_config()?;
@@ -125,7 +150,8 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
     let clock = || (start.elapsed().as_secs_f64() * 1000.0 * speed) as u64;
     let mut rx = [0u8; 1024];
     let mut tx = [0u8; MAX_FRAME];
-    let mut next_stats = 0u64;
+    // The link counters as last published, and when (mission time).
+    let mut stats_sent: Option<(u64, LinkStats)> = None;
     // The loop sleeps until bytes come on the line, a request comes, or
     // the link's next timer (mission time) or the heartbeat (wall time)
     // is due.
@@ -136,7 +162,9 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
     let beat_tick = waits.attach_interval(HEARTBEAT_PERIOD)?;
     loop {
         let now = clock();
-        let next = link.poll_timeout().min(next_stats);
+        let next = link
+            .poll_timeout()
+            .min(next_stats_at(stats_sent, current_stats(&link, now)));
         let timeout = Duration::from_secs_f64(next.saturating_sub(now) as f64 / 1000.0 / speed);
         let (mut beat, mut bytes) = (false, false);
         if !wait(&waits, Some(timeout), |id| {
@@ -226,11 +254,9 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
                 }
             }
         }
-        if now >= next_stats {
-            next_stats = now + 200;
-            let stats = link
-                .stats()
-                .to_stats(link.is_connected(now), link.epoch().unwrap_or(0));
+        let stats = current_stats(&link, now);
+        if now >= next_stats_at(stats_sent, stats) {
+            stats_sent = Some((now, stats));
             stats_pub.send_copy(stats)?;
         }
         if beat {
@@ -294,5 +320,19 @@ fn wait_for_port(
         if !wait(&waits, None, |_| {})? {
             return Ok(None);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn link_counters_go_out_when_they_change_and_now_and_then_when_not() {
+        let a = LinkStats::default();
+        let b = LinkStats { received: 1, ..a };
+        assert_eq!(next_stats_at(None, a), 0, "the first at once");
+        assert_eq!(next_stats_at(Some((5_000, a)), b), 5_000 + STATS_MIN_GAP_MS);
+        assert_eq!(next_stats_at(Some((5_000, a)), a), 5_000 + STATS_REPEAT_MS);
     }
 }
