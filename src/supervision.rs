@@ -124,12 +124,15 @@ impl Supervision {
         let now = self.now_ms();
         let at = Instant::now();
         self.clear_wakeups();
-        let mut events = supervisor.poll(at);
+        // Beats that came count before deadlines are judged: a supervisor
+        // woken late must not kill a child whose beat is waiting for it.
+        let mut events = Vec::new();
         while let Some(b) = self.heartbeats.receive().context("receiving heartbeats")? {
             if let Some(name) = SERVICE_NAMES.get(b.service as usize) {
                 events.extend(supervisor.heartbeat(name, b.pid, at));
             }
         }
+        events.extend(supervisor.poll(at));
         while let Some(r) = self
             .requests_sub
             .receive()

@@ -106,6 +106,9 @@ struct Slot {
     /// death is not its failure.
     taken_down: bool,
     history: RestartState,
+    /// Silence not held against it: how late the supervisor itself ran
+    /// since the child's last beat (at most one heartbeat deadline).
+    forgiven: Duration,
 }
 
 /// Starts, watches and restarts a group of children.
@@ -116,7 +119,14 @@ pub struct Supervisor {
     iox: Config,
     epoch: Instant,
     recoveries: Vec<Duration>,
+    /// When the last [`Supervisor::poll`] said it would next be due.
+    expected: Option<Instant>,
 }
+
+/// A poll later than this after the deadline it was due for means the
+/// supervisor itself was kept from running (the machine stalled): the
+/// children's silence for that long is not theirs, and is forgiven.
+pub const LATE_POLL: Duration = Duration::from_millis(250);
 
 impl Supervisor {
     /// A supervisor of `specs`, in start order, under `strategy`; `iox` is
@@ -140,6 +150,7 @@ impl Supervisor {
                 failing: false,
                 last_exit: String::new(),
                 taken_down: false,
+                forgiven: Duration::ZERO,
                 history: RestartState::default(),
             })
             .collect();
@@ -150,6 +161,7 @@ impl Supervisor {
             iox,
             epoch: Instant::now(),
             recoveries: Vec::new(),
+            expected: None,
         }
     }
 
@@ -165,6 +177,9 @@ impl Supervisor {
             return None; // a beat from a process that is gone
         }
         slot.last_beat = Some(now);
+        slot.forgiven = Duration::ZERO;
+        self.expected = self.next_deadline();
+        let slot = self.slots.iter_mut().find(|s| s.spec.name == name)?;
         let died = slot.died_at.take()?;
         let after = now.saturating_duration_since(died);
         self.recoveries.push(after);
@@ -192,8 +207,8 @@ impl Supervisor {
                 (None, _) => s.restart_at.map(at),
                 (Some(_), Some(started)) => {
                     let hung = (s.last_exit != HUNG).then(|| {
-                        let silent_since = s.last_beat.unwrap_or(started);
-                        (started + self.deadlines.startup_grace)
+                        let silent_since = s.last_beat.unwrap_or(started) + s.forgiven;
+                        (started + s.forgiven + self.deadlines.startup_grace)
                             .max(silent_since + self.deadlines.heartbeat)
                     });
                     let healthy = s
@@ -212,6 +227,7 @@ impl Supervisor {
     pub fn poll(&mut self, at: Instant) -> Vec<SupervisorEvent> {
         let mut events = Vec::new();
         let now = self.ms_at(at);
+        self.forgive_own_lateness(at);
         self.kill_hung(at, &mut events);
         let mut deaths = Vec::new();
         for (i, slot) in self.slots.iter_mut().enumerate() {
@@ -297,7 +313,36 @@ impl Supervisor {
                 slot.failing = false;
             }
         }
+        self.expected = self.next_deadline();
         events
+    }
+
+    /// When this poll comes more than [`LATE_POLL`] after the deadline the
+    /// last one was due for, forgives every child that much silence and
+    /// half a deadline more to beat again (up to one heartbeat deadline in
+    /// all until its next beat): a supervisor that could not run cannot
+    /// tell a hung child from one whose beats could not run either, and a
+    /// child that is really hung is still killed, one deadline later at
+    /// most.
+    fn forgive_own_lateness(&mut self, at: Instant) {
+        let Some(expected) = self.expected else {
+            return;
+        };
+        let late = at.saturating_duration_since(expected);
+        if late <= LATE_POLL {
+            return;
+        }
+        tracing::warn!(
+            late_ms = late.as_millis() as u64,
+            "supervisor ran late; heartbeat deadlines moved on"
+        );
+        // The lateness, and half a deadline more for the children, which
+        // could not run either, to beat again.
+        let most = self.deadlines.heartbeat;
+        let forgive = late + most / 2;
+        for slot in self.slots.iter_mut().filter(|s| s.child.is_some()) {
+            slot.forgiven = (slot.forgiven + forgive).min(most);
+        }
     }
 
     fn kill_hung(&mut self, now: Instant, events: &mut Vec<SupervisorEvent>) {
@@ -305,8 +350,9 @@ impl Supervisor {
             let (Some(child), Some(started)) = (&slot.child, slot.started) else {
                 continue;
             };
-            let silent_since = slot.last_beat.unwrap_or(started);
-            let past_grace = now.saturating_duration_since(started) >= self.deadlines.startup_grace;
+            let silent_since = slot.last_beat.unwrap_or(started) + slot.forgiven;
+            let past_grace = now.saturating_duration_since(started + slot.forgiven)
+                >= self.deadlines.startup_grace;
             if past_grace
                 && now.saturating_duration_since(silent_since) >= self.deadlines.heartbeat
                 && slot.last_exit != HUNG
@@ -338,6 +384,7 @@ impl Supervisor {
                     slot.child = Some(child);
                     slot.started = Some(at);
                     slot.last_beat = None;
+                    slot.forgiven = Duration::ZERO;
                     slot.restart_at = None;
                     slot.history.started(now);
                     if restart {
@@ -551,6 +598,69 @@ mod tests {
         assert!(t.entries[1].restarts >= 5);
         assert_eq!(t.entries[1].last_exit.as_str(), "exited with code 3");
         assert!(s.shutdown(Duration::from_secs(2)).is_empty());
+    }
+
+    #[test]
+    fn a_supervisor_that_ran_late_forgives_the_silence_once_and_then_kills() {
+        let mut s = Supervisor::new(
+            vec![spec("child", "sleep 30", false)],
+            Strategy::OneForOne,
+            Deadlines {
+                heartbeat: Duration::from_millis(300),
+                startup_grace: Duration::from_millis(200),
+            },
+            iox("c"),
+        );
+        let mut clock = Instant::now();
+        poll_until(&mut s, &mut clock, Duration::ZERO, |s, _| {
+            s.pid_of("child").is_some()
+        });
+        let pid = s.pid_of("child").unwrap();
+        clock += Duration::from_millis(250);
+        assert_eq!(s.heartbeat("child", pid, clock), None);
+        let due = s.next_deadline().unwrap();
+        assert_eq!(due, clock + Duration::from_millis(300));
+        let hung =
+            |e: &[SupervisorEvent]| e.iter().any(|e| matches!(e, SupervisorEvent::Hung { .. }));
+        // The supervisor itself ran 280 ms late (the machine stalled): the
+        // child's silence is forgiven, with time to beat again.
+        let late = due + Duration::from_millis(280);
+        assert!(!hung(&s.poll(late)), "killed for the supervisor's stall");
+        let moved = s.next_deadline().unwrap();
+        assert_eq!(moved, due + Duration::from_millis(300));
+        // On time at the moved deadline, the silence is the child's own.
+        assert!(hung(&s.poll(moved)), "a silent child is still killed");
+        s.shutdown(Duration::from_secs(2));
+    }
+
+    #[test]
+    fn a_supervisor_on_time_kills_at_the_deadline() {
+        let mut s = Supervisor::new(
+            vec![spec("child", "sleep 30", false)],
+            Strategy::OneForOne,
+            Deadlines {
+                heartbeat: Duration::from_millis(300),
+                startup_grace: Duration::from_millis(200),
+            },
+            iox("d"),
+        );
+        let mut clock = Instant::now();
+        poll_until(&mut s, &mut clock, Duration::ZERO, |s, _| {
+            s.pid_of("child").is_some()
+        });
+        let pid = s.pid_of("child").unwrap();
+        clock += Duration::from_millis(250);
+        s.heartbeat("child", pid, clock);
+        let due = s.next_deadline().unwrap();
+        // 200 ms late is within LATE_POLL: no forgiveness.
+        let events = s.poll(due + Duration::from_millis(200));
+        assert!(
+            events
+                .iter()
+                .any(|e| matches!(e, SupervisorEvent::Hung { .. })),
+            "{events:?}"
+        );
+        s.shutdown(Duration::from_secs(2));
     }
 
     #[test]
