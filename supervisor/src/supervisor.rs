@@ -600,8 +600,9 @@ mod tests {
         assert!(s.shutdown(Duration::from_secs(2)).is_empty());
     }
 
-    #[test]
-    fn a_supervisor_that_ran_late_forgives_the_silence_once_and_then_kills() {
+    /// A supervisor of one child (300 ms deadline, 200 ms grace) that
+    /// beat once past its grace; the deadline that beat sets.
+    fn one_child_that_beat(tag: &str) -> (Supervisor, Instant) {
         let mut s = Supervisor::new(
             vec![spec("child", "sleep 30", false)],
             Strategy::OneForOne,
@@ -609,7 +610,7 @@ mod tests {
                 heartbeat: Duration::from_millis(300),
                 startup_grace: Duration::from_millis(200),
             },
-            iox("c"),
+            iox(tag),
         );
         let mut clock = Instant::now();
         poll_until(&mut s, &mut clock, Duration::ZERO, |s, _| {
@@ -620,8 +621,18 @@ mod tests {
         assert_eq!(s.heartbeat("child", pid, clock), None);
         let due = s.next_deadline().unwrap();
         assert_eq!(due, clock + Duration::from_millis(300));
-        let hung =
-            |e: &[SupervisorEvent]| e.iter().any(|e| matches!(e, SupervisorEvent::Hung { .. }));
+        (s, due)
+    }
+
+    fn hung(events: &[SupervisorEvent]) -> bool {
+        events
+            .iter()
+            .any(|e| matches!(e, SupervisorEvent::Hung { .. }))
+    }
+
+    #[test]
+    fn a_supervisor_that_ran_late_forgives_the_silence_once_and_then_kills() {
+        let (mut s, due) = one_child_that_beat("c");
         // The supervisor itself ran 280 ms late (the machine stalled): the
         // child's silence is forgiven, with time to beat again.
         let late = due + Duration::from_millis(280);
@@ -635,31 +646,10 @@ mod tests {
 
     #[test]
     fn a_supervisor_on_time_kills_at_the_deadline() {
-        let mut s = Supervisor::new(
-            vec![spec("child", "sleep 30", false)],
-            Strategy::OneForOne,
-            Deadlines {
-                heartbeat: Duration::from_millis(300),
-                startup_grace: Duration::from_millis(200),
-            },
-            iox("d"),
-        );
-        let mut clock = Instant::now();
-        poll_until(&mut s, &mut clock, Duration::ZERO, |s, _| {
-            s.pid_of("child").is_some()
-        });
-        let pid = s.pid_of("child").unwrap();
-        clock += Duration::from_millis(250);
-        s.heartbeat("child", pid, clock);
-        let due = s.next_deadline().unwrap();
+        let (mut s, due) = one_child_that_beat("d");
         // 200 ms late is within LATE_POLL: no forgiveness.
         let events = s.poll(due + Duration::from_millis(200));
-        assert!(
-            events
-                .iter()
-                .any(|e| matches!(e, SupervisorEvent::Hung { .. })),
-            "{events:?}"
-        );
+        assert!(hung(&events), "{events:?}");
         s.shutdown(Duration::from_secs(2));
     }
 
