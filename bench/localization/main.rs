@@ -5,12 +5,12 @@
 //! ```text
 //! cargo run --release -p tankerino-localizer --example localization-bench -- \
 //!     [--localizer mcl|odometry] [--seeds 1,2,3] [--minutes 120] [--noise realistic|ideal] \
-//!     [--json] [--no-guard] MAP...
+//!     [--json] [--guard] MAP...
 //! ```
 //!
 //! Prints one line per run (or one JSON object per line with `--json`).
-//! The mission checks its moves with the safety rule as the planner service
-//! does; `--no-guard` drives them unchecked, for comparison.
+//! `--guard` has the mission check its moves with the safety rule, as
+//! `tankerino sim --safety-guard` does.
 //! The full benchmark of the real processes is `bench/localization/run.sh`.
 
 #[path = "harness.rs"]
@@ -28,7 +28,7 @@ fn main() -> ExitCode {
     let mut minutes = 120.0;
     let mut noise = NoiseModel::REALISTIC;
     let mut json = false;
-    let mut guard = true;
+    let mut guard = false;
     let mut maps = Vec::new();
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
@@ -71,12 +71,12 @@ fn main() -> ExitCode {
                 }
             }
             "--json" => json = true,
-            "--no-guard" => guard = false,
+            "--guard" => guard = true,
             _ => maps.push(a),
         }
     }
     if maps.is_empty() {
-        eprintln!("usage: localization-bench [--localizer NAME] [--seeds 1,2,3] [--minutes M] [--noise ideal|realistic] [--json] [--no-guard] MAP...");
+        eprintln!("usage: localization-bench [--localizer NAME] [--seeds 1,2,3] [--minutes M] [--noise ideal|realistic] [--json] [--guard] MAP...");
         return ExitCode::from(2);
     }
     for path in &maps {
