@@ -541,8 +541,10 @@ mod tests {
 
     /// Polls at the test's clock, moving it on by `step` after each poll,
     /// until `done` holds for the events so far. The children are real
-    /// processes: their exits take real time, waited for here (bounded),
-    /// while every deadline is judged by the test's clock alone.
+    /// processes: when nothing is due on the test's clock within the step
+    /// and no restart is pending, only a child's exit can move things on,
+    /// and that is waited for on the children's pidfds (bounded); every
+    /// deadline is judged by the test's clock alone.
     fn poll_until(
         s: &mut Supervisor,
         clock: &mut Instant,
@@ -557,7 +559,15 @@ mod tests {
                 return all;
             }
             assert!(Instant::now() < give_up, "gave up waiting: {all:?}");
-            std::thread::sleep(Duration::from_millis(2));
+            let due = s.next_deadline().is_some_and(|d| d <= *clock + step);
+            let pids: Vec<u32> = s
+                .slots
+                .iter()
+                .filter_map(|slot| slot.child.as_ref().map(Child::id))
+                .collect();
+            if !due && pids.len() == s.slots.len() {
+                wait_for_exit(&pids, give_up.saturating_duration_since(Instant::now()));
+            }
             *clock += step;
         }
     }
