@@ -98,17 +98,13 @@ fn run_prints_the_login_line_and_stops_on_sigterm() {
     assert_eq!(state["map_name"], "process-test");
 
     kill(Pid::from_raw(child.0.id() as i32), Signal::SIGTERM).unwrap();
-    let deadline = Instant::now() + Duration::from_secs(10);
-    let status = loop {
-        if let Some(status) = child.0.try_wait().unwrap() {
-            break status;
-        }
-        assert!(
-            Instant::now() < deadline,
-            "the child stops within 10 s of SIGTERM"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    };
+    // Asleep on the child's pidfd until it exits, 10 s at most.
+    tankerino_supervisor::process::wait_for_exit(&[child.0.id()], Duration::from_secs(10));
+    let status = child
+        .0
+        .try_wait()
+        .unwrap()
+        .expect("the child stops within 10 s of SIGTERM");
     assert!(status.success(), "run returned Ok: {status}");
     let extra: Vec<String> = lines_rx
         .try_iter()
