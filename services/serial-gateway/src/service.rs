@@ -152,6 +152,8 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
     let mut tx = [0u8; MAX_FRAME];
     // The link counters as last published, and when (mission time).
     let mut stats_sent: Option<(u64, LinkStats)> = None;
+    // When they are next due, as the end of the last round found them.
+    let mut stats_due = 0u64;
     // The loop sleeps until bytes come on the line, a request comes, or
     // the link's next timer (mission time) or the heartbeat (wall time)
     // is due.
@@ -162,9 +164,7 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
     let beat_tick = waits.attach_interval(HEARTBEAT_PERIOD)?;
     loop {
         let now = clock();
-        let next = link
-            .poll_timeout()
-            .min(next_stats_at(stats_sent, current_stats(&link, now)));
+        let next = link.poll_timeout().min(stats_due);
         let timeout = Duration::from_secs_f64(next.saturating_sub(now) as f64 / 1000.0 / speed);
         let (mut beat, mut bytes) = (false, false);
         if !wait(&waits, Some(timeout), |id| {
@@ -259,6 +259,7 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
             stats_sent = Some((now, stats));
             stats_pub.send_copy(stats)?;
         }
+        stats_due = next_stats_at(stats_sent, stats);
         if beat {
             beats.beat()?;
         }
