@@ -4,8 +4,12 @@
 //! exactly-once. It keeps the newest executed command IDs with their latest
 //! answers: a duplicate gets that answer again and is not run again; an ID
 //! at or below the newest executed one that is no longer cached gets a
-//! `Stale` NAK, except a stop, which is always safe to run. Refused commands are not remembered, so the host may send
-//! them again later.
+//! `Stale` NAK, except a stop, which is always safe to run. Refused commands
+//! are not remembered, so the host may send them again later. A command
+//! names the boot epoch of the board it is meant for: one meant for another
+//! boot was sent before this board started and may have run there, so it is
+//! refused (`OtherBoard`), a stop included; its memory of what ran was lost
+//! with the reset, and the epoch is what tells the copies apart.
 //!
 //! A dead-man switch stops the motors when no valid host frame came for
 //! [`DeviceConfig::deadman_ms`]; motion is refused (`NotArmed`) until the
@@ -204,8 +208,34 @@ impl Device {
         match frame {
             HostFrame::Heartbeat { .. } => {}
             HostFrame::Arm => self.armed = true,
-            HostFrame::Command { id, command } => self.handle_command(id, command, now_ms, board),
+            HostFrame::Command {
+                id,
+                board: epoch,
+                command,
+            } => {
+                if epoch != 0 && epoch != self.config.epoch {
+                    self.refuse_other_board(id, command, board);
+                } else {
+                    self.handle_command(id, command, now_ms, board);
+                }
+            }
         }
+    }
+
+    /// A command meant for the board of another boot: it was sent before
+    /// this board started, and may have run there. It is refused and not
+    /// run; a stop still stops the motors, which is always safe, though it
+    /// is not counted as that command's execution.
+    fn refuse_other_board(&mut self, id: u64, command: Command, board: &mut impl Board) {
+        if command == Command::Stop {
+            if let Some(f) = self.controller.stop(Outcome::Stopped, board) {
+                self.finish(f);
+            }
+        }
+        self.send(DeviceMsg::Nak {
+            id,
+            reason: NakReason::OtherBoard,
+        });
     }
 
     fn handle_command(&mut self, id: u64, command: Command, now_ms: u64, board: &mut impl Board) {
@@ -403,7 +433,11 @@ mod tests {
     }
 
     fn cmd(id: u64, command: Command) -> HostFrame {
-        HostFrame::Command { id, command }
+        HostFrame::Command {
+            id,
+            board: 0,
+            command,
+        }
     }
 
     /// The times of the reports sent while ticking from `from` to `to`.
@@ -465,6 +499,52 @@ mod tests {
         d.handle_frame(HostFrame::Arm, 1, &mut b);
         d.handle_frame(cmd(1, Command::Forward { ticks: 100 }), 2, &mut b);
         assert_eq!(drain(&mut d), [DeviceMsg::Ack { id: 1 }]);
+    }
+
+    #[test]
+    fn a_command_meant_for_another_boot_is_refused_and_not_run() {
+        let mut b = MockBoard::new();
+        let mut d = Device::new(DeviceConfig::new(7));
+        let for_board = |id, board, command| HostFrame::Command { id, board, command };
+        d.handle_frame(HostFrame::Arm, 0, &mut b);
+        d.handle_frame(for_board(1, 7, Command::Forward { ticks: 500 }), 0, &mut b);
+        assert_eq!(drain(&mut d), [DeviceMsg::Ack { id: 1 }]);
+        // Sent to the board before a reset: refused, whatever it is.
+        d.handle_frame(for_board(2, 6, Command::Forward { ticks: 500 }), 1, &mut b);
+        assert_eq!(
+            drain(&mut d),
+            [DeviceMsg::Nak {
+                id: 2,
+                reason: NakReason::OtherBoard
+            }]
+        );
+        // A stop for another boot is not run as that command, but the
+        // motors stop: the motion in progress ends.
+        d.handle_frame(for_board(3, 6, Command::Stop), 2, &mut b);
+        let msgs = drain(&mut d);
+        assert!(
+            msgs.contains(&DeviceMsg::Nak {
+                id: 3,
+                reason: NakReason::OtherBoard
+            }),
+            "{msgs:?}"
+        );
+        assert!(
+            msgs.iter().any(|m| matches!(
+                m,
+                DeviceMsg::Done {
+                    id: 1,
+                    outcome: Outcome::Stopped,
+                    ..
+                }
+            )),
+            "{msgs:?}"
+        );
+        assert_eq!(d.poll_executed(), Some(1));
+        assert_eq!(d.poll_executed(), None);
+        // The board's own epoch, or none named, runs.
+        d.handle_frame(for_board(4, 0, Command::Scan), 3, &mut b);
+        assert_eq!(drain(&mut d), [DeviceMsg::Ack { id: 4 }]);
     }
 
     #[test]

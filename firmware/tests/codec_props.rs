@@ -17,7 +17,8 @@ fn command() -> impl Strategy<Value = Command> {
 
 fn host_frame() -> impl Strategy<Value = HostFrame> {
     prop_oneof![
-        (any::<u64>(), command()).prop_map(|(id, command)| HostFrame::Command { id, command }),
+        (any::<u64>(), any::<u32>(), command())
+            .prop_map(|(id, board, command)| HostFrame::Command { id, board, command }),
         any::<u32>().prop_map(|seq| HostFrame::Heartbeat { seq }),
         Just(HostFrame::Arm),
     ]
@@ -30,6 +31,7 @@ fn nak_reason() -> impl Strategy<Value = NakReason> {
         Just(NakReason::Stale),
         Just(NakReason::UnknownCommand),
         Just(NakReason::NotArmed),
+        Just(NakReason::OtherBoard),
     ]
 }
 

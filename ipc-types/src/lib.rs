@@ -259,6 +259,8 @@ pub enum RefusalReason {
     UnknownCommand = 4,
     /// The dead-man switch is not armed.
     NotArmed = 5,
+    /// The command was meant for the board before a reset.
+    OtherBoard = 6,
 }
 
 impl RefusalReason {
@@ -270,6 +272,7 @@ impl RefusalReason {
             3 => Self::Stale,
             4 => Self::UnknownCommand,
             5 => Self::NotArmed,
+            6 => Self::OtherBoard,
             _ => return None,
         })
     }
@@ -648,6 +651,7 @@ mod tests {
             RefusalReason::Stale,
             RefusalReason::UnknownCommand,
             RefusalReason::NotArmed,
+            RefusalReason::OtherBoard,
         ] {
             assert_eq!(RefusalReason::from_u8(r as u8), Some(r));
         }
@@ -655,7 +659,7 @@ mod tests {
         for v in [0, 5, 255] {
             assert_eq!(CommandOutcome::from_u8(v), None);
         }
-        for v in [0, 6, 255] {
+        for v in [0, 7, 255] {
             assert_eq!(RefusalReason::from_u8(v), None);
         }
     }

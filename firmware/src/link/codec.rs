@@ -112,6 +112,7 @@ mod tests {
         let msgs = [
             HostFrame::Command {
                 id: 7,
+                board: 3,
                 command: Command::Forward { ticks: 27_200 },
             },
             HostFrame::Heartbeat { seq: 9 },

@@ -9,6 +9,11 @@ pub enum HostFrame {
     Command {
         /// Never reused, across restarts of any process.
         id: u64,
+        /// The boot epoch of the board it is meant for, 0 while the host
+        /// has heard no board. A board of another epoch refuses it
+        /// ([`NakReason::OtherBoard`]): a command sent before a reset and
+        /// sent again after it does not run a second time on the new board.
+        board: u32,
         /// What to do.
         command: Command,
     },
@@ -110,6 +115,9 @@ pub enum NakReason {
     UnknownCommand = 4,
     /// The dead-man switch is not armed.
     NotArmed = 5,
+    /// The command was meant for a board of another boot epoch: it was
+    /// sent before this board started.
+    OtherBoard = 6,
 }
 
 /// How a command ended.

@@ -26,6 +26,7 @@ pub fn refusal(r: NakReason) -> RefusalReason {
         NakReason::Stale => RefusalReason::Stale,
         NakReason::UnknownCommand => RefusalReason::UnknownCommand,
         NakReason::NotArmed => RefusalReason::NotArmed,
+        NakReason::OtherBoard => RefusalReason::OtherBoard,
     }
 }
 
@@ -50,6 +51,7 @@ mod tests {
             NakReason::Stale,
             NakReason::UnknownCommand,
             NakReason::NotArmed,
+            NakReason::OtherBoard,
         ] {
             assert_eq!(refusal(r) as u8, r as u8, "{r:?}");
             assert_eq!(RefusalReason::from_u8(r as u8), Some(refusal(r)));

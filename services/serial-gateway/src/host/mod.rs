@@ -305,6 +305,7 @@ impl HostLink {
         };
         self.send(HostFrame::Command {
             id: p.id,
+            board: self.epoch.unwrap_or(0),
             command: p.command,
         });
     }
@@ -451,7 +452,12 @@ impl HostLink {
     }
 
     fn handle_nak(&mut self, id: u64, reason: NakReason, now: u64) {
-        let retry_later = matches!(reason, NakReason::NotArmed | NakReason::Busy);
+        // OtherBoard answers a copy sent before the host heard the board's
+        // new epoch; the retransmission names the board it knows now.
+        let retry_later = matches!(
+            reason,
+            NakReason::NotArmed | NakReason::Busy | NakReason::OtherBoard
+        );
         if self.inflight.is_some_and(|p| p.id == id) {
             if retry_later {
                 if reason == NakReason::NotArmed {
@@ -480,6 +486,7 @@ impl HostLink {
             self.stats.retransmits += 1;
             self.send(HostFrame::Command {
                 id: p.id,
+                board: self.epoch.unwrap_or(0),
                 command: p.command,
             });
         }

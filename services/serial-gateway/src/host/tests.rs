@@ -140,6 +140,32 @@ fn reset_makes_inflight_indeterminate_and_it_is_not_replayed() {
 }
 
 #[test]
+fn a_stop_sent_again_after_a_reset_does_not_run_on_the_new_board() {
+    let mut r = Rig::new();
+    r.run(200);
+    // The stop runs, and its ACK and DONE are lost.
+    r.drop_to_host = vec![true, true];
+    let sent_at = r.now;
+    r.host.submit(8, Command::Stop, sent_at);
+    r.run(10);
+    assert_eq!(r.executed, [8]);
+    // The board resets just before the retransmission is due, so the copy
+    // goes out before the host hears the new board.
+    let retransmit_at = sent_at + HostConfig::default().retransmit_ms;
+    r.run(retransmit_at - 10 - r.now);
+    r.device = Device::new(DeviceConfig::new(12));
+    let retransmits = r.host.stats().retransmits;
+    r.run(3_000);
+    assert!(r.host.stats().retransmits > retransmits, "the stop was sent again");
+    assert_eq!(r.executed, [8], "the copy for the old board did not run");
+    assert!(
+        matches!(r.finals(8)[..], [Resolution::Indeterminate { .. }]),
+        "{:?}",
+        r.finals(8)
+    );
+}
+
+#[test]
 fn resubmitting_a_resolved_id_reports_again_without_sending() {
     let mut r = Rig::new();
     r.run(200);
