@@ -18,20 +18,19 @@
 //!
 //! # Layout
 //!
-//! - `bridge`: the one thread that owns the iceoryx2 node and ports, bridged
-//!   to tokio by a `watch` of state snapshots and an `mpsc`
-//!   of operator commands.
-//! - `mirror`: the mirrored state (sans-IO); `map` is
-//!   [`tankerino_map_layers::assembled`], the map assembled from the tiles
-//!   with its layer images.
+//! - `http/`: the HTTP side. `routes`, `map_routes`, `record_routes`,
+//!   `live`, `page`: the endpoints, the WebSocket, the pages (with their
+//!   HTML and scripts beside `page`); `view`: the JSON shapes; `auth`,
+//!   `token`, `rate_limit`, `serve`, `error`: the token and its checks, the
+//!   flood limit, the connection limits, the error answer.
+//! - `bridge/`: the iceoryx2 side, the one thread that owns the iceoryx2
+//!   node and ports, bridged to tokio by a `watch` of state snapshots and
+//!   an `mpsc` of operator commands; `bridge::mirror`: the mirrored state
+//!   (sans-IO); `map` is [`tankerino_map_layers::assembled`], the map
+//!   assembled from the tiles with its layer images.
 //! - `record` ([`tankerino_report::record`], sans-IO), `recording`: the
 //!   mission record and the task that feeds and persists it.
 //! - `store`: saved maps and the checked decoding of uploads.
-//! - `view`: the JSON shapes.
-//! - `routes`, `map_routes`, `record_routes`, `live`, `page`: the HTTP
-//!   endpoints, the WebSocket, the pages.
-//! - `auth`, `token`, `rate_limit`, `error`: the token and its checks, the
-//!   flood limit, the error answer.
 //! - `server`: start and stop.
 //!
 //! # Security
@@ -53,37 +52,26 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 
-mod auth;
 mod bridge;
-mod error;
-mod live;
-mod map_routes;
-mod mirror;
-mod page;
-mod rate_limit;
-mod record_routes;
+mod http;
 mod recording;
-mod routes;
-mod serve;
 mod server;
 mod store;
-mod token;
-mod view;
 
 // Used here as the gateway's own modules.
 use tankerino_map_layers::assembled as map;
 use tankerino_report::record;
 
 pub use bridge::{BridgeError, HEARTBEAT_PERIOD, NODE_NAME};
-pub use live::{MIN_PUSH_PERIOD, PUSH_PERIOD};
-pub use map_routes::UPLOAD_BODY_LIMIT;
-pub use routes::BODY_LIMIT;
+pub use http::live::{MIN_PUSH_PERIOD, PUSH_PERIOD};
+pub use http::map_routes::UPLOAD_BODY_LIMIT;
+pub use http::routes::BODY_LIMIT;
+pub use http::token::{TokenError, TOKEN_FILE};
 pub use server::{start, Gateway, StartError, StopError};
 pub use store::MAPS_DIR;
 pub use tankerino_map::manage::{
     MAX_MAPS_IN_PROGRESS, MAX_NEW_MAP_CELLS, MAX_SAVED_MAPS, MAX_UPLOAD_FILE,
 };
-pub use token::{TokenError, TOKEN_FILE};
 
 /// How the gateway is set up.
 #[derive(Debug, Clone)]

@@ -21,7 +21,7 @@ use tankerino_report::recording::{
 };
 use tokio::sync::watch;
 
-use crate::mirror::Snapshot;
+use crate::bridge::mirror::Snapshot;
 
 /// How often the recorder looks at the mirror.
 const OBSERVE_EVERY: Duration = Duration::from_millis(100);

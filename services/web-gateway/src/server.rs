@@ -12,16 +12,16 @@ use tokio::net::TcpListener;
 use tokio::sync::{watch, Mutex, Semaphore};
 use tokio::task::JoinHandle;
 
-use crate::auth::Auth;
 use crate::bridge::{Bridge, BridgeError, BridgeExit};
-use crate::rate_limit::{RateLimiter, BURST, RATE_PER_S};
+use crate::http::auth::Auth;
+use crate::http::rate_limit::{RateLimiter, BURST, RATE_PER_S};
+use crate::http::routes::{self, AppState};
+use crate::http::token::{Token, TokenError};
+use crate::http::view::ServerInfo;
+use crate::http::{live, map_routes, serve};
 use crate::recording::SharedRecorder;
-use crate::routes::{self, AppState};
 use crate::store::MapStore;
-use crate::token::{Token, TokenError};
-use crate::view::ServerInfo;
-use crate::{live, WebConfig};
-use crate::{map_routes, serve};
+use crate::WebConfig;
 
 /// How long a shutdown waits for open HTTP requests to finish.
 const DRAIN_TIMEOUT: Duration = Duration::from_secs(5);

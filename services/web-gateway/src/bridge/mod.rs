@@ -1,13 +1,16 @@
-//! The bridge between iceoryx2 and tokio: one dedicated thread owns the
-//! gateway's iceoryx2 node and every port (they are not `Send`), sleeps in
-//! its WaitSet until a sample comes, the web side hands it an operator
-//! command (a [`Waker`] beside the channel), or its heartbeat is due;
-//! publishes the heartbeat and the operator commands, and hands the web
-//! side a [`Snapshot`] through a `watch` channel, at most every
-//! [`SNAPSHOT_EVERY`].
+//! The iceoryx2 side of the gateway, and its bridge to tokio.
+//!
+//! One dedicated thread owns the gateway's iceoryx2 node and every port
+//! (they are not `Send`), sleeps in its WaitSet until a sample comes, the
+//! web side hands it an operator command (a [`Waker`] beside the channel),
+//! or its heartbeat is due; publishes the heartbeat and the operator
+//! commands, and hands the web side a [`Snapshot`] of the [`mirror`]ed
+//! state through a `watch` channel, at most every [`SNAPSHOT_EVERY`].
 //!
 //! The WaitSet notices SIGINT and SIGTERM (iceoryx2's signal handling);
 //! the thread then ends and the web side sees [`Bridge::ended`].
+
+pub mod mirror;
 
 use std::fmt::Debug;
 use std::io;
@@ -28,8 +31,8 @@ use tankerino_ipc_types::{
 };
 use tokio::sync::{mpsc, oneshot, watch};
 
-use crate::mirror::{Mirror, SentCommand, Snapshot};
 use crate::record::CommandCounts;
+use mirror::{Mirror, SentCommand, Snapshot};
 
 /// The node's name, which is also this service's name in [`SERVICE_NAMES`].
 pub const NODE_NAME: &str = "web-gateway";

@@ -21,8 +21,8 @@ use axum::http::{header, HeaderMap, StatusCode};
 use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
 
-use crate::error::ApiError;
-use crate::token::Token;
+use super::error::ApiError;
+use super::token::Token;
 
 /// How long the login cookie lasts, seconds (one year; the token is what
 /// expires it, by being replaced).

@@ -15,7 +15,7 @@ use tankerino_ipc_types::{
 };
 use tankerino_model::link::LinkCounters;
 
-use crate::mirror::{PlanPath, Snapshot, Stamped};
+use crate::bridge::mirror::{PlanPath, Snapshot, Stamped};
 use crate::record::{CommandCounts, Record};
 
 /// Facts about this gateway that go into every state.

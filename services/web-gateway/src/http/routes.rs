@@ -6,19 +6,19 @@
 //! | `GET /`               | no    | the dashboard; `?token=` logs in        |
 //! | `GET /maps`, `/report`| no    | the New Map page, the report page       |
 //! | `GET /assets/{file}`  | no    | the pages' scripts                      |
-//! | `GET /api/state`      | no    | [`crate::view::StateView`]              |
+//! | `GET /api/state`      | no    | [`super::view::StateView`]              |
 //! | `GET /api/map`        | no    | the map as a PNG, 404 before the first  |
-//! | `GET /api/path`       | no    | [`crate::view::PathView`]               |
+//! | `GET /api/path`       | no    | [`super::view::PathView`]               |
 //! | `GET /api/session`    | no    | `{"authorized": bool}`                  |
 //! | `POST /api/autopilot` | yes   | `{"on": bool}` -> [`CommandAck`]        |
 //! | `POST /api/drive`     | yes   | `{"command": "forward", ...}` -> ack    |
 //! | `GET /api/live`       | yes   | WebSocket of state JSON, on change, 5 to 20 Hz |
 //!
 //! The layer, trajectory, history and report endpoints are in
-//! [`crate::record_routes`], the saved maps' in [`crate::map_routes`].
+//! [`super::record_routes`], the saved maps' in [`super::map_routes`].
 //!
 //! Every request passes the rate limiter (429), the host check (421, see
-//! [`crate::auth`]) and the body limit (413);
+//! [`super::auth`]) and the body limit (413);
 //! the routes that change something, and the WebSocket, pass the origin
 //! check (403) and the token check (401) before their handler runs.
 
@@ -38,18 +38,18 @@ use serde::{Deserialize, Serialize};
 use tankerino_ipc_types::OperatorAction;
 use tokio::sync::{watch, Mutex, Semaphore};
 
-use crate::auth::{self, SharedAuth};
+use super::auth::{self, SharedAuth};
+use super::error::ApiError;
+use super::map_routes::{self, UPLOAD_BODY_LIMIT};
+use super::rate_limit::{self, SharedLimiter};
+use super::record_routes;
+use super::view::{self, action_name, RecordInfo, ServerInfo};
+use super::{live, page};
+use crate::bridge::mirror::Snapshot;
 use crate::bridge::{Commander, PublishError};
-use crate::error::ApiError;
 use crate::map::Layer;
-use crate::map_routes::{self, UPLOAD_BODY_LIMIT};
-use crate::mirror::Snapshot;
-use crate::rate_limit::{self, SharedLimiter};
-use crate::record_routes;
 use crate::recording::SharedRecorder;
 use crate::store::MapStore;
-use crate::view::{self, action_name, RecordInfo, ServerInfo};
-use crate::{live, page};
 
 /// Largest request body accepted, bytes.
 pub const BODY_LIMIT: usize = 64 * 1024;

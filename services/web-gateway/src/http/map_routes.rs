@@ -41,8 +41,8 @@ use tankerino_map::manage::{
 use tankerino_map::{GridMap, MapError};
 use tokio::sync::{OwnedSemaphorePermit, Semaphore};
 
-use crate::error::ApiError;
-use crate::routes::AppState;
+use super::error::ApiError;
+use super::routes::AppState;
 use crate::store::{SavedMap, StoreError, MAPS_DIR};
 
 /// Largest body of a multipart upload: a map file, its image and the text

@@ -4,7 +4,7 @@
 //! [`MIN_PUSH_PERIOD`] (so at most 20 Hz); without changes the state is
 //! pushed every [`PUSH_PERIOD`] (5 Hz), so ages and clocks keep moving.
 //! The origin and token checks run before the upgrade (see
-//! [`crate::routes`]); messages from the client are read and ignored.
+//! [`super::routes`]); messages from the client are read and ignored.
 
 use std::time::Duration;
 
@@ -17,8 +17,8 @@ use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
 use tokio::sync::{watch, OwnedSemaphorePermit};
 
-use crate::error::ApiError;
-use crate::routes::AppState;
+use super::error::ApiError;
+use super::routes::AppState;
 
 /// Longest time between two pushes (5 Hz).
 pub const PUSH_PERIOD: Duration = Duration::from_millis(200);

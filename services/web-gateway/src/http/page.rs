@@ -12,7 +12,7 @@ use axum::http::{header, HeaderValue, StatusCode};
 use axum::response::{Html, IntoResponse, Response};
 use serde::Deserialize;
 
-use crate::routes::AppState;
+use super::routes::AppState;
 
 /// The dashboard page.
 pub const DASHBOARD: &str = include_str!("dashboard.html");
@@ -59,7 +59,7 @@ pub async fn asset(Path(file): Path<String>) -> Response {
         )
             .into_response(),
         None => {
-            crate::error::ApiError::new(StatusCode::NOT_FOUND, format!("no such asset: {file}"))
+            super::error::ApiError::new(StatusCode::NOT_FOUND, format!("no such asset: {file}"))
                 .into_response()
         }
     }

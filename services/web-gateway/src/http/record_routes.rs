@@ -24,12 +24,12 @@ use serde_json::{json, Value};
 use tankerino_report::page;
 use tankerino_report::recording::SnapshotError;
 
-use crate::error::ApiError;
+use super::error::ApiError;
+use super::map_routes::png_response;
+use super::routes::AppState;
+use super::view::{CoverageView, TruthView};
 use crate::map::Layer;
-use crate::map_routes::png_response;
 use crate::record::{Sample, SnapshotMeta};
-use crate::routes::AppState;
-use crate::view::{CoverageView, TruthView};
 
 fn internal(e: impl std::fmt::Display) -> ApiError {
     ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string())
@@ -216,7 +216,7 @@ pub async fn report_document(State(state): State<AppState>) -> Response {
     let snapshot = Arc::clone(&state.snapshots.borrow());
     let now = std::time::Instant::now();
     let t = state.recorder.mission_time_s(&snapshot, now);
-    let view = crate::view::state(&snapshot, &state.info, now);
+    let view = super::view::state(&snapshot, &state.info, now);
     let heading = LiveHeading {
         map: &state.info.map_name,
         planner: view.mission.planner,
