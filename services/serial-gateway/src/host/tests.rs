@@ -156,7 +156,10 @@ fn a_stop_sent_again_after_a_reset_does_not_run_on_the_new_board() {
     r.device = Device::new(DeviceConfig::new(12));
     let retransmits = r.host.stats().retransmits;
     r.run(3_000);
-    assert!(r.host.stats().retransmits > retransmits, "the stop was sent again");
+    assert!(
+        r.host.stats().retransmits > retransmits,
+        "the stop was sent again"
+    );
     assert_eq!(r.executed, [8], "the copy for the old board did not run");
     assert!(
         matches!(r.finals(8)[..], [Resolution::Indeterminate { .. }]),
