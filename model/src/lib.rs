@@ -14,6 +14,10 @@
 //!   rank percentile of a sorted sample.
 //! - [`link`]: the serial link's counters, one definition for the gateway
 //!   that counts them and the services that show them.
+//! - [`line_faults`]: one direction of the serial line with injected
+//!   faults (drops, bit flips, duplicates, reordering, delays, split
+//!   frames, stray bytes), paced at the baud rate, seeded: one model for
+//!   the simulator and for the link's tests and benchmark.
 //!
 //! Without the default `std` feature only [`robot`] is built, and the crate
 //! is `no_std`.
@@ -23,6 +27,8 @@
 
 #[cfg(feature = "std")]
 pub mod angle;
+#[cfg(feature = "std")]
+pub mod line_faults;
 #[cfg(feature = "std")]
 pub mod link;
 pub mod robot;

@@ -2,7 +2,8 @@
 //! wire per command and per report, and the command round trip (submitted
 //! to ACK, and to DONE) with no faults and with 20 % of frames dropped each
 //! way. It wires the gateway's host core to the firmware's device core
-//! through the simulator's faulty line, in simulated time (the line and the
+//! through the faulty line the simulator uses too
+//! (`tankerino_model::line_faults`), in simulated time (the line and the
 //! host polled every millisecond, the firmware's control loop every 10 ms),
 //! so the figures are the protocol's, repeatable run to run.
 //!
@@ -14,8 +15,8 @@ use tankerino_firmware::link::{
     MAX_FRAME,
 };
 use tankerino_firmware::testing::IdealBoard;
+use tankerino_model::line_faults::{FaultyLine, LineFaults, BAUD};
 use tankerino_serial_gateway::host::{HostConfig, HostEvent, HostLink, Resolution};
-use tankerino_simulator::faults::{FaultyLine, LineFaults, BAUD};
 
 fn frame_len<T: bincode::Encode>(msg: &T) -> usize {
     let mut buf = [0u8; MAX_FRAME];

@@ -15,8 +15,8 @@ use proptest::prelude::*;
 use tankerino_firmware::device::{Device, DeviceConfig};
 use tankerino_firmware::link::{encode_frame, Command, DeviceFrame, FrameDecoder, MAX_FRAME};
 use tankerino_firmware::testing::IdealBoard;
+use tankerino_model::line_faults::{FaultyLine, LineFaults};
 use tankerino_serial_gateway::host::{HostConfig, HostEvent, HostLink, Resolution};
-use tankerino_simulator::faults::{FaultyLine, LineFaults};
 
 fn command() -> impl Strategy<Value = Command> {
     prop_oneof![

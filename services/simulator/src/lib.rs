@@ -11,7 +11,8 @@
 //! - [`world`]: the true garden: obstacles, clearance, ray casting.
 //! - [`robot`]: wheel and body physics.
 //! - [`noise`]: the sensor and actuator noise models.
-//! - [`faults`]: serial-line fault injection (`--faults`).
+//! - [`faults`]: the `--faults` spec: what the serial line injects, each
+//!   direction a `tankerino_model::line_faults::FaultyLine`.
 //! - [`board`]: the HAL traits implemented on the simulated robot.
 //! - [`truth`]: ground-truth accounting.
 //! - [`pty`]: the pseudo-terminal.
