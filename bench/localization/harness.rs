@@ -5,8 +5,9 @@
 //! iceoryx2. It runs as fast as the CPU allows, so a two-hour mission takes
 //! seconds, and it times every localizer update.
 //!
-//! Shared by the closed-loop test of the localizer crate and by the
-//! benchmark example (`bench/localization/main.rs`).
+//! Shared by the root package's closed-loop test (`tests/closed_loop.rs`)
+//! and by its benchmark example `localization-bench`
+//! (`bench/localization/main.rs`).
 //!
 //! For diagnosis, environment variables: `HARNESS_TRACE=FILE` writes one
 //! CSV line per report (time, true pose, estimate, deviations, duties,

@@ -3,7 +3,7 @@
 //! given, with the localizer's update time measured on this machine.
 //!
 //! ```text
-//! cargo run --release -p tankerino-localizer --example localization-bench -- \
+//! cargo run --release --example localization-bench -- \
 //!     [--localizer mcl|odometry] [--seeds 1,2,3] [--minutes 120] [--noise realistic|ideal] \
 //!     [--json] [--guard] MAP...
 //! ```

@@ -3,7 +3,7 @@
 //! executor; see `bench/localization/harness.rs`), checked against ground
 //! truth: the mower stays on the lawn and the estimate stays close.
 
-#[path = "../../../bench/localization/harness.rs"]
+#[path = "../bench/localization/harness.rs"]
 mod harness;
 
 use tankerino_simulator::noise::NoiseModel;
