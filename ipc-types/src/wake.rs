@@ -6,14 +6,16 @@
 //! inputs, its interval timers and these to one iceoryx2 WaitSet, then
 //! [`wait`] until something fires or the next deadline of its cores has
 //! come, and take what is waiting. No loop wakes on a fixed period to look
-//! for work.
+//! for work. Work that is due some time after something happened (changed
+//! tiles to publish, a changed estimate to save) waits on a [`OneShot`],
+//! which wakes nobody while there is nothing to do.
 //!
 //! [`Receiver`]: crate::channel::Receiver
 
 use std::io::{self, Read, Write};
 use std::os::fd::AsRawFd;
 use std::os::unix::net::UnixStream;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
@@ -165,9 +167,71 @@ pub fn wake_pair() -> io::Result<(Waker, WakeUp)> {
     Ok((Waker(tx), WakeUp { stream: rx, fd }))
 }
 
+/// A timer a loop keeps itself, for work that is due a while after
+/// something happened: armed when the work appears, fired once when its
+/// time has come, silent while disarmed. The loop passes
+/// [`OneShot::timeout`] to [`wait`] (with [`soonest`] of the others); the
+/// time is a value, so the rule is tested without sleeping.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct OneShot {
+    due: Option<Instant>,
+}
+
+impl OneShot {
+    /// Makes the timer due `after` from `now`, unless it is armed already:
+    /// work that keeps coming is done at the first due time, not put off.
+    pub fn arm(&mut self, now: Instant, after: Duration) {
+        self.due.get_or_insert(now + after);
+    }
+
+    /// Whether the timer is due at `now`; if so it is disarmed.
+    pub fn fire(&mut self, now: Instant) -> bool {
+        let fired = self.due.is_some_and(|due| now >= due);
+        if fired {
+            self.due = None;
+        }
+        fired
+    }
+
+    /// How long from `now` until the timer is due; `None` when disarmed.
+    pub fn timeout(&self, now: Instant) -> Option<Duration> {
+        self.due.map(|due| due.saturating_duration_since(now))
+    }
+}
+
+/// The sooner of two optional timeouts (`None`: no timeout).
+pub fn soonest(a: Option<Duration>, b: Option<Duration>) -> Option<Duration> {
+    match (a, b) {
+        (Some(a), Some(b)) => Some(a.min(b)),
+        (a, b) => a.or(b),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_one_shot_fires_once_at_its_time_and_work_that_keeps_coming_does_not_put_it_off() {
+        let t0 = Instant::now();
+        let ms = Duration::from_millis;
+        let mut timer = OneShot::default();
+        assert_eq!(timer.timeout(t0), None, "disarmed: no timeout");
+        assert!(!timer.fire(t0 + ms(1_000)));
+        timer.arm(t0, ms(100));
+        timer.arm(t0 + ms(50), ms(100));
+        assert_eq!(timer.timeout(t0 + ms(50)), Some(ms(50)));
+        assert!(!timer.fire(t0 + ms(99)));
+        assert!(timer.fire(t0 + ms(100)));
+        assert!(!timer.fire(t0 + ms(200)), "fired once");
+        assert_eq!(timer.timeout(t0 + ms(200)), None);
+        // Late: due at once.
+        timer.arm(t0, ms(10));
+        assert_eq!(timer.timeout(t0 + ms(20)), Some(Duration::ZERO));
+        assert_eq!(soonest(Some(ms(5)), None), Some(ms(5)));
+        assert_eq!(soonest(Some(ms(5)), Some(ms(3))), Some(ms(3)));
+        assert_eq!(soonest(None, None), None);
+    }
 
     #[test]
     fn a_waker_on_another_thread_ends_the_wait_and_a_cleared_wakeup_does_not_fire_again() {

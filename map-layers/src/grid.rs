@@ -315,6 +315,12 @@ impl Layers {
         self.revision += 1;
     }
 
+    /// Whether a tile changed since [`MapLayers::take_dirty_tiles`] took
+    /// them last (or was marked for publishing).
+    pub fn has_dirty_tiles(&self) -> bool {
+        !self.dirty.is_empty()
+    }
+
     /// Marks every tile for publishing.
     pub fn mark_all_dirty(&mut self) {
         for ty in 0..(self.height as u32).div_ceil(TILE_SIZE) {

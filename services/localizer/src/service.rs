@@ -5,7 +5,7 @@
 //! keeps statistics of the update time in `state/localizer-timing.json`.
 //!
 //! A restarted localizer starts from the latest estimate ([`LATEST_FILE`],
-//! rewritten after every batch of reports), so the motion it bridges with
+//! rewritten after every batch of reports that moved it), so the motion it bridges with
 //! the cumulative tick counts is a report or two, not the 250 ms since the
 //! last periodic save: bridging a turn and a step as one motion would put
 //! the pose off for good with odometry alone.
@@ -17,7 +17,7 @@ use anyhow::Context;
 use serde::{Deserialize, Serialize};
 use tankerino_config::{start_pose, write_atomic, MissionConfig};
 use tankerino_ipc_types::open::{create_node, Heartbeats, Ports, HEARTBEAT_PERIOD};
-use tankerino_ipc_types::wake::{wait, waitset};
+use tankerino_ipc_types::wake::{wait, waitset, OneShot};
 use tankerino_ipc_types::Pose;
 
 use crate::compass::CompassCalibration;
@@ -27,7 +27,7 @@ use crate::odometry::Estimate;
 use tankerino_model::sensors::LIDAR_MAX_M;
 use tankerino_model::stats::{Histogram, TimingSummary};
 
-/// How often the estimate is persisted, wall time.
+/// How long after a change the estimate is persisted, wall time.
 const PERSIST_EVERY: Duration = Duration::from_millis(250);
 /// File of the persisted estimate in the data directory.
 pub const STATE_FILE: &str = "localizer.json";
@@ -93,7 +93,7 @@ pub fn thread_cpu_time() -> Duration {
 }
 
 /// The latest estimate, rewritten in place with one positioned write of
-/// [`LATEST_LEN`] bytes after every batch of reports. A kill cannot tear a
+/// [`LATEST_LEN`] bytes after every batch of reports that moved it. A kill cannot tear a
 /// write, so the file always holds a whole estimate; it is not synced (the
 /// periodic save in [`STATE_FILE`] is what survives a power loss).
 struct Latest(std::fs::File);
@@ -214,6 +214,20 @@ pub fn estimator(cfg: &MissionConfig, saved: &Saved) -> anyhow::Result<Localizer
     Ok(loc)
 }
 
+/// Whether a restart from `a` and from `b` starts the same: all but the
+/// time of the last report is equal. A robot standing still changes
+/// nothing worth a write.
+fn same_start(a: &Saved, b: &Saved) -> bool {
+    let start = |s: &Saved| Saved {
+        estimate: Estimate {
+            device_time_ms: 0,
+            ..s.estimate
+        },
+        compass: s.compass.clone(),
+    };
+    start(a) == start(b)
+}
+
 fn saved_of(loc: &Localizer) -> Saved {
     Saved {
         estimate: *loc.estimate(),
@@ -249,7 +263,11 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
     let mut wall = Histogram::default();
     let mut cpu = Histogram::default();
     let mut seq = 0u32;
-    let mut dirty = false;
+    // What the files hold: written again only when a restart from them
+    // would start elsewhere. The periodic save is written once in any case.
+    let mut latest_held = saved.clone();
+    let mut state_held: Option<Saved> = None;
+    let mut persist = OneShot::default();
     let mut batch: Vec<Measurement> = Vec::with_capacity(MAX_BATCH);
     let mut skipped = 0u64;
     let save = |loc: &Localizer| -> anyhow::Result<()> {
@@ -273,17 +291,19 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
     let waits = waitset()?;
     let _reports_ready = waits.attach_notification(&reports)?;
     let beat_tick = waits.attach_interval(HEARTBEAT_PERIOD)?;
-    let persist_tick = waits.attach_interval(PERSIST_EVERY)?;
     let timing_tick = waits.attach_interval(TIMING_EVERY)?;
     beats.beat()?;
     // Reports may be waiting already: take them before the first sleep.
     let mut more = true;
     loop {
-        let (mut beat, mut persist, mut timing) = (false, false, false);
-        let timeout = more.then_some(Duration::ZERO);
+        let (mut beat, mut timing) = (false, false);
+        let timeout = if more {
+            Some(Duration::ZERO)
+        } else {
+            persist.timeout(Instant::now())
+        };
         let go_on = wait(&waits, timeout, |id| {
             beat |= id.has_event_from(&beat_tick);
-            persist |= id.has_event_from(&persist_tick);
             timing |= id.has_event_from(&timing_tick);
         })?;
         if !go_on {
@@ -325,13 +345,22 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
                 device_time_ms: e.device_time_ms,
                 seq,
             })?;
-            dirty = true;
         }
         if !batch.is_empty() {
-            latest.write(loc.estimate())?;
+            let now = saved_of(&loc);
+            if !same_start(&now, &latest_held) {
+                latest.write(&now.estimate)?;
+                latest_held = now;
+            }
+            if !state_held
+                .as_ref()
+                .is_some_and(|held| same_start(&latest_held, held))
+            {
+                persist.arm(Instant::now(), PERSIST_EVERY);
+            }
         }
-        if dirty && persist {
-            dirty = false;
+        if persist.fire(Instant::now()) {
+            state_held = Some(saved_of(&loc));
             save(&loc)?;
         }
         if timing {

@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 use tankerino_config::write_atomic;
 use tankerino_config::MissionConfig;
 use tankerino_ipc_types::open::{create_node, Heartbeats, Ports, HEARTBEAT_PERIOD};
-use tankerino_ipc_types::wake::{wait, waitset};
+use tankerino_ipc_types::wake::{wait, waitset, OneShot};
 use tankerino_ipc_types::{Pose, TILE_SIZE};
 use tankerino_model::stats::{Histogram, TimingSummary};
 
@@ -165,7 +165,9 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
     let _poses_ready = waits.attach_notification(&pose_sub)?;
     let _reports_ready = waits.attach_notification(&reports)?;
     let beat_tick = waits.attach_interval(HEARTBEAT_PERIOD)?;
-    let publish_tick = waits.attach_interval(PUBLISH_EVERY)?;
+    // Changed tiles go out PUBLISH_EVERY after the first change: a timer
+    // armed only when there is something to publish.
+    let mut publish = OneShot::default();
     let refresh_tick = waits.attach_interval(REFRESH_EVERY)?;
     let persist_tick = waits.attach_interval(PERSIST_EVERY)?;
     let timing_tick = waits.attach_interval(TIMING_EVERY)?;
@@ -174,10 +176,13 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
     let mut more = true;
     loop {
         let mut due = Due::default();
-        let timeout = more.then_some(Duration::ZERO);
+        let timeout = if more {
+            Some(Duration::ZERO)
+        } else {
+            publish.timeout(Instant::now())
+        };
         let go_on = wait(&waits, timeout, |id| {
             due.beat |= id.has_event_from(&beat_tick);
-            due.publish |= id.has_event_from(&publish_tick);
             due.refresh |= id.has_event_from(&refresh_tick);
             due.persist |= id.has_event_from(&persist_tick);
             due.timing |= id.has_event_from(&timing_tick);
@@ -234,7 +239,10 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
         if due.refresh {
             layers.mark_all_dirty();
         }
-        if due.publish {
+        if layers.has_dirty_tiles() {
+            publish.arm(Instant::now(), PUBLISH_EVERY);
+        }
+        if publish.fire(Instant::now()) {
             for (h, bytes) in layers.take_dirty_tiles() {
                 tiles.send(h, &bytes).context("sending a tile")?;
             }
@@ -261,7 +269,6 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
 #[derive(Default)]
 struct Due {
     beat: bool,
-    publish: bool,
     refresh: bool,
     persist: bool,
     timing: bool,
