@@ -89,10 +89,10 @@ fn open_port(cfg: &MissionConfig) -> anyhow::Result<serialport::TTYPort> {
         .with_context(|| format!("opening serial device {}", cfg.serial_device.display()))
 }
 
-/// Changed link counters are published at most this often (mission ms).
+/// Link counters with news are published at most this often (mission ms).
 const STATS_MIN_GAP_MS: u64 = 200;
-/// Unchanged link counters are published again this often (mission ms),
-/// for subscribers that came late.
+/// Link counters without news are published again this often (mission
+/// ms), for the routine traffic and for subscribers that came late.
 const STATS_REPEAT_MS: u64 = 1_000;
 
 /// The link's counters as they would be published at `now`.
@@ -101,14 +101,27 @@ fn current_stats(link: &HostLink, now: u64) -> LinkStats {
         .to_stats(link.is_connected(now), link.epoch().unwrap_or(0))
 }
 
+/// Whether `now` tells more than `last` did: anything but the routine
+/// traffic (frames sent and received, reports) changed. The heartbeats and
+/// reports of a robot at rest are no news; a command, an answer, a NAK, a
+/// retransmission, a bad frame, a lost connection or a reset are.
+fn has_news(last: &LinkStats, now: &LinkStats) -> bool {
+    let without_traffic = |s: &LinkStats| LinkStats {
+        sent: 0,
+        received: 0,
+        reports: 0,
+        ..*s
+    };
+    without_traffic(last) != without_traffic(now)
+}
+
 /// When the link counters are next due: at once before the first, then
-/// [`STATS_MIN_GAP_MS`] after the last when they changed since, else
-/// [`STATS_REPEAT_MS`] after it. A robot at rest changes them only when a
-/// report comes, which wakes the loop anyway.
+/// [`STATS_MIN_GAP_MS`] after the last when they have news since, else
+/// [`STATS_REPEAT_MS`] after it.
 fn next_stats_at(sent: Option<(u64, LinkStats)>, now_stats: LinkStats) -> u64 {
     match sent {
         None => 0,
-        Some((at, last)) if last != now_stats => at + STATS_MIN_GAP_MS,
+        Some((at, last)) if has_news(&last, &now_stats) => at + STATS_MIN_GAP_MS,
         Some((at, _)) => at + STATS_REPEAT_MS,
     }
 }
@@ -329,11 +342,38 @@ mod tests {
     use super::*;
 
     #[test]
-    fn link_counters_go_out_when_they_change_and_now_and_then_when_not() {
+    fn link_counters_go_out_when_they_have_news_and_now_and_then_when_not() {
         let a = LinkStats::default();
-        let b = LinkStats { received: 1, ..a };
+        let b = LinkStats { acks: 1, ..a };
         assert_eq!(next_stats_at(None, a), 0, "the first at once");
         assert_eq!(next_stats_at(Some((5_000, a)), b), 5_000 + STATS_MIN_GAP_MS);
         assert_eq!(next_stats_at(Some((5_000, a)), a), 5_000 + STATS_REPEAT_MS);
+        // Heartbeats out and reports in are routine: they ride along with
+        // the next publication, they do not bring it forward.
+        let routine = LinkStats {
+            sent: 9,
+            received: 4,
+            reports: 4,
+            ..a
+        };
+        assert_eq!(
+            next_stats_at(Some((5_000, a)), routine),
+            5_000 + STATS_REPEAT_MS
+        );
+        for news in [
+            LinkStats { naks: 1, ..a },
+            LinkStats {
+                connected: true,
+                ..a
+            },
+            LinkStats { epoch: 3, ..a },
+            LinkStats { commands: 1, ..a },
+        ] {
+            assert_eq!(
+                next_stats_at(Some((5_000, a)), news),
+                5_000 + STATS_MIN_GAP_MS,
+                "{news:?}"
+            );
+        }
     }
 }
