@@ -25,8 +25,20 @@ use crate::world::World;
 
 /// Simulated control period, milliseconds (the firmware's loop rate).
 pub const CONTROL_PERIOD_MS: u64 = 10;
-/// Ground truth is published this often, simulated milliseconds.
+/// Ground truth is taken this often, simulated milliseconds, and published
+/// when it changed.
 const TRUTH_PERIOD_MS: u64 = 100;
+/// Unchanged ground truth (a robot standing) is published again this
+/// often, simulated milliseconds: its clock is all that moved.
+const TRUTH_REPEAT_MS: u64 = 1_000;
+
+/// Whether `now` differs from `last` in more than its time.
+fn truth_changed(last: &GroundTruth, now: &GroundTruth) -> bool {
+    GroundTruth {
+        sim_time_ms: now.sim_time_ms,
+        ..*last
+    } != *now
+}
 /// The ground truth's mowed map, written in the state directory at the end.
 pub const MOWED_FILE: &str = "mowed.png";
 /// The true path, one `sim_ms,x,y,theta` line per ground-truth period, in
@@ -119,6 +131,7 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
     let mut rx = [0u8; 4096];
     let mut tx = [0u8; MAX_FRAME];
     let mut next_truth_ms = 0;
+    let mut truth_sent: Option<GroundTruth> = None;
     let dt = CONTROL_PERIOD_MS as f64 / 1000.0;
     // Simulated time advances one control period at a time, paced at
     // `speed` times the wall clock; between periods the loop sleeps, and
@@ -234,7 +247,13 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
                     .map(|s| s.dropped + s.corrupted + s.duplicated + s.reordered + s.split)
                     .sum(),
             };
-            truth_pub.send_copy(gt).context("publishing ground truth")?;
+            let due = truth_sent.is_none_or(|last| {
+                truth_changed(&last, &gt) || sim_ms >= last.sim_time_ms + TRUTH_REPEAT_MS
+            });
+            if due {
+                truth_sent = Some(gt);
+                truth_pub.send_copy(gt).context("publishing ground truth")?;
+            }
             writeln!(
                 truth_path,
                 "{sim_ms},{:.4},{:.4},{:.4}",
