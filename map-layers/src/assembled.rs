@@ -145,6 +145,24 @@ impl MapGrid {
         Some(self.chunks[(y / CHUNK) * self.chunks_x + x / CHUNK][(y % CHUNK) * CHUNK + x % CHUNK])
     }
 
+    /// Whether row `y` from column `x0` holds `cells` already; the caller
+    /// checked bounds.
+    fn row_holds(&self, y: usize, x0: usize, cells: &[u8]) -> bool {
+        let mut x = x0;
+        let mut rest = cells;
+        while !rest.is_empty() {
+            let within = x % CHUNK;
+            let take = (CHUNK - within).min(rest.len());
+            let chunk = &self.chunks[(y / CHUNK) * self.chunks_x + x / CHUNK];
+            if chunk[(y % CHUNK) * CHUNK + within..][..take] != rest[..take] {
+                return false;
+            }
+            x += take;
+            rest = &rest[take..];
+        }
+        true
+    }
+
     /// Writes `cells` into row `y` from column `x0`; the caller checked bounds.
     fn write_row(&mut self, y: usize, x0: usize, cells: &[u8]) {
         let mut x = x0;
@@ -384,16 +402,30 @@ fn palette_index(cell: u8) -> u8 {
 }
 
 /// Applies `header` + `payload` to `map`, starting a new map when there is
-/// none or the geometry changed.
+/// none or the geometry changed, and says whether the map changed. A tile
+/// the map holds already (the mapper sends every tile again now and then,
+/// for late joiners) changes nothing: the map is not copied and its
+/// version stays, so nobody downstream redraws it.
 pub fn apply_tile(
     map: &mut Option<Arc<MapGrid>>,
     header: &TileHeader,
     payload: &[u8],
-) -> Result<(), TileError> {
+) -> Result<bool, TileError> {
     let geometry = geometry_of(header);
     geometry.check()?;
     let tile = rect_of(header);
     tile.check(&geometry, payload.len())?;
+    if let Some(grid) = map.as_mut().filter(|g| g.geometry == geometry) {
+        let held = tile
+            .rows(payload)
+            .all(|(y, row)| grid.row_holds(y as usize, tile.x0 as usize, row));
+        if held {
+            if header.revision > grid.revision {
+                Arc::make_mut(grid).revision = header.revision;
+            }
+            return Ok(false);
+        }
+    }
     // Versions keep counting across a change of geometry, so a version
     // never names two different maps.
     let prior_version = map.as_ref().map_or(0, |g| g.version);
@@ -410,7 +442,7 @@ pub fn apply_tile(
     }
     grid.revision = grid.revision.max(header.revision);
     grid.version += 1;
-    Ok(())
+    Ok(true)
 }
 
 #[cfg(test)]
@@ -470,6 +502,29 @@ mod tests {
         assert_eq!(m.cell(66, 11), Some(1));
         assert_eq!(m.counts().free, 26);
         assert_eq!(m.counts().occupied, 4);
+    }
+
+    #[test]
+    fn a_tile_the_map_holds_already_changes_nothing() {
+        let mut map = None;
+        let cells: Vec<u8> = (0..64 * 64).map(|i| (i % 3) as u8).collect();
+        assert_eq!(
+            apply_tile(&mut map, &header(0, 0, 64, 64), &cells),
+            Ok(true)
+        );
+        let before = map.clone().unwrap();
+        // The mapper's refresh: the same cells, a later revision.
+        let mut h = header(0, 0, 64, 64);
+        h.revision = 9;
+        assert_eq!(apply_tile(&mut map, &h, &cells), Ok(false));
+        let after = map.clone().unwrap();
+        assert_eq!(after.version(), before.version(), "no redraw downstream");
+        assert_eq!(after.revision(), 9);
+        // One cell different is a change.
+        let mut changed = cells.clone();
+        changed[64 * 64 - 1] = 2;
+        assert_eq!(apply_tile(&mut map, &h, &changed), Ok(true));
+        assert_eq!(map.unwrap().version(), before.version() + 1);
     }
 
     #[test]

@@ -245,6 +245,7 @@ pub struct Recorder {
     last_map_version: Option<u64>,
     last_mission_state: Option<MissionState>,
     dirty: bool,
+    pending: bool,
 }
 
 impl Recorder {
@@ -261,6 +262,7 @@ impl Recorder {
             last_map_version: None,
             last_mission_state: None,
             dirty: false,
+            pending: false,
         }
     }
 
@@ -272,6 +274,14 @@ impl Recorder {
     /// Whether the record changed since [`Recorder::mark_saved`].
     pub fn is_dirty(&self) -> bool {
         self.dirty
+    }
+
+    /// Whether the last observation held something the record did not take
+    /// because it was not due yet (a sample of changed counts, a snapshot
+    /// of a changed map): observing the same state again later records it.
+    /// A shell that observes on change looks again while this holds.
+    pub fn pending(&self) -> bool {
+        self.pending
     }
 
     /// Notes that the record as it is now has been persisted.
@@ -307,6 +317,7 @@ impl Recorder {
         self.last_mission_state = state;
         effects.save_now = ended;
         let force = force || ended;
+        self.pending = false;
         let Some(map) = seen.map.as_ref() else {
             return effects;
         };
@@ -326,6 +337,15 @@ impl Recorder {
             .samples
             .last()
             .is_none_or(|s| t_s - s.t_s >= self.record.sample_every_s || t_s < s.t_s);
+        let counts_changed = self.record.samples.last().is_some_and(|s| {
+            Sample {
+                t_s: sample.t_s,
+                ..*s
+            } != sample
+        });
+        if !(sample_due || force) && counts_changed {
+            self.pending = true;
+        }
         if sample_due || force {
             self.record.samples.push(sample);
             if self.record.samples.len() > MAX_SAMPLES {
@@ -340,6 +360,9 @@ impl Recorder {
             .snapshots
             .last()
             .is_none_or(|s| t_s - s.t_s >= self.record.snapshot_every_s || t_s < s.t_s);
+        if changed && !(snapshot_due || force) {
+            self.pending = true;
+        }
         if changed && (snapshot_due || force) {
             self.last_map_version = Some(map.version());
             let pose = seen.pose.unwrap_or_default();
@@ -470,6 +493,30 @@ mod tests {
                 ..Observation::default()
             }
         }
+    }
+
+    #[test]
+    fn a_change_that_was_not_due_is_pending_until_a_later_look_records_it() {
+        let mut r = Recorder::new(Record::default());
+        let mut w = World::default();
+        let s = w.snapshot(&[1, 1, 2, 0], 0.0);
+        r.observe(&s, 0.0, false);
+        assert!(!r.pending(), "the first look records all");
+        r.observe(&s, 0.5, false);
+        assert!(!r.pending(), "nothing new");
+        // The robot mows a cell: not yet due for a sample or a snapshot.
+        let s2 = w.snapshot(&[1 | 4, 1, 2, 0], 0.0);
+        r.observe(&s2, 1.0, false);
+        assert!(r.pending());
+        assert_eq!(r.record().samples.len(), 1);
+        // The same state, looked at again when due, is taken.
+        r.observe(&s2, 2.5, false);
+        assert_eq!(r.record().samples.len(), 2);
+        assert_eq!(r.record().samples[1].visited, 1);
+        assert!(r.pending(), "the snapshot is not due yet");
+        let e = r.observe(&s2, 10.5, false);
+        assert!(e.write.is_some());
+        assert!(!r.pending(), "all taken");
     }
 
     #[test]

@@ -1,7 +1,10 @@
 //! The shell around the [`Recorder`]: a tokio task that feeds it the
-//! mirror's snapshots, writes the snapshot images it asks for, and persists
-//! the record, so that a restarted gateway (or the report at the end of the
-//! mission) continues from it. The files and where they are kept
+//! mirror's snapshots when they change (at most every [`OBSERVE_EVERY`]),
+//! looks again now and then while the recorder holds a change it did not
+//! take yet or the record is unsaved, writes the snapshot images it asks
+//! for, and persists the record, so that a restarted gateway (or the report
+//! at the end of the mission) continues from it. A robot standing still
+//! with nothing new wakes it only when the mirror changes. The files and where they are kept
 //! (`DATA_DIR/state/web-gateway/`) are [`tankerino_report::recording`]'s:
 //! the record is written every few seconds when it changed, and on
 //! shutdown; a snapshot image is written before the record that names it
@@ -23,8 +26,11 @@ use tokio::sync::watch;
 
 use crate::bridge::mirror::Snapshot;
 
-/// How often the recorder looks at the mirror.
+/// The recorder looks at the mirror at most this often.
 const OBSERVE_EVERY: Duration = Duration::from_millis(100);
+/// While a change waits to be recorded or the record to be saved, the
+/// recorder looks again this long after the last look, change or not.
+const LOOK_AGAIN: Duration = Duration::from_secs(1);
 /// How often a changed record is persisted.
 const PERSIST_EVERY: Duration = Duration::from_secs(3);
 
@@ -94,19 +100,27 @@ impl SharedRecorder {
         Ok((meta, grid))
     }
 
-    /// Observes `snapshot` and does the file work it asks for.
-    fn observe(&self, snapshot: &Snapshot, force: bool) {
+    /// Observes `snapshot`; returns the file work it asks for.
+    fn observe(&self, snapshot: &Snapshot, force: bool) -> Effects {
         let t = self.mission_time_s(snapshot, Instant::now());
-        let effects = self.lock().observe(&observation(snapshot), t, force);
-        let save_now = effects.save_now;
-        self.apply(effects);
-        if save_now {
-            self.persist();
-        }
+        self.lock().observe(&observation(snapshot), t, force)
     }
 
-    /// Writes and deletes snapshot images.
+    /// Whether the recorder wants another look though nothing changed: a
+    /// change it did not take yet, or a record not saved.
+    fn wants_another_look(&self) -> bool {
+        let recorder = self.lock();
+        recorder.pending() || recorder.is_dirty()
+    }
+
+    /// Whether `effects` ask for file work.
+    fn has_file_work(effects: &Effects) -> bool {
+        effects.write.is_some() || !effects.delete.is_empty() || effects.save_now
+    }
+
+    /// Writes and deletes snapshot images, and saves the record if asked.
     fn apply(&self, effects: Effects) {
+        let save_now = effects.save_now;
         if let Some(job) = effects.write {
             if let Err(error) = write_snapshot(&self.dir, &job) {
                 tracing::warn!(file = %job.file, %error, "cannot write a map snapshot");
@@ -117,6 +131,9 @@ impl SharedRecorder {
             if let Err(error) = delete_snapshot(&self.dir, &file) {
                 tracing::warn!(%file, %error, "cannot delete an old map snapshot");
             }
+        }
+        if save_now {
+            self.persist();
         }
     }
 
@@ -142,33 +159,46 @@ impl SharedRecorder {
         snapshots: watch::Receiver<Arc<Snapshot>>,
         mut shutdown: watch::Receiver<bool>,
     ) {
-        let mut tick = tokio::time::interval(OBSERVE_EVERY);
-        tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+        let mut snapshots = snapshots;
+        // The state the mirror holds already is the first look.
+        snapshots.mark_changed();
         let mut last_persist = Instant::now();
+        let mut mirror_open = true;
         loop {
+            let again = self.wants_another_look();
             tokio::select! {
-                _ = tick.tick() => {}
+                changed = snapshots.changed(), if mirror_open => mirror_open = changed.is_ok(),
+                () = tokio::time::sleep(LOOK_AGAIN), if again || !mirror_open => {}
                 _ = shutdown.wait_for(|d| *d) => break,
             }
-            let snapshot = Arc::clone(&snapshots.borrow());
-            let me = self.clone();
-            let persist = last_persist.elapsed() >= PERSIST_EVERY;
+            let snapshot = Arc::clone(&snapshots.borrow_and_update());
+            let effects = self.observe(&snapshot, false);
+            let persist = last_persist.elapsed() >= PERSIST_EVERY && self.lock().is_dirty();
             if persist {
                 last_persist = Instant::now();
             }
-            // File work stays off the async workers.
-            let _ = tokio::task::spawn_blocking(move || {
-                me.observe(&snapshot, false);
-                if persist {
-                    me.persist();
-                }
-            })
-            .await;
+            if persist || Self::has_file_work(&effects) {
+                // File work stays off the async workers.
+                let me = self.clone();
+                let _ = tokio::task::spawn_blocking(move || {
+                    me.apply(effects);
+                    if persist {
+                        me.persist();
+                    }
+                })
+                .await;
+            }
+            // Changes that come meanwhile are taken at the next look.
+            tokio::select! {
+                () = tokio::time::sleep(OBSERVE_EVERY) => {}
+                _ = shutdown.wait_for(|d| *d) => break,
+            }
         }
         let snapshot = Arc::clone(&snapshots.borrow());
         let me = self.clone();
         let _ = tokio::task::spawn_blocking(move || {
-            me.observe(&snapshot, true);
+            let effects = me.observe(&snapshot, true);
+            me.apply(effects);
             me.persist();
         })
         .await;

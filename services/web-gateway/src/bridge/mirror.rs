@@ -148,10 +148,11 @@ impl Mirror {
         self.changed = true;
     }
 
-    /// Applies a map tile.
+    /// Applies a map tile; one the map holds already changes nothing.
     pub fn tile(&mut self, header: &TileHeader, cells: &[u8]) -> Result<(), TileError> {
-        apply_tile(&mut self.state.map, header, cells)?;
-        self.changed = true;
+        if apply_tile(&mut self.state.map, header, cells)? {
+            self.changed = true;
+        }
         Ok(())
     }
 
