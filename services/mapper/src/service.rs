@@ -1,14 +1,17 @@
 //! The mapper's process shell.
 
+use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
+use iceoryx2::prelude::{ipc, WaitSetGuard};
 use serde::{Deserialize, Serialize};
 use tankerino_config::write_atomic;
 use tankerino_config::MissionConfig;
+use tankerino_ipc_types::channel::{Receiver, SliceSender};
 use tankerino_ipc_types::open::{create_node, Heartbeats, Ports, HEARTBEAT_PERIOD};
-use tankerino_ipc_types::wake::{wait, waitset, OneShot};
-use tankerino_ipc_types::{Pose, TILE_SIZE};
+use tankerino_ipc_types::wake::{wait, waitset, OneShot, Waits};
+use tankerino_ipc_types::{Pose, SensorReport, TileHeader, TILE_SIZE};
 use tankerino_model::stats::{Histogram, TimingSummary};
 
 use tankerino_model::sensors::rays;
@@ -136,86 +139,203 @@ impl MissionClock {
 
 /// Runs the mapper until SIGTERM or SIGINT.
 pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
-    let mut layers = initial_layers(cfg)?;
+    let layers = initial_layers(cfg)?;
     let iox = cfg.iox_config()?;
     let node = create_node("mapper", &iox)?;
     let ports = Ports::new(&node);
-    let pose_sub = ports.pose()?.receiver()?;
-    let reports = ports.sensor_reports()?.receiver()?;
-    let tiles = ports
-        .map_tiles()?
-        .sender((TILE_SIZE * TILE_SIZE) as usize)?;
-    let mut beats = Heartbeats::open(&ports, "mapper")?;
-    let state_path = cfg.state_file(STATE_FILE);
-    let radius = cfg.cut_width_m / 2.0;
-    let mut last_pose: Option<Pose> = None;
-    let mut pairing = Pairing::default();
-    let mut clock = MissionClock::resume(layers.progress().last().map_or(0, |p| p.time_ms));
-    let mut saved_revision = layers.revision();
-    let saver = Saver::start(state_path.clone());
-    let mut throughput = Throughput::default();
-    let timing_path = cfg.state_file(TIMING_FILE);
-    let save_timing = |t: &Throughput| -> anyhow::Result<()> {
-        let bytes = serde_json::to_vec_pretty(&t.summary()).expect("figures serialise");
-        write_atomic(&timing_path, &bytes)
-            .with_context(|| format!("saving {}", timing_path.display()))
-    };
+    let inputs = Inputs::open(&ports)?;
+    let mut mapper = Mapper::open(cfg, &ports, layers)?;
     // The loop sleeps until poses or reports come or a timer is due.
     let waits = waitset()?;
-    let _poses_ready = waits.attach_notification(&pose_sub)?;
-    let _reports_ready = waits.attach_notification(&reports)?;
-    let beat_tick = waits.attach_interval(HEARTBEAT_PERIOD)?;
-    // Changed tiles go out PUBLISH_EVERY after the first change: a timer
-    // armed only when there is something to publish.
-    let mut publish = OneShot::default();
-    let refresh_tick = waits.attach_interval(REFRESH_EVERY)?;
-    let persist_tick = waits.attach_interval(PERSIST_EVERY)?;
-    let timing_tick = waits.attach_interval(TIMING_EVERY)?;
-    beats.beat()?;
+    let wakeups = Wakeups::attach(&waits, &inputs)?;
+    mapper.beats.beat()?;
     // Poses and reports may be waiting already: take them first.
     let mut more = true;
     loop {
+        let Some(due) = wakeups.wait(mapper.timeout(more))? else {
+            break;
+        };
+        more = mapper.take_inputs(&inputs)?;
+        mapper.place_readings();
+        mapper.on_timers(&due)?;
+        mapper.publish_due()?;
+        mapper.save_due(due.persist);
+        if due.beat {
+            mapper.beats.beat()?;
+        }
+    }
+    mapper.shutdown()
+}
+
+/// A WaitSet attachment of the mapper's loop.
+type Guard<'w, 'a> = WaitSetGuard<'w, 'a, ipc::Service>;
+
+/// What the mapper's loop receives: the estimated poses and the sensor
+/// reports. Kept apart from [`Mapper`], since the WaitSet's guards borrow
+/// them while the loop changes the mapper.
+struct Inputs {
+    poses: Receiver<Pose>,
+    reports: Receiver<SensorReport>,
+}
+
+impl Inputs {
+    /// Opens the subscriptions to the poses and the sensor reports.
+    fn open(ports: &Ports) -> anyhow::Result<Self> {
+        Ok(Self {
+            poses: ports.pose()?.receiver()?,
+            reports: ports.sensor_reports()?.receiver()?,
+        })
+    }
+}
+
+/// What the mapper's loop sleeps on: its inputs and its interval timers,
+/// attached to one WaitSet.
+struct Wakeups<'w, 'a> {
+    waits: &'w Waits,
+    _poses: Guard<'w, 'a>,
+    _reports: Guard<'w, 'a>,
+    beat: Guard<'w, 'static>,
+    refresh: Guard<'w, 'static>,
+    persist: Guard<'w, 'static>,
+    timing: Guard<'w, 'static>,
+}
+
+impl<'w, 'a> Wakeups<'w, 'a> {
+    /// Attaches the inputs and the timers to `waits`.
+    fn attach(waits: &'w Waits, inputs: &'a Inputs) -> anyhow::Result<Self> {
+        Ok(Self {
+            waits,
+            _poses: waits.attach_notification(&inputs.poses)?,
+            _reports: waits.attach_notification(&inputs.reports)?,
+            beat: waits.attach_interval(HEARTBEAT_PERIOD)?,
+            refresh: waits.attach_interval(REFRESH_EVERY)?,
+            persist: waits.attach_interval(PERSIST_EVERY)?,
+            timing: waits.attach_interval(TIMING_EVERY)?,
+        })
+    }
+
+    /// Sleeps until an input comes or a timer fires, at most `timeout`,
+    /// and says which timers fired; `None` when SIGTERM or SIGINT came.
+    fn wait(&self, timeout: Option<Duration>) -> anyhow::Result<Option<Due>> {
         let mut due = Due::default();
-        let timeout = if more {
+        let go_on = wait(self.waits, timeout, |id| {
+            due.beat |= id.has_event_from(&self.beat);
+            due.refresh |= id.has_event_from(&self.refresh);
+            due.persist |= id.has_event_from(&self.persist);
+            due.timing |= id.has_event_from(&self.timing);
+        })?;
+        Ok(go_on.then_some(due))
+    }
+}
+
+/// The timers of the mapper's loop that fired in one wake-up.
+#[derive(Default)]
+struct Due {
+    beat: bool,
+    refresh: bool,
+    persist: bool,
+    timing: bool,
+}
+
+/// The mapper's state between wake-ups, and the ports it sends on.
+struct Mapper {
+    layers: Layers,
+    tiles: SliceSender<u8, TileHeader>,
+    beats: Heartbeats,
+    state_path: PathBuf,
+    /// Half the cut width: the radius of the disk swept along the path.
+    radius: f64,
+    /// The latest pose, where the next swept segment starts.
+    last_pose: Option<Pose>,
+    pairing: Pairing,
+    clock: MissionClock,
+    /// The revision of the layers last handed to the saver.
+    saved_revision: u64,
+    saver: Saver,
+    throughput: Throughput,
+    timing_path: PathBuf,
+    /// Changed tiles go out PUBLISH_EVERY after the first change: a timer
+    /// armed only when there is something to publish.
+    publish: OneShot,
+}
+
+impl Mapper {
+    /// Opens the ports the mapper sends on and starts the saver's thread,
+    /// with `layers` to start from.
+    fn open(cfg: &MissionConfig, ports: &Ports, layers: Layers) -> anyhow::Result<Self> {
+        let tiles = ports
+            .map_tiles()?
+            .sender((TILE_SIZE * TILE_SIZE) as usize)?;
+        let beats = Heartbeats::open(ports, "mapper")?;
+        let state_path = cfg.state_file(STATE_FILE);
+        let clock = MissionClock::resume(layers.progress().last().map_or(0, |p| p.time_ms));
+        let saved_revision = layers.revision();
+        let saver = Saver::start(state_path.clone());
+        Ok(Self {
+            layers,
+            tiles,
+            beats,
+            state_path,
+            radius: cfg.cut_width_m / 2.0,
+            last_pose: None,
+            pairing: Pairing::default(),
+            clock,
+            saved_revision,
+            saver,
+            throughput: Throughput::default(),
+            timing_path: cfg.state_file(TIMING_FILE),
+            publish: OneShot::default(),
+        })
+    }
+
+    /// How long the loop may sleep: not at all while more inputs may be
+    /// waiting (`more`), else until the changed tiles are due.
+    fn timeout(&self, more: bool) -> Option<Duration> {
+        if more {
             Some(Duration::ZERO)
         } else {
-            publish.timeout(Instant::now())
-        };
-        let go_on = wait(&waits, timeout, |id| {
-            due.beat |= id.has_event_from(&beat_tick);
-            due.refresh |= id.has_event_from(&refresh_tick);
-            due.persist |= id.has_event_from(&persist_tick);
-            due.timing |= id.has_event_from(&timing_tick);
-        })?;
-        if !go_on {
-            break;
+            self.publish.timeout(Instant::now())
         }
-        pose_sub.clear_wakeups();
-        reports.clear_wakeups();
-        more = false;
+    }
+
+    /// Takes the poses and the reports that are waiting, at most a batch
+    /// of each: each pose sweeps the cutting disk from the last one, and
+    /// both go to the pairing. Returns whether more may be waiting.
+    fn take_inputs(&mut self, inputs: &Inputs) -> anyhow::Result<bool> {
+        inputs.poses.clear_wakeups();
+        inputs.reports.clear_wakeups();
+        let mut more = false;
         for i in 0..MAX_BATCH {
-            let Some(p) = pose_sub.receive().context("receiving poses")? else {
+            let Some(p) = inputs.poses.receive().context("receiving poses")? else {
                 break;
             };
             more |= i + 1 == MAX_BATCH;
-            let from = last_pose
+            let from = self
+                .last_pose
                 .filter(|q| q.epoch == p.epoch)
                 .map_or((p.x, p.y), |q| (q.x, q.y));
-            layers.mow_segment(from, (p.x, p.y), radius, MAX_SWEEP_M);
-            last_pose = Some(*p);
-            pairing.pose(*p);
+            self.layers
+                .mow_segment(from, (p.x, p.y), self.radius, MAX_SWEEP_M);
+            self.last_pose = Some(*p);
+            self.pairing.pose(*p);
         }
         for i in 0..MAX_BATCH {
-            let Some(r) = reports.receive().context("receiving reports")? else {
+            let Some(r) = inputs.reports.receive().context("receiving reports")? else {
                 break;
             };
             more |= i + 1 == MAX_BATCH;
-            throughput.report(r.epoch, r.seq);
-            pairing.report(*r);
+            self.throughput.report(r.epoch, r.seq);
+            self.pairing.report(*r);
         }
+        Ok(more)
+    }
+
+    /// Places the readings of the reports paired so far in the layers, and
+    /// records the progress at their mission time.
+    fn place_readings(&mut self) {
         // Each report's readings are placed with the pose estimated for
         // the same report, once it has come.
-        while let Some((r, p)) = pairing.take_paired() {
+        while let Some((r, p)) = self.pairing.take_paired() {
             let started = Instant::now();
             let sigma_m = p.covariance[0].max(p.covariance[4]).max(0.0).sqrt();
             let sigma_rad = p.covariance[8].max(0.0).sqrt();
@@ -227,51 +347,69 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
                 r.lidar_mm,
                 r.lidar_angle_mdeg,
             ) {
-                layers.integrate_uncertain(&ray, sigma_m, sigma_rad);
+                self.layers.integrate_uncertain(&ray, sigma_m, sigma_rad);
             }
-            let now = clock.at(r.epoch, r.device_time_ms);
-            layers.record_progress(now, PROGRESS_EVERY_MS);
-            throughput.integrated(started.elapsed().as_micros() as u64);
-        }
-        if due.timing {
-            save_timing(&throughput)?;
-        }
-        if due.refresh {
-            layers.mark_all_dirty();
-        }
-        if layers.has_dirty_tiles() {
-            publish.arm(Instant::now(), PUBLISH_EVERY);
-        }
-        if publish.fire(Instant::now()) {
-            for (h, bytes) in layers.take_dirty_tiles() {
-                tiles.send(h, &bytes).context("sending a tile")?;
-            }
-        }
-        if layers.revision() != saved_revision && due.persist && saver.idle() {
-            saved_revision = layers.revision();
-            saver.save(layers.clone());
-        }
-        if let Some(e) = saver.take_error() {
-            tracing::warn!("saving the map layers failed: {e}");
-        }
-        if due.beat {
-            beats.beat()?;
+            let now = self.clock.at(r.epoch, r.device_time_ms);
+            self.layers.record_progress(now, PROGRESS_EVERY_MS);
+            self.throughput
+                .integrated(started.elapsed().as_micros() as u64);
         }
     }
-    drop(saver);
-    save_timing(&throughput)?;
-    persist::save(&state_path, &layers)
-        .with_context(|| format!("saving {}", state_path.display()))?;
-    Ok(())
+
+    /// The work of the interval timers that fired besides the heartbeat
+    /// and the save: the timing figures are saved, and every tile is marked
+    /// to be published again for late joiners.
+    fn on_timers(&mut self, due: &Due) -> anyhow::Result<()> {
+        if due.timing {
+            save_timing(&self.timing_path, &self.throughput)?;
+        }
+        if due.refresh {
+            self.layers.mark_all_dirty();
+        }
+        Ok(())
+    }
+
+    /// Arms the publication timer when tiles changed, and publishes the
+    /// changed tiles when it is due.
+    fn publish_due(&mut self) -> anyhow::Result<()> {
+        if self.layers.has_dirty_tiles() {
+            self.publish.arm(Instant::now(), PUBLISH_EVERY);
+        }
+        if self.publish.fire(Instant::now()) {
+            for (h, bytes) in self.layers.take_dirty_tiles() {
+                self.tiles.send(h, &bytes).context("sending a tile")?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Hands changed layers to the saver when the save timer fired
+    /// (`persist`) and the saver is idle, and logs a save that failed.
+    fn save_due(&mut self, persist: bool) {
+        if self.layers.revision() != self.saved_revision && persist && self.saver.idle() {
+            self.saved_revision = self.layers.revision();
+            self.saver.save(self.layers.clone());
+        }
+        if let Some(e) = self.saver.take_error() {
+            tracing::warn!("saving the map layers failed: {e}");
+        }
+    }
+
+    /// Waits for the saver's last save, then saves the timing figures and
+    /// the layers.
+    fn shutdown(self) -> anyhow::Result<()> {
+        drop(self.saver);
+        save_timing(&self.timing_path, &self.throughput)?;
+        persist::save(&self.state_path, &self.layers)
+            .with_context(|| format!("saving {}", self.state_path.display()))?;
+        Ok(())
+    }
 }
 
-/// The timers of the mapper's loop that fired in one wake-up.
-#[derive(Default)]
-struct Due {
-    beat: bool,
-    refresh: bool,
-    persist: bool,
-    timing: bool,
+/// Saves the figures of `t` at `path`, as [`ThroughputSummary`].
+fn save_timing(path: &Path, t: &Throughput) -> anyhow::Result<()> {
+    let bytes = serde_json::to_vec_pretty(&t.summary()).expect("figures serialise");
+    write_atomic(path, &bytes).with_context(|| format!("saving {}", path.display()))
 }
 
 /// Most poses or reports taken per pass of the loop, so the heartbeat goes
