@@ -10,15 +10,18 @@
 //! last periodic save: bridging a turn and a step as one motion would put
 //! the pose off for good with odometry alone.
 
+use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
+use iceoryx2::prelude::{ipc, WaitSetGuard};
 use serde::{Deserialize, Serialize};
 use tankerino_config::{start_pose, write_atomic, MissionConfig};
+use tankerino_ipc_types::channel::{Receiver, Sender};
 use tankerino_ipc_types::open::{create_node, Heartbeats, Ports, HEARTBEAT_PERIOD};
-use tankerino_ipc_types::wake::{wait, waitset, OneShot};
-use tankerino_ipc_types::Pose;
+use tankerino_ipc_types::wake::{wait, waitset, OneShot, Waits};
+use tankerino_ipc_types::{Pose, SensorReport};
 
 use crate::compass::CompassCalibration;
 use crate::estimator::{Localizer, LocalizerError, Measurement};
@@ -241,7 +244,7 @@ fn saved_of(loc: &Localizer) -> Saved {
 /// Runs the localizer until SIGTERM or SIGINT.
 pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
     let saved = initial_state(cfg)?;
-    let mut loc = estimator(cfg, &saved)?;
+    let loc = estimator(cfg, &saved)?;
     let initial = saved.estimate;
     tracing::info!(
         localizer = loc.name(),
@@ -255,86 +258,178 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
     let node = create_node("localizer", &iox)?;
     let ports = Ports::new(&node);
     let reports = ports.sensor_reports()?.receiver()?;
-    let pose_pub = ports.pose()?.sender()?;
-    let mut beats = Heartbeats::open(&ports, "localizer")?;
-    let state_path = cfg.state_file(STATE_FILE);
-    let latest = Latest::open(&cfg.state_file(LATEST_FILE))?;
-    let timing_path = cfg.state_file(TIMING_FILE);
-    let mut wall = Histogram::default();
-    let mut cpu = Histogram::default();
-    let mut seq = 0u32;
-    // What the files hold: written again only when a restart from them
-    // would start elsewhere. The periodic save is written once in any case.
-    let mut latest_held = saved.clone();
-    let mut state_held: Option<Saved> = None;
-    let mut persist = OneShot::default();
-    let mut batch: Vec<Measurement> = Vec::with_capacity(MAX_BATCH);
-    let mut skipped = 0u64;
-    let save = |loc: &Localizer| -> anyhow::Result<()> {
-        let bytes = serde_json::to_vec(&saved_of(loc)).expect("the state serialises");
-        write_atomic(&state_path, &bytes)
-            .with_context(|| format!("saving {}", state_path.display()))
-    };
-    let save_timing =
-        |name: &str, wall: &Histogram, cpu: &Histogram, skipped: u64| -> anyhow::Result<()> {
-            let t = Timing {
-                localizer: name.to_string(),
-                wall: wall.summary(),
-                cpu: cpu.summary(),
-                motion_only: skipped,
-            };
-            let bytes = serde_json::to_vec_pretty(&t).expect("timing serialises");
-            write_atomic(&timing_path, &bytes)
-                .with_context(|| format!("saving {}", timing_path.display()))
-        };
+    let mut shell = Shell::open(cfg, &ports, loc, saved)?;
     // The loop sleeps until reports come or a timer is due.
     let waits = waitset()?;
-    let _reports_ready = waits.attach_notification(&reports)?;
-    let beat_tick = waits.attach_interval(HEARTBEAT_PERIOD)?;
-    let timing_tick = waits.attach_interval(TIMING_EVERY)?;
-    beats.beat()?;
+    let wakeups = Wakeups::attach(&waits, &reports)?;
+    shell.beats.beat()?;
     // Reports may be waiting already: take them before the first sleep.
     let mut more = true;
     loop {
+        let Some(due) = wakeups.wait(shell.timeout(more))? else {
+            break;
+        };
+        more = shell.take_reports(&reports)?;
+        shell.update_and_publish()?;
+        shell.keep_latest()?;
+        shell.save_due()?;
+        if due.timing {
+            shell.save_timing()?;
+        }
+        if due.beat {
+            shell.beats.beat()?;
+        }
+    }
+    shell.shutdown()
+}
+
+/// A WaitSet attachment of the localizer's loop.
+type Guard<'w, 'a> = WaitSetGuard<'w, 'a, ipc::Service>;
+
+/// What the localizer's loop sleeps on: the sensor reports and its
+/// interval timers, attached to one WaitSet.
+struct Wakeups<'w, 'a> {
+    waits: &'w Waits,
+    _reports: Guard<'w, 'a>,
+    beat: Guard<'w, 'static>,
+    timing: Guard<'w, 'static>,
+}
+
+/// The timers of the localizer's loop that fired in one wake-up.
+struct Due {
+    beat: bool,
+    timing: bool,
+}
+
+impl<'w, 'a> Wakeups<'w, 'a> {
+    /// Attaches the reports and the timers to `waits`.
+    fn attach(waits: &'w Waits, reports: &'a Receiver<SensorReport>) -> anyhow::Result<Self> {
+        Ok(Self {
+            waits,
+            _reports: waits.attach_notification(reports)?,
+            beat: waits.attach_interval(HEARTBEAT_PERIOD)?,
+            timing: waits.attach_interval(TIMING_EVERY)?,
+        })
+    }
+
+    /// Sleeps until reports come or a timer fires, at most `timeout`, and
+    /// says which timers fired; `None` when SIGTERM or SIGINT came.
+    fn wait(&self, timeout: Option<Duration>) -> anyhow::Result<Option<Due>> {
         let (mut beat, mut timing) = (false, false);
-        let timeout = if more {
+        let go_on = wait(self.waits, timeout, |id| {
+            beat |= id.has_event_from(&self.beat);
+            timing |= id.has_event_from(&self.timing);
+        })?;
+        Ok(go_on.then_some(Due { beat, timing }))
+    }
+}
+
+/// The localizer's state between wake-ups, its files and the ports it
+/// sends on.
+struct Shell {
+    loc: Localizer,
+    pose_pub: Sender<Pose>,
+    beats: Heartbeats,
+    state_path: PathBuf,
+    latest: Latest,
+    timing_path: PathBuf,
+    /// Wall-clock time of each weighed update.
+    wall: Histogram,
+    /// CPU time of each weighed update.
+    cpu: Histogram,
+    /// The number of the last pose published.
+    seq: u32,
+    // What the files hold: written again only when a restart from them
+    // would start elsewhere. The periodic save is written once in any case.
+    /// What [`LATEST_FILE`] holds.
+    latest_held: Saved,
+    /// What [`STATE_FILE`] holds; `None` until this localizer saved it.
+    state_held: Option<Saved>,
+    /// The periodic save, due [`PERSIST_EVERY`] after the estimate moved.
+    persist: OneShot,
+    /// The reports taken in this pass of the loop.
+    batch: Vec<Measurement>,
+    /// Reports applied for their motion only.
+    skipped: u64,
+}
+
+impl Shell {
+    /// Opens the ports the localizer sends on and the latest-estimate
+    /// file, with the estimator `loc` that starts from `saved`.
+    fn open(
+        cfg: &MissionConfig,
+        ports: &Ports,
+        loc: Localizer,
+        saved: Saved,
+    ) -> anyhow::Result<Self> {
+        let pose_pub = ports.pose()?.sender()?;
+        let beats = Heartbeats::open(ports, "localizer")?;
+        let state_path = cfg.state_file(STATE_FILE);
+        let latest = Latest::open(&cfg.state_file(LATEST_FILE))?;
+        Ok(Self {
+            loc,
+            pose_pub,
+            beats,
+            state_path,
+            latest,
+            timing_path: cfg.state_file(TIMING_FILE),
+            wall: Histogram::default(),
+            cpu: Histogram::default(),
+            seq: 0,
+            latest_held: saved,
+            state_held: None,
+            persist: OneShot::default(),
+            batch: Vec::with_capacity(MAX_BATCH),
+            skipped: 0,
+        })
+    }
+
+    /// How long the loop may sleep: not at all while more reports may be
+    /// waiting (`more`), else until the periodic save is due.
+    fn timeout(&self, more: bool) -> Option<Duration> {
+        if more {
             Some(Duration::ZERO)
         } else {
-            persist.timeout(Instant::now())
-        };
-        let go_on = wait(&waits, timeout, |id| {
-            beat |= id.has_event_from(&beat_tick);
-            timing |= id.has_event_from(&timing_tick);
-        })?;
-        if !go_on {
-            break;
+            self.persist.timeout(Instant::now())
         }
+    }
+
+    /// Takes the reports that are waiting into the batch. Returns whether
+    /// more may be waiting.
+    fn take_reports(&mut self, reports: &Receiver<SensorReport>) -> anyhow::Result<bool> {
         reports.clear_wakeups();
         // Take what is waiting (at most a batch, so the heartbeat goes on
         // however fast reports come). When the localizer fell behind, the
         // older reports move the particles and only the newest are weighed.
-        batch.clear();
-        while batch.len() < MAX_BATCH {
+        self.batch.clear();
+        while self.batch.len() < MAX_BATCH {
             match reports.receive().context("receiving sensor reports")? {
-                Some(r) => batch.push(Measurement::from(&*r)),
+                Some(r) => self.batch.push(Measurement::from(&*r)),
                 None => break,
             }
         }
-        more = batch.len() == MAX_BATCH;
-        let weigh_from = batch.len().saturating_sub(WEIGH_NEWEST);
-        for (i, m) in batch.iter().enumerate() {
+        Ok(self.batch.len() == MAX_BATCH)
+    }
+
+    /// Feeds the batch to the estimator (the newest [`WEIGH_NEWEST`]
+    /// weighed by their readings and timed, the older ones for their motion
+    /// only) and publishes the estimate after each report.
+    fn update_and_publish(&mut self) -> anyhow::Result<()> {
+        let weigh_from = self.batch.len().saturating_sub(WEIGH_NEWEST);
+        for (i, m) in self.batch.iter().enumerate() {
             let (t0, c0) = (Instant::now(), thread_cpu_time());
             let e = if i >= weigh_from {
-                let e = loc.update(m);
-                wall.record(t0.elapsed().as_micros() as u64);
-                cpu.record(thread_cpu_time().saturating_sub(c0).as_micros() as u64);
+                let e = self.loc.update(m);
+                self.wall.record(t0.elapsed().as_micros() as u64);
+                self.cpu
+                    .record(thread_cpu_time().saturating_sub(c0).as_micros() as u64);
                 e
             } else {
-                skipped += 1;
-                loc.update_motion(m)
+                self.skipped += 1;
+                self.loc.update_motion(m)
             };
-            seq = seq.wrapping_add(1);
-            pose_pub.send_copy(Pose {
+            self.seq = self.seq.wrapping_add(1);
+            self.pose_pub.send_copy(Pose {
                 x: e.x,
                 y: e.y,
                 theta: e.theta,
@@ -343,36 +438,68 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
                 ticks_right: e.ticks_right,
                 epoch: e.epoch,
                 device_time_ms: e.device_time_ms,
-                seq,
+                seq: self.seq,
             })?;
         }
-        if !batch.is_empty() {
-            let now = saved_of(&loc);
-            if !same_start(&now, &latest_held) {
-                latest.write(&now.estimate)?;
-                latest_held = now;
-            }
-            if !state_held
-                .as_ref()
-                .is_some_and(|held| same_start(&latest_held, held))
-            {
-                persist.arm(Instant::now(), PERSIST_EVERY);
-            }
-        }
-        if persist.fire(Instant::now()) {
-            state_held = Some(saved_of(&loc));
-            save(&loc)?;
-        }
-        if timing {
-            save_timing(loc.name(), &wall, &cpu, skipped)?;
-        }
-        if beat {
-            beats.beat()?;
-        }
+        Ok(())
     }
-    save(&loc)?;
-    save_timing(loc.name(), &wall, &cpu, skipped)?;
-    Ok(())
+
+    /// After a batch, rewrites the latest-estimate file when a restart
+    /// from it would start elsewhere, and arms the periodic save when the
+    /// saved state is behind it.
+    fn keep_latest(&mut self) -> anyhow::Result<()> {
+        if !self.batch.is_empty() {
+            let now = saved_of(&self.loc);
+            if !same_start(&now, &self.latest_held) {
+                self.latest.write(&now.estimate)?;
+                self.latest_held = now;
+            }
+            if !self
+                .state_held
+                .as_ref()
+                .is_some_and(|held| same_start(&self.latest_held, held))
+            {
+                self.persist.arm(Instant::now(), PERSIST_EVERY);
+            }
+        }
+        Ok(())
+    }
+
+    /// Writes the periodic save when it is due.
+    fn save_due(&mut self) -> anyhow::Result<()> {
+        if self.persist.fire(Instant::now()) {
+            self.state_held = Some(saved_of(&self.loc));
+            self.save()?;
+        }
+        Ok(())
+    }
+
+    /// Writes the estimate and the calibration to [`STATE_FILE`].
+    fn save(&self) -> anyhow::Result<()> {
+        let bytes = serde_json::to_vec(&saved_of(&self.loc)).expect("the state serialises");
+        write_atomic(&self.state_path, &bytes)
+            .with_context(|| format!("saving {}", self.state_path.display()))
+    }
+
+    /// Writes the update-time statistics to [`TIMING_FILE`].
+    fn save_timing(&self) -> anyhow::Result<()> {
+        let t = Timing {
+            localizer: self.loc.name().to_string(),
+            wall: self.wall.summary(),
+            cpu: self.cpu.summary(),
+            motion_only: self.skipped,
+        };
+        let bytes = serde_json::to_vec_pretty(&t).expect("timing serialises");
+        write_atomic(&self.timing_path, &bytes)
+            .with_context(|| format!("saving {}", self.timing_path.display()))
+    }
+
+    /// Saves the state and the statistics a last time.
+    fn shutdown(self) -> anyhow::Result<()> {
+        self.save()?;
+        self.save_timing()?;
+        Ok(())
+    }
 }
 
 #[cfg(test)]
