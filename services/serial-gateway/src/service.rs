@@ -2,17 +2,20 @@
 //! iceoryx2 on the other, the [`HostLink`] core in between.
 
 use std::io::{Read, Write};
+use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
+use iceoryx2::prelude::{ipc, WaitSetGuard};
 use tankerino_config::in_place::InPlace;
 use tankerino_config::MissionConfig;
 use tankerino_firmware::hal::RobotParams;
 use tankerino_firmware::link::{
     encode_frame, Command, DeviceFrame, FrameDecoder, Outcome, MAX_FRAME,
 };
+use tankerino_ipc_types::channel::{Receiver, Sender};
 use tankerino_ipc_types::open::{create_node, Heartbeats, Ports, HEARTBEAT_PERIOD};
-use tankerino_ipc_types::wake::{wait, waitset, Readable};
+use tankerino_ipc_types::wake::{wait, waitset, Readable, Waits};
 use tankerino_ipc_types::{
     CommandKind, CommandRequest, CommandState, CommandStatus, LinkStats, RefusalReason,
     SensorReport,
@@ -132,69 +135,199 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
     let node = create_node("serial-gateway", &iox)?;
     let ports = Ports::new(&node);
     let requests = ports.command_requests()?.receiver()?;
-    let status_pub = ports.command_status()?.sender()?;
-    let report_pub = ports.sensor_reports()?.sender()?;
-    let stats_pub = ports.link_stats()?.sender()?;
-    let mut beats = Heartbeats::open(&ports, "serial-gateway")?;
-    let Some(mut port) = wait_for_port(cfg, &mut beats)? else {
+    let mut out = Outputs::open(&ports)?;
+    let Some(port) = wait_for_port(cfg, &mut out.beats)? else {
         return Ok(());
     };
     tracing::info!(device = %cfg.serial_device.display(), "serial port open");
-
-    let params = RobotParams::THESIS;
-    let mut link = HostLink::new(HostConfig::default());
-    // What an earlier gateway sent, and where: it is never sent to a board
-    // that has reset since (see `HostLink::remember`).
-    let sent_path = cfg.state_file(SENT_FILE);
-    if let Some(before) = InPlace::read::<SentRecord>(&sent_path) {
-        tracing::info!(
-            epoch = before.epoch,
-            last_id = before.last_id,
-            "commands sent before the restart"
-        );
-        link.remember(before);
-    }
-    let sent_file = InPlace::open(&sent_path, SENT_RECORD_LEN)
-        .with_context(|| format!("opening {}", sent_path.display()))?;
-    let mut sent_saved = link.sent_record();
-    let mut decoder = FrameDecoder::new();
-    let speed = cfg.speed.max(0.01);
-    let start = Instant::now();
-    let clock = || (start.elapsed().as_secs_f64() * 1000.0 * speed) as u64;
-    let mut rx = [0u8; 1024];
-    let mut tx = [0u8; MAX_FRAME];
-    // The link counters as last published, and when (mission time).
-    let mut stats_sent: Option<(u64, LinkStats)> = None;
-    // When they are next due, as the end of the last round found them.
-    let mut stats_due = 0u64;
+    let mut gateway = Gateway::open(cfg, port, out)?;
     // The loop sleeps until bytes come on the line, a request comes, or
     // the link's next timer (mission time) or the heartbeat (wall time)
     // is due.
     let waits = waitset()?;
-    let line = Readable::of(&port)?;
-    let line_ready = waits.attach_notification(&line)?;
-    let _requests_ready = waits.attach_notification(&requests)?;
-    let beat_tick = waits.attach_interval(HEARTBEAT_PERIOD)?;
+    let line = Readable::of(&gateway.port)?;
+    let wakeups = Wakeups::attach(&waits, &line, &requests)?;
     loop {
-        let now = clock();
-        let next = link.poll_timeout().min(stats_due);
-        let timeout = Duration::from_secs_f64(next.saturating_sub(now) as f64 / 1000.0 / speed);
-        let (mut beat, mut bytes) = (false, false);
-        if !wait(&waits, Some(timeout), |id| {
-            beat |= id.has_event_from(&beat_tick);
-            bytes |= id.has_event_from(&line_ready);
-        })? {
+        let Some(due) = wakeups.wait(gateway.timeout())? else {
             break;
+        };
+        let now = gateway.clock();
+        gateway.take_requests(&requests, now)?;
+        if due.bytes {
+            gateway.take_bytes(now)?;
         }
-        let now = clock();
+        gateway.link.poll(now);
+        gateway.transmit()?;
+        gateway.publish_events()?;
+        gateway.publish_stats(now)?;
+        if due.beat {
+            gateway.out.beats.beat()?;
+        }
+    }
+    Ok(())
+}
+
+/// A WaitSet attachment of the gateway's loop.
+type Guard<'w, 'a> = WaitSetGuard<'w, 'a, ipc::Service>;
+
+/// What the gateway's loop sleeps on: the serial line, the command
+/// requests and the heartbeat's interval, attached to one WaitSet.
+struct Wakeups<'w, 'a> {
+    waits: &'w Waits,
+    line: Guard<'w, 'a>,
+    _requests: Guard<'w, 'a>,
+    beat: Guard<'w, 'static>,
+}
+
+/// What fired in one wake-up of the gateway's loop.
+struct Due {
+    /// The heartbeat's interval.
+    beat: bool,
+    /// Bytes came on the line.
+    bytes: bool,
+}
+
+impl<'w, 'a> Wakeups<'w, 'a> {
+    /// Attaches the line, the requests and the heartbeat to `waits`.
+    fn attach(
+        waits: &'w Waits,
+        line: &'a Readable,
+        requests: &'a Receiver<CommandRequest>,
+    ) -> anyhow::Result<Self> {
+        Ok(Self {
+            waits,
+            line: waits.attach_notification(line)?,
+            _requests: waits.attach_notification(requests)?,
+            beat: waits.attach_interval(HEARTBEAT_PERIOD)?,
+        })
+    }
+
+    /// Sleeps until something fires, at most `timeout`, and says what
+    /// fired; `None` when SIGTERM or SIGINT came.
+    fn wait(&self, timeout: Duration) -> anyhow::Result<Option<Due>> {
+        let (mut beat, mut bytes) = (false, false);
+        if !wait(self.waits, Some(timeout), |id| {
+            beat |= id.has_event_from(&self.beat);
+            bytes |= id.has_event_from(&self.line);
+        })? {
+            return Ok(None);
+        }
+        Ok(Some(Due { beat, bytes }))
+    }
+}
+
+/// What the gateway publishes: the commands' status, the sensor reports,
+/// the link counters, and its heartbeats.
+struct Outputs {
+    status: Sender<CommandStatus>,
+    reports: Sender<SensorReport>,
+    stats: Sender<LinkStats>,
+    beats: Heartbeats,
+}
+
+impl Outputs {
+    /// Opens the gateway's publishers.
+    fn open(ports: &Ports) -> anyhow::Result<Self> {
+        Ok(Self {
+            status: ports.command_status()?.sender()?,
+            reports: ports.sensor_reports()?.sender()?,
+            stats: ports.link_stats()?.sender()?,
+            beats: Heartbeats::open(ports, "serial-gateway")?,
+        })
+    }
+}
+
+/// The gateway's state between wake-ups: the serial port, the link core
+/// and what it knows of its publications.
+struct Gateway {
+    port: serialport::TTYPort,
+    out: Outputs,
+    params: RobotParams,
+    link: HostLink,
+    sent_path: PathBuf,
+    /// The record of the commands sent, see [`HostLink::sent_record`].
+    sent_file: InPlace,
+    /// What the record holds.
+    sent_saved: Option<SentRecord>,
+    decoder: FrameDecoder,
+    /// Mission time runs this many times the wall clock.
+    speed: f64,
+    /// Where mission time starts, wall clock.
+    start: Instant,
+    rx: [u8; 1024],
+    tx: [u8; MAX_FRAME],
+    /// The link counters as last published, and when (mission time).
+    stats_sent: Option<(u64, LinkStats)>,
+    /// When they are next due, as the end of the last round found them.
+    stats_due: u64,
+}
+
+impl Gateway {
+    /// The link on the open `port`, told what an earlier gateway sent, and
+    /// its record opened.
+    fn open(cfg: &MissionConfig, port: serialport::TTYPort, out: Outputs) -> anyhow::Result<Self> {
+        let params = RobotParams::THESIS;
+        let mut link = HostLink::new(HostConfig::default());
+        // What an earlier gateway sent, and where: it is never sent to a board
+        // that has reset since (see `HostLink::remember`).
+        let sent_path = cfg.state_file(SENT_FILE);
+        if let Some(before) = InPlace::read::<SentRecord>(&sent_path) {
+            tracing::info!(
+                epoch = before.epoch,
+                last_id = before.last_id,
+                "commands sent before the restart"
+            );
+            link.remember(before);
+        }
+        let sent_file = InPlace::open(&sent_path, SENT_RECORD_LEN)
+            .with_context(|| format!("opening {}", sent_path.display()))?;
+        let sent_saved = link.sent_record();
+        Ok(Self {
+            port,
+            out,
+            params,
+            link,
+            sent_path,
+            sent_file,
+            sent_saved,
+            decoder: FrameDecoder::new(),
+            speed: cfg.speed.max(0.01),
+            start: Instant::now(),
+            rx: [0u8; 1024],
+            tx: [0u8; MAX_FRAME],
+            stats_sent: None,
+            stats_due: 0,
+        })
+    }
+
+    /// Mission time now, milliseconds.
+    fn clock(&self) -> u64 {
+        (self.start.elapsed().as_secs_f64() * 1000.0 * self.speed) as u64
+    }
+
+    /// How long the loop may sleep: until the link's next timer or the
+    /// link counters are due, in wall time.
+    fn timeout(&self) -> Duration {
+        let now = self.clock();
+        let next = self.link.poll_timeout().min(self.stats_due);
+        Duration::from_secs_f64(next.saturating_sub(now) as f64 / 1000.0 / self.speed)
+    }
+
+    /// Submits the waiting requests to the link at `now`; a request of an
+    /// unknown kind is refused at once.
+    fn take_requests(
+        &mut self,
+        requests: &Receiver<CommandRequest>,
+        now: u64,
+    ) -> anyhow::Result<()> {
         requests.clear_wakeups();
         // Requests from the planner (and replays).
         while let Some(req) = requests.receive().context("receiving command requests")? {
             let _command = tracing::info_span!("command", id = req.id).entered();
-            match wire_command(&req, &params) {
+            match wire_command(&req, &self.params) {
                 Some(cmd) => {
                     tracing::debug!(?cmd, "submitted to the link");
-                    link.submit(req.id, cmd, now);
+                    self.link.submit(req.id, cmd, now);
                 }
                 None => {
                     tracing::warn!(
@@ -202,7 +335,7 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
                         kind = req.kind,
                         "refusing a request of unknown kind"
                     );
-                    status_pub.send_copy(CommandStatus {
+                    self.out.status.send_copy(CommandStatus {
                         id: req.id,
                         state: CommandState::Refused as u8,
                         reason: RefusalReason::UnknownCommand as u8,
@@ -211,24 +344,44 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
                 }
             }
         }
-        if bytes {
-            read_line(&mut port, &mut rx, &mut decoder, &mut link, now)?;
-        }
-        link.poll(now);
+        Ok(())
+    }
+
+    /// Takes the bytes waiting on the line into the link.
+    fn take_bytes(&mut self, now: u64) -> anyhow::Result<()> {
+        read_line(
+            &mut self.port,
+            &mut self.rx,
+            &mut self.decoder,
+            &mut self.link,
+            now,
+        )
+    }
+
+    /// Puts the link's frames on the line, once the record of what goes
+    /// out is written.
+    fn transmit(&mut self) -> anyhow::Result<()> {
         // What goes out is on record before it is on the line.
-        if link.sent_record() != sent_saved {
-            sent_saved = link.sent_record();
-            sent_file
-                .write(&sent_saved)
-                .with_context(|| format!("writing {}", sent_path.display()))?;
+        if self.link.sent_record() != self.sent_saved {
+            self.sent_saved = self.link.sent_record();
+            self.sent_file
+                .write(&self.sent_saved)
+                .with_context(|| format!("writing {}", self.sent_path.display()))?;
         }
-        while let Some(f) = link.poll_transmit() {
-            if let Some(n) = encode_frame(&f, &mut tx) {
-                port.write_all(&tx[..n])
+        while let Some(f) = self.link.poll_transmit() {
+            if let Some(n) = encode_frame(&f, &mut self.tx) {
+                self.port
+                    .write_all(&self.tx[..n])
                     .context("writing the serial port")?;
             }
         }
-        while let Some(ev) = link.poll_event() {
+        Ok(())
+    }
+
+    /// Publishes what the link has to tell: the commands' outcomes, the
+    /// sensor reports, and logs a board that connected or reset.
+    fn publish_events(&mut self) -> anyhow::Result<()> {
+        while let Some(ev) = self.link.poll_event() {
             match ev {
                 HostEvent::Command { id, resolution } => {
                     // The span names the command as the planner's does, so
@@ -241,10 +394,10 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
                     } else if resolution != Resolution::Accepted {
                         tracing::warn!(?resolution, "command not done");
                     }
-                    status_pub.send_copy(status_of(id, resolution))?;
+                    self.out.status.send_copy(status_of(id, resolution))?;
                 }
                 HostEvent::Report { epoch, report } => {
-                    report_pub.send_copy(SensorReport {
+                    self.out.reports.send_copy(SensorReport {
                         epoch,
                         seq: report.seq,
                         device_time_ms: report.time_ms,
@@ -267,17 +420,20 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
                 }
             }
         }
-        let stats = current_stats(&link, now);
-        if now >= next_stats_at(stats_sent, stats) {
-            stats_sent = Some((now, stats));
-            stats_pub.send_copy(stats)?;
-        }
-        stats_due = next_stats_at(stats_sent, stats);
-        if beat {
-            beats.beat()?;
-        }
+        Ok(())
     }
-    Ok(())
+
+    /// Publishes the link counters when they are due at `now` (see
+    /// [`next_stats_at`]), and notes when they are next due.
+    fn publish_stats(&mut self, now: u64) -> anyhow::Result<()> {
+        let stats = current_stats(&self.link, now);
+        if now >= next_stats_at(self.stats_sent, stats) {
+            self.stats_sent = Some((now, stats));
+            self.out.stats.send_copy(stats)?;
+        }
+        self.stats_due = next_stats_at(self.stats_sent, stats);
+        Ok(())
+    }
 }
 
 /// Takes the bytes waiting on the line into the link, frame by frame.
