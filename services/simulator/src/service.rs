@@ -2,17 +2,21 @@
 //! clock, moves bytes between the pty and the firmware core, steps the
 //! physics, and publishes the ground truth.
 
-use std::io::Write;
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::iter::Peekable;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
+use iceoryx2::prelude::{ipc, WaitSetGuard};
 use tankerino_config::{start_pose, MissionConfig, BODY_RADIUS_M};
 use tankerino_firmware::device::{Device, DeviceConfig, DeviceStats};
 use tankerino_firmware::link::MAX_FRAME;
+use tankerino_ipc_types::channel::{Receiver, Sender};
 use tankerino_ipc_types::open::{create_node, Heartbeats, Ports, HEARTBEAT_PERIOD};
-use tankerino_ipc_types::wake::{wait, waitset};
-use tankerino_ipc_types::GroundTruth;
-use tankerino_map::encode_png;
+use tankerino_ipc_types::wake::{wait, waitset, Waits};
+use tankerino_ipc_types::{GroundTruth, Pose};
+use tankerino_map::{encode_png, GridMap};
 use tankerino_model::sensors::ULTRASONIC_RADIUS_M;
 
 use crate::board::SimBoard;
@@ -59,214 +63,424 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
     let map = cfg
         .load_map()
         .with_context(|| format!("loading map {}", cfg.map))?;
-    let (sx, sy, stheta) =
+    let start =
         start_pose(&map, cfg.cut_width_m).context("the map has no place where the mower fits")?;
     let world = World::new(map.clone());
-    let mut truth = Truth::new(map, cfg.cut_width_m, (sx, sy));
-    let noise = NoiseModel::for_level(cfg.noise);
-    let physics = Physics {
-        chassis: Chassis::thesis(BODY_RADIUS_M),
-        noise,
-        world: &world,
-    };
-    let faults = FaultSpec::parse(&cfg.faults).map_err(|e| anyhow::anyhow!("--faults: {e}"))?;
-    let mut to_robot = FaultyLine::new(faults.to_robot, cfg.seed ^ 0x7472).with_baud(BAUD);
-    let mut to_host = FaultyLine::new(faults.to_host, cfg.seed ^ 0x6873).with_baud(BAUD);
-    let mut resets = faults.resets_ms.iter().copied().peekable();
-    let device_cfg = DeviceConfig::new(new_epoch());
-    let mut device = Device::new(device_cfg);
-    // The device's clock counts from its boot; the simulator's from its start.
-    let mut boot_ms = 0u64;
-    let mut reset_count = 0u32;
-    // Counters of earlier boots (a reset clears the device's own).
-    let mut earlier = DeviceStats::default();
-    let mut deadman_trips_seen = 0u32;
-    let mut deadman_latency_max_ms = 0u64;
-    let mut board = SimBoard {
-        state: RobotState {
-            x: sx,
-            y: sy,
-            theta: stheta,
-            ..Default::default()
-        },
-        duty: (0, 0),
-        world: &world,
-        noise,
-        rng: NoiseSource::new(cfg.seed),
-        ticks_per_m: f64::from(device_cfg.params.ticks_per_m),
-        sensor_radius: ULTRASONIC_RADIUS_M,
-        lidar_angle_mdeg: 0,
-        ultrasonic_cache: None,
-    };
+    let robot = Robot::new(cfg, &world, map, start)?;
+    let pty = open_pty(cfg, robot.device.epoch())?;
+    let iox = cfg.iox_config()?;
+    let node = create_node("simulator", &iox)?;
+    let ports = Ports::new(&node);
+    let (mut sim, poses) = Simulator::open(cfg, robot, &ports)?;
+    // Simulated time advances one control period at a time, paced at
+    // `speed` times the wall clock; between periods the loop sleeps, and
+    // wakes for poses (the localization error against the truth) and for
+    // its heartbeat, which is in wall time whatever the speed.
+    let waits = waitset()?;
+    let wakeups = Wakeups::attach(&waits, &poses)?;
+    sim.beats.beat()?;
+    while sim.next_period(&wakeups, &poses)? {
+        sim.robot.reset_if_due(sim.sim_ms);
+        sim.step_device(&pty);
+        sim.step_physics();
+        sim.log_executions()?;
+        sim.transmit(&pty);
+        sim.take_poses(&poses);
+        sim.publish_truth()?;
+    }
+    sim.shutdown(cfg)
+}
 
+/// Opens the pseudo-terminal the serial gateway talks to, at the mission's
+/// serial device, and says so.
+fn open_pty(cfg: &MissionConfig, epoch: u32) -> anyhow::Result<Pty> {
     let pty = Pty::open(&cfg.serial_device).with_context(|| {
         format!(
             "opening a pseudo-terminal at {}",
             cfg.serial_device.display()
         )
     })?;
-    tracing::info!(terminal = %pty.terminal().display(), link = %cfg.serial_device.display(), epoch = device.epoch(), "robot simulated behind a pty");
+    tracing::info!(terminal = %pty.terminal().display(), link = %cfg.serial_device.display(), epoch, "robot simulated behind a pty");
+    Ok(pty)
+}
 
-    let iox = cfg.iox_config()?;
-    let node = create_node("simulator", &iox)?;
-    let ports = Ports::new(&node);
-    let truth_pub = ports.ground_truth()?.sender()?;
-    let pose_sub = ports.pose()?.receiver()?;
-    let mut beats = Heartbeats::open(&ports, "simulator")?;
-    let mut exec_log = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(cfg.state_file("executions.log"))
-        .context("opening the execution log")?;
+/// A WaitSet attachment of the simulator's loop.
+type Guard<'w, 'a> = WaitSetGuard<'w, 'a, ipc::Service>;
 
-    let mut truth_path = std::io::BufWriter::new(
-        std::fs::File::create(cfg.state_file(TRUTH_PATH_FILE))
-            .context("creating the true path file")?,
-    );
-    writeln!(truth_path, "sim_ms,x,y,theta").context("writing the true path")?;
-    let speed = cfg.speed.max(0.01);
-    let wall_start = Instant::now();
-    let mut sim_ms: u64 = 0;
-    let mut in_contact = false;
-    let mut rx = [0u8; 4096];
-    let mut tx = [0u8; MAX_FRAME];
-    let mut next_truth_ms = 0;
-    let mut truth_sent: Option<GroundTruth> = None;
-    let dt = CONTROL_PERIOD_MS as f64 / 1000.0;
-    // Simulated time advances one control period at a time, paced at
-    // `speed` times the wall clock; between periods the loop sleeps, and
-    // wakes for poses (the localization error against the truth) and for
-    // its heartbeat, which is in wall time whatever the speed.
-    let waits = waitset()?;
-    let poses_ready = waits.attach_notification(&pose_sub)?;
-    let beat_tick = waits.attach_interval(HEARTBEAT_PERIOD)?;
-    beats.beat()?;
-    'mission: loop {
-        sim_ms += CONTROL_PERIOD_MS;
-        let due = wall_start + Duration::from_secs_f64(sim_ms as f64 / 1000.0 / speed);
-        loop {
-            let left = due.saturating_duration_since(Instant::now());
-            let (mut beat, mut poses) = (false, false);
-            if !wait(&waits, Some(left), |id| {
-                beat |= id.has_event_from(&beat_tick);
-                poses |= id.has_event_from(&poses_ready);
-            })? {
-                break 'mission;
-            }
-            if beat {
-                beats.beat().context("publishing heartbeat")?;
-            }
-            if poses {
-                pose_sub.clear_wakeups();
-            }
-            if left.is_zero() || Instant::now() >= due {
-                break;
-            }
+/// What the simulator's loop sleeps on between control periods: the poses
+/// and the heartbeat's interval, attached to one WaitSet.
+struct Wakeups<'w, 'a> {
+    waits: &'w Waits,
+    poses: Guard<'w, 'a>,
+    beat: Guard<'w, 'static>,
+}
+
+/// What fired in one wake-up of the simulator's loop.
+struct Due {
+    /// The heartbeat's interval.
+    beat: bool,
+    /// Poses came.
+    poses: bool,
+}
+
+impl<'w, 'a> Wakeups<'w, 'a> {
+    /// Attaches the poses and the heartbeat to `waits`.
+    fn attach(waits: &'w Waits, poses: &'a Receiver<Pose>) -> anyhow::Result<Self> {
+        Ok(Self {
+            waits,
+            poses: waits.attach_notification(poses)?,
+            beat: waits.attach_interval(HEARTBEAT_PERIOD)?,
+        })
+    }
+
+    /// Sleeps until something fires, at most `timeout`, and says what
+    /// fired; `None` when SIGTERM or SIGINT came.
+    fn wait(&self, timeout: Duration) -> anyhow::Result<Option<Due>> {
+        let (mut beat, mut poses) = (false, false);
+        if !wait(self.waits, Some(timeout), |id| {
+            beat |= id.has_event_from(&self.beat);
+            poses |= id.has_event_from(&self.poses);
+        })? {
+            return Ok(None);
         }
-        if resets.peek().is_some_and(|&t| sim_ms >= t) {
-            resets.next();
+        Ok(Some(Due { beat, poses }))
+    }
+}
+
+/// The simulated robot: its board (the firmware's device core on the
+/// simulated hardware), the physics, the faulty line both ways, the board
+/// resets to inject, and the ground truth kept of it all.
+struct Robot<'w> {
+    truth: Truth,
+    physics: Physics<'w>,
+    to_robot: FaultyLine,
+    to_host: FaultyLine,
+    /// When the board resets, simulated ms, ascending.
+    resets: Peekable<std::vec::IntoIter<u64>>,
+    device: Device,
+    /// The device's clock counts from its boot; the simulator's from its start.
+    boot_ms: u64,
+    reset_count: u32,
+    /// Counters of earlier boots (a reset clears the device's own).
+    earlier: DeviceStats,
+    deadman_trips_seen: u32,
+    deadman_latency_max_ms: u64,
+    board: SimBoard<'w>,
+    /// Whether the body was against an obstacle after the last physics step.
+    in_contact: bool,
+}
+
+impl<'w> Robot<'w> {
+    /// A robot at `start` (x, y, theta) in `world`, whose map is `map`,
+    /// with the mission's noise, faults and seed.
+    fn new(
+        cfg: &MissionConfig,
+        world: &'w World,
+        map: GridMap,
+        (sx, sy, stheta): (f64, f64, f64),
+    ) -> anyhow::Result<Self> {
+        let truth = Truth::new(map, cfg.cut_width_m, (sx, sy));
+        let noise = NoiseModel::for_level(cfg.noise);
+        let physics = Physics {
+            chassis: Chassis::thesis(BODY_RADIUS_M),
+            noise,
+            world,
+        };
+        let faults = FaultSpec::parse(&cfg.faults).map_err(|e| anyhow::anyhow!("--faults: {e}"))?;
+        let to_robot = FaultyLine::new(faults.to_robot, cfg.seed ^ 0x7472).with_baud(BAUD);
+        let to_host = FaultyLine::new(faults.to_host, cfg.seed ^ 0x6873).with_baud(BAUD);
+        let resets = faults.resets_ms.into_iter().peekable();
+        let device_cfg = DeviceConfig::new(new_epoch());
+        let device = Device::new(device_cfg);
+        let board = SimBoard {
+            state: RobotState {
+                x: sx,
+                y: sy,
+                theta: stheta,
+                ..Default::default()
+            },
+            duty: (0, 0),
+            world,
+            noise,
+            rng: NoiseSource::new(cfg.seed),
+            ticks_per_m: f64::from(device_cfg.params.ticks_per_m),
+            sensor_radius: ULTRASONIC_RADIUS_M,
+            lidar_angle_mdeg: 0,
+            ultrasonic_cache: None,
+        };
+        Ok(Self {
+            truth,
+            physics,
+            to_robot,
+            to_host,
+            resets,
+            device,
+            boot_ms: 0,
+            reset_count: 0,
+            earlier: DeviceStats::default(),
+            deadman_trips_seen: 0,
+            deadman_latency_max_ms: 0,
+            board,
+            in_contact: false,
+        })
+    }
+
+    /// Resets the board when the next injected reset is due at `sim_ms`.
+    fn reset_if_due(&mut self, sim_ms: u64) {
+        if self.resets.peek().is_some_and(|&t| sim_ms >= t) {
+            self.resets.next();
             // The board resets: the motors stop, the firmware forgets
             // everything, the encoders count from zero, a new epoch.
-            let s = device.stats();
-            earlier.duplicates += s.duplicates;
-            earlier.deadman_trips += s.deadman_trips;
-            device = Device::new(DeviceConfig::new(new_epoch()));
-            boot_ms = sim_ms;
-            deadman_trips_seen = 0;
-            board.duty = (0, 0);
-            board.state.wheel_left = 0.0;
-            board.state.wheel_right = 0.0;
-            board.lidar_angle_mdeg = 0;
-            reset_count += 1;
+            let s = self.device.stats();
+            self.earlier.duplicates += s.duplicates;
+            self.earlier.deadman_trips += s.deadman_trips;
+            self.device = Device::new(DeviceConfig::new(new_epoch()));
+            self.boot_ms = sim_ms;
+            self.deadman_trips_seen = 0;
+            self.board.duty = (0, 0);
+            self.board.state.wheel_left = 0.0;
+            self.board.state.wheel_right = 0.0;
+            self.board.lidar_angle_mdeg = 0;
+            self.reset_count += 1;
             tracing::warn!(
                 sim_s = sim_ms / 1000,
-                epoch = device.epoch(),
+                epoch = self.device.epoch(),
                 "board reset injected"
             );
         }
-        let device_ms = sim_ms - boot_ms;
-        let n = pty.read_available(&mut rx);
-        to_robot.push(&rx[..n], sim_ms);
-        let bytes = to_robot.pull(sim_ms);
-        device.handle_bytes(&bytes, device_ms, &mut board);
-        device.tick(device_ms, &mut board);
-        let trips = device.stats().deadman_trips;
-        if trips > deadman_trips_seen {
-            deadman_trips_seen = trips;
-            deadman_latency_max_ms =
-                deadman_latency_max_ms.max(device_ms - device.last_host_frame_ms());
+    }
+
+    /// The ground truth at `sim_ms`.
+    fn ground_truth(&self, sim_ms: u64) -> GroundTruth {
+        let truth = &self.truth;
+        let (rms, max) = truth.pose_errors();
+        let (executions, twice) = truth.executions();
+        GroundTruth {
+            sim_time_ms: sim_ms,
+            x: self.board.state.x,
+            y: self.board.state.y,
+            theta: self.board.state.theta,
+            reachable_cells: truth.reachable_count(),
+            mowed_cells: truth.mowed_count(),
+            collisions: truth.collisions,
+            outside_area_cells: truth.outside_count(),
+            path_length_m: truth.path_length_m,
+            turns: truth.turns.turns(),
+            executions,
+            executed_twice: twice,
+            pose_rms_error_m: rms,
+            pose_max_error_m: max,
+            resets: self.reset_count,
+            duplicates_suppressed: self.earlier.duplicates + self.device.stats().duplicates,
+            deadman_trips: self.earlier.deadman_trips + self.device.stats().deadman_trips,
+            deadman_latency_max_ms: self.deadman_latency_max_ms,
+            faults_injected: [self.to_robot.stats(), self.to_host.stats()]
+                .iter()
+                .map(|s| s.dropped + s.corrupted + s.duplicated + s.reordered + s.split)
+                .sum(),
         }
-        let step = physics.step(&mut board.state, board.duty, dt, &mut board.rng, in_contact);
-        in_contact = step.in_contact;
-        truth.observe(sim_ms, &board.state, step.moved, step.new_contact);
-        while let Some(id) = device.poll_executed() {
-            truth.executed(id);
+    }
+}
+
+/// The simulator's shell around the [`Robot`]: the ports it sends on, its
+/// files, and simulated time paced against the wall clock. The pty is
+/// `run`'s: dropping it removes its link, the last thing the simulator
+/// does, after its node is gone.
+struct Simulator<'w> {
+    robot: Robot<'w>,
+    truth_pub: Sender<GroundTruth>,
+    beats: Heartbeats,
+    /// One `epoch id sim_ms` line per command the board executed.
+    exec_log: File,
+    /// [`TRUTH_PATH_FILE`].
+    truth_path: BufWriter<File>,
+    /// Simulated time runs this many times the wall clock.
+    speed: f64,
+    /// When simulated time started, wall clock.
+    wall_start: Instant,
+    /// Simulated time, ms.
+    sim_ms: u64,
+    rx: [u8; 4096],
+    tx: [u8; MAX_FRAME],
+    /// When the ground truth is next taken, simulated ms.
+    next_truth_ms: u64,
+    /// The ground truth last published.
+    truth_sent: Option<GroundTruth>,
+}
+
+impl<'w> Simulator<'w> {
+    /// Opens the ports, the execution log and the true path file around
+    /// `robot`. The subscription to the poses is returned apart, since the
+    /// WaitSet's guard borrows it.
+    fn open(
+        cfg: &MissionConfig,
+        robot: Robot<'w>,
+        ports: &Ports,
+    ) -> anyhow::Result<(Self, Receiver<Pose>)> {
+        let truth_pub = ports.ground_truth()?.sender()?;
+        let pose_sub = ports.pose()?.receiver()?;
+        let beats = Heartbeats::open(ports, "simulator")?;
+        let exec_log = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(cfg.state_file("executions.log"))
+            .context("opening the execution log")?;
+
+        let mut truth_path = std::io::BufWriter::new(
+            std::fs::File::create(cfg.state_file(TRUTH_PATH_FILE))
+                .context("creating the true path file")?,
+        );
+        writeln!(truth_path, "sim_ms,x,y,theta").context("writing the true path")?;
+        let sim = Self {
+            robot,
+            truth_pub,
+            beats,
+            exec_log,
+            truth_path,
+            speed: cfg.speed.max(0.01),
+            wall_start: Instant::now(),
+            sim_ms: 0,
+            rx: [0u8; 4096],
+            tx: [0u8; MAX_FRAME],
+            next_truth_ms: 0,
+            truth_sent: None,
+        };
+        Ok((sim, pose_sub))
+    }
+
+    /// Advances simulated time by one control period and sleeps until its
+    /// time has come on the wall clock, beating and clearing the poses'
+    /// wake-ups meanwhile. `false` when SIGTERM or SIGINT came.
+    fn next_period(&mut self, wakeups: &Wakeups, poses: &Receiver<Pose>) -> anyhow::Result<bool> {
+        self.sim_ms += CONTROL_PERIOD_MS;
+        let due =
+            self.wall_start + Duration::from_secs_f64(self.sim_ms as f64 / 1000.0 / self.speed);
+        loop {
+            let left = due.saturating_duration_since(Instant::now());
+            let Some(fired) = wakeups.wait(left)? else {
+                return Ok(false);
+            };
+            if fired.beat {
+                self.beats.beat().context("publishing heartbeat")?;
+            }
+            if fired.poses {
+                poses.clear_wakeups();
+            }
+            if left.is_zero() || Instant::now() >= due {
+                return Ok(true);
+            }
+        }
+    }
+
+    /// Passes the bytes from the pty through the line to the device, runs
+    /// the firmware's control step, and notes a deadman trip's latency.
+    fn step_device(&mut self, pty: &Pty) {
+        let r = &mut self.robot;
+        let sim_ms = self.sim_ms;
+        let device_ms = sim_ms - r.boot_ms;
+        let n = pty.read_available(&mut self.rx);
+        r.to_robot.push(&self.rx[..n], sim_ms);
+        let bytes = r.to_robot.pull(sim_ms);
+        r.device.handle_bytes(&bytes, device_ms, &mut r.board);
+        r.device.tick(device_ms, &mut r.board);
+        let trips = r.device.stats().deadman_trips;
+        if trips > r.deadman_trips_seen {
+            r.deadman_trips_seen = trips;
+            r.deadman_latency_max_ms = r
+                .deadman_latency_max_ms
+                .max(device_ms - r.device.last_host_frame_ms());
+        }
+    }
+
+    /// Moves the robot one control period under the duties the firmware
+    /// set, and shows the truth where it went.
+    fn step_physics(&mut self) {
+        let r = &mut self.robot;
+        let dt = CONTROL_PERIOD_MS as f64 / 1000.0;
+        let step = r.physics.step(
+            &mut r.board.state,
+            r.board.duty,
+            dt,
+            &mut r.board.rng,
+            r.in_contact,
+        );
+        r.in_contact = step.in_contact;
+        r.truth
+            .observe(self.sim_ms, &r.board.state, step.moved, step.new_contact);
+    }
+
+    /// Tells the truth the commands the board executed, and logs them.
+    fn log_executions(&mut self) -> anyhow::Result<()> {
+        let r = &mut self.robot;
+        while let Some(id) = r.device.poll_executed() {
+            r.truth.executed(id);
             // One write per line: a kill leaves no line half written.
-            let line = format!("{} {} {}\n", device.epoch(), id, sim_ms);
-            exec_log
+            let line = format!("{} {} {}\n", r.device.epoch(), id, self.sim_ms);
+            self.exec_log
                 .write_all(line.as_bytes())
                 .context("writing the execution log")?;
         }
-        while let Some(len) = device.poll_transmit(&mut tx) {
-            to_host.push(&tx[..len], sim_ms);
+        Ok(())
+    }
+
+    /// Passes the frames the device sends through the line to the pty.
+    fn transmit(&mut self, pty: &Pty) {
+        let r = &mut self.robot;
+        while let Some(len) = r.device.poll_transmit(&mut self.tx) {
+            r.to_host.push(&self.tx[..len], self.sim_ms);
         }
-        let out = to_host.pull(sim_ms);
+        let out = r.to_host.pull(self.sim_ms);
         if !out.is_empty() {
             pty.write_frame(&out);
         }
-        while let Ok(Some(pose)) = pose_sub.receive() {
-            if pose.epoch == device.epoch() {
-                truth.estimate(pose.device_time_ms + boot_ms, pose.x, pose.y);
+    }
+
+    /// Tells the truth the estimated poses of the board's current epoch.
+    fn take_poses(&mut self, poses: &Receiver<Pose>) {
+        let r = &mut self.robot;
+        while let Ok(Some(pose)) = poses.receive() {
+            if pose.epoch == r.device.epoch() {
+                r.truth
+                    .estimate(pose.device_time_ms + r.boot_ms, pose.x, pose.y);
             }
         }
-        if sim_ms >= next_truth_ms {
-            next_truth_ms = sim_ms + TRUTH_PERIOD_MS;
-            let (rms, max) = truth.pose_errors();
-            let (executions, twice) = truth.executions();
-            let gt = GroundTruth {
-                sim_time_ms: sim_ms,
-                x: board.state.x,
-                y: board.state.y,
-                theta: board.state.theta,
-                reachable_cells: truth.reachable_count(),
-                mowed_cells: truth.mowed_count(),
-                collisions: truth.collisions,
-                outside_area_cells: truth.outside_count(),
-                path_length_m: truth.path_length_m,
-                turns: truth.turns.turns(),
-                executions,
-                executed_twice: twice,
-                pose_rms_error_m: rms,
-                pose_max_error_m: max,
-                resets: reset_count,
-                duplicates_suppressed: earlier.duplicates + device.stats().duplicates,
-                deadman_trips: earlier.deadman_trips + device.stats().deadman_trips,
-                deadman_latency_max_ms,
-                faults_injected: [to_robot.stats(), to_host.stats()]
-                    .iter()
-                    .map(|s| s.dropped + s.corrupted + s.duplicated + s.reordered + s.split)
-                    .sum(),
-            };
-            let due = truth_sent.is_none_or(|last| {
+    }
+
+    /// Every [`TRUTH_PERIOD_MS`], takes the ground truth, publishes it when
+    /// it changed or [`TRUTH_REPEAT_MS`] passed, and writes the true path.
+    fn publish_truth(&mut self) -> anyhow::Result<()> {
+        let sim_ms = self.sim_ms;
+        if sim_ms >= self.next_truth_ms {
+            self.next_truth_ms = sim_ms + TRUTH_PERIOD_MS;
+            let gt = self.robot.ground_truth(sim_ms);
+            let due = self.truth_sent.is_none_or(|last| {
                 truth_changed(&last, &gt) || sim_ms >= last.sim_time_ms + TRUTH_REPEAT_MS
             });
             if due {
-                truth_sent = Some(gt);
-                truth_pub.send_copy(gt).context("publishing ground truth")?;
+                self.truth_sent = Some(gt);
+                self.truth_pub
+                    .send_copy(gt)
+                    .context("publishing ground truth")?;
             }
+            let state = &self.robot.board.state;
             writeln!(
-                truth_path,
+                self.truth_path,
                 "{sim_ms},{:.4},{:.4},{:.4}",
-                board.state.x, board.state.y, board.state.theta
+                state.x, state.y, state.theta
             )
             .context("writing the true path")?;
         }
+        Ok(())
     }
-    tracing::info!(sim_s = sim_ms / 1000, "simulator stopping");
-    truth_path.flush().context("writing the true path")?;
-    let mowed = cfg.state_file(MOWED_FILE);
-    if let Err(e) = std::fs::write(&mowed, encode_png(&truth.mowed_map())) {
-        tracing::warn!(file = %mowed.display(), "cannot write the mowed map: {e}");
+
+    /// Flushes the true path and writes the mowed map.
+    fn shutdown(mut self, cfg: &MissionConfig) -> anyhow::Result<()> {
+        tracing::info!(sim_s = self.sim_ms / 1000, "simulator stopping");
+        self.truth_path.flush().context("writing the true path")?;
+        let mowed = cfg.state_file(MOWED_FILE);
+        if let Err(e) = std::fs::write(&mowed, encode_png(&self.robot.truth.mowed_map())) {
+            tracing::warn!(file = %mowed.display(), "cannot write the mowed map: {e}");
+        }
+        Ok(())
     }
-    Ok(())
 }
