@@ -8,14 +8,16 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
+use iceoryx2::prelude::{ipc, WaitSetGuard};
 use serde::{Deserialize, Serialize};
 use tankerino_config::{write_atomic, MissionConfig};
-use tankerino_coverage::mission_planner_by_name;
+use tankerino_coverage::{mission_planner_by_name, PlanError};
+use tankerino_ipc_types::channel::{Receiver, Sender, SliceReceiver, SliceSender};
 use tankerino_ipc_types::open::{create_node, Heartbeats, Ports, HEARTBEAT_PERIOD};
-use tankerino_ipc_types::wake::{wait, waitset, wake_pair};
+use tankerino_ipc_types::wake::{wait, waitset, wake_pair, Waits, WakeUp, Waker};
 use tankerino_ipc_types::{
-    CommandRequest, FixedText, MissionState, MissionStatus, OperatorAction, PathHeader, PathPoint,
-    MAX_PATH_POINTS,
+    CommandRequest, CommandStatus, FixedText, MissionState, MissionStatus, OperatorAction,
+    OperatorCommand, PathHeader, PathPoint, Pose, ServiceTable, TileHeader, MAX_PATH_POINTS,
 };
 use tankerino_map::safety::SafetyPolicy;
 use tankerino_map::tiles::{GridAssembler, MapGeometry, TileRect};
@@ -126,6 +128,66 @@ fn log_line(log: &mut std::fs::File, line: &str) -> anyhow::Result<()> {
 
 /// Runs the planner until SIGTERM or SIGINT.
 pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
+    let loaded = load(cfg)?;
+    let iox = cfg.iox_config()?;
+    let node = create_node("planner", &iox)?;
+    let ports = Ports::new(&node);
+    let inputs = Inputs::open(&ports)?;
+    let (mut planner, plan_ready) = Planner::open(cfg, loaded, &ports)?;
+    planner.ask_again_after_restart()?;
+    // The loop sleeps until an input comes, the plan is ready, or a timer
+    // (its own or the mission's) is due.
+    let waits = waitset()?;
+    let wakeups = Wakeups::attach(&waits, &inputs, &plan_ready)?;
+    planner.beats.beat()?;
+    let mut first = true;
+    loop {
+        let Some(mut due) = wakeups.wait(planner.timeout())? else {
+            break;
+        };
+        // The status goes out in the first round whatever fired.
+        due.status |= std::mem::take(&mut first);
+        inputs.clear_wakeups();
+        plan_ready.clear();
+        let now = planner.clock();
+        let mut outputs = planner.take_inputs(&inputs, now)?;
+        planner.apply_autostart(now, &mut outputs);
+        if due.reask {
+            planner.ask_again()?;
+        }
+        planner.take_plans(&mut outputs);
+        outputs.extend(planner.mission.poll(now, &mut planner.ids));
+        planner.carry_out(outputs)?;
+        planner.save_autopilot()?;
+        planner.save_and_publish_plan()?;
+        planner.publish_status(due.status)?;
+        if due.beat {
+            planner.beats.beat()?;
+        }
+    }
+    Ok(())
+}
+
+/// The plan and its progress, in the state directory.
+const PLAN_FILE: &str = "plan.json";
+/// The requests not answered yet, in the state directory.
+const UNRESOLVED_FILE: &str = "unresolved.json";
+
+/// What the planner starts from: the mission (with the saved plan, if it
+/// is the same planner's) and what earlier runs left.
+struct Loaded {
+    mission: Mission,
+    /// 1 when the mission resumed a saved plan, else 0.
+    resumes: u32,
+    ids: PersistentIds,
+    /// Requests whose outcome this planner has not heard yet.
+    unresolved: BTreeMap<u64, CommandRequest>,
+    /// The command log, opened to append.
+    log: std::fs::File,
+}
+
+/// Loads what the planner starts from (see [`Loaded`]).
+fn load(cfg: &MissionConfig) -> anyhow::Result<Loaded> {
     let planner = mission_planner_by_name(&cfg.planner)
         .with_context(|| format!("unknown planner `{}`", cfg.planner))?;
     let mut mission = Mission::new(planner, cfg.cut_width_m);
@@ -134,7 +196,7 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
             SafetyPolicy::for_mower(cfg.cut_width_m, tankerino_config::CONTACT_TOLERANCE_M)
         }),
     );
-    let plan_path = cfg.state_file("plan.json");
+    let plan_path = cfg.state_file(PLAN_FILE);
     let mut resumes = 0;
     match std::fs::read(&plan_path) {
         Ok(bytes) => match serde_json::from_slice::<SavedPlan>(&bytes) {
@@ -153,12 +215,12 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
         Err(e) => return Err(e).with_context(|| format!("reading {}", plan_path.display())),
     }
-    let mut ids = PersistentIds::open(&cfg.state_file("command-ids"))?;
+    let ids = PersistentIds::open(&cfg.state_file("command-ids"))?;
     // Requests whose outcome this planner has not heard yet, persisted
     // before each is published: a restarted planner asks again for them
     // (same IDs, so nothing runs twice) and hears how they ended.
-    let unresolved_path = cfg.state_file("unresolved.json");
-    let mut unresolved: BTreeMap<u64, CommandRequest> = match std::fs::read(&unresolved_path) {
+    let unresolved_path = cfg.state_file(UNRESOLVED_FILE);
+    let unresolved: BTreeMap<u64, CommandRequest> = match std::fs::read(&unresolved_path) {
         Ok(bytes) => match serde_json::from_slice::<Vec<(u64, u8, u32)>>(&bytes) {
             Ok(v) => v
                 .into_iter()
@@ -172,149 +234,334 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => BTreeMap::new(),
         Err(e) => return Err(e).with_context(|| format!("reading {}", unresolved_path.display())),
     };
-    let save_unresolved = |u: &BTreeMap<u64, CommandRequest>| -> anyhow::Result<()> {
-        let v: Vec<(u64, u8, u32)> = u.values().map(|r| (r.id, r.kind, r.value)).collect();
-        write_atomic(
-            &unresolved_path,
-            &serde_json::to_vec(&v).expect("requests serialise"),
-        )
-        .with_context(|| format!("saving {}", unresolved_path.display()))
-    };
-    let mut log = std::fs::OpenOptions::new()
+    let log = std::fs::OpenOptions::new()
         .create(true)
         .append(true)
         .open(cfg.state_file("commands.log"))
         .context("opening the command log")?;
+    Ok(Loaded {
+        mission,
+        resumes,
+        ids,
+        unresolved,
+        log,
+    })
+}
 
-    let iox = cfg.iox_config()?;
-    let node = create_node("planner", &iox)?;
-    let ports = Ports::new(&node);
-    let tiles = ports.map_tiles()?.receiver()?;
-    let poses = ports.pose()?.receiver()?;
-    let statuses = ports.command_status()?.receiver()?;
-    let operator = ports.operator_commands()?.receiver()?;
-    let table = ports.service_table()?.receiver()?;
-    let mut safe_stopped = false;
-    let requests = ports.command_requests()?.sender()?;
-    let mission_pub = ports.mission_status()?.sender()?;
-    let path_pub = ports.plan_path()?.sender(MAX_PATH_POINTS)?;
-    let mut beats = Heartbeats::open(&ports, "planner")?;
+/// A WaitSet attachment of the planner's loop.
+type Guard<'w, 'a> = WaitSetGuard<'w, 'a, ipc::Service>;
 
-    let speed = cfg.speed.max(0.01);
-    let start = Instant::now();
-    let clock = || (start.elapsed().as_secs_f64() * 1000.0 * speed) as u64;
-    let mut assembler = MapAssembler::new();
-    // The autopilot's state survives a restart of the planner: a planner
-    // that dies while mowing goes on mowing when it is back.
-    let autopilot_path = cfg.state_file("autopilot");
-    let mut autostart = match std::fs::read_to_string(&autopilot_path) {
-        Ok(s) => s.trim() == "on",
-        Err(_) => cfg.autostart,
-    };
-    let mut autopilot_saved: Option<bool> = None;
-    let mut plan_revision = 0u64;
-    let mut publish_plan = !mission.plan().0.is_empty();
-    let mut save_plan = false;
-    let (plan_tx, plan_rx) = std::sync::mpsc::channel();
-    // The planning thread wakes the loop when its plan is ready.
-    let (plan_waker, plan_ready) = wake_pair().context("creating the planner's wake-up")?;
-    for r in unresolved.values() {
-        tracing::info!(
-            id = r.id,
-            "asking again for a request made before the restart"
-        );
-        requests
-            .send_copy(*r)
-            .context("publishing a command request")?;
+/// What the planner's loop receives: the map tiles, the poses, the
+/// commands' status, the operator's commands and the service table. Kept
+/// apart from [`Planner`], since the WaitSet's guards borrow them while the
+/// loop changes the planner.
+struct Inputs {
+    tiles: SliceReceiver<u8, TileHeader>,
+    poses: Receiver<Pose>,
+    statuses: Receiver<CommandStatus>,
+    operator: Receiver<OperatorCommand>,
+    table: Receiver<ServiceTable>,
+}
+
+impl Inputs {
+    /// Opens the planner's subscriptions.
+    fn open(ports: &Ports) -> anyhow::Result<Self> {
+        Ok(Self {
+            tiles: ports.map_tiles()?.receiver()?,
+            poses: ports.pose()?.receiver()?,
+            statuses: ports.command_status()?.receiver()?,
+            operator: ports.operator_commands()?.receiver()?,
+            table: ports.service_table()?.receiver()?,
+        })
     }
-    // The loop sleeps until an input comes, the plan is ready, or a timer
-    // (its own or the mission's) is due.
-    let waits = waitset()?;
-    let _inputs = [
-        waits.attach_notification(&tiles)?,
-        waits.attach_notification(&poses)?,
-        waits.attach_notification(&statuses)?,
-        waits.attach_notification(&operator)?,
-        waits.attach_notification(&table)?,
-        waits.attach_notification(&plan_ready)?,
-    ];
-    let beat_tick = waits.attach_interval(HEARTBEAT_PERIOD)?;
-    let status_tick = waits.attach_interval(STATUS_EVERY)?;
-    // Requests still unanswered after a while are asked for again (same ID:
-    // the gateway or the firmware answers from what it knows).
-    let reask_tick = waits.attach_interval(UNANSWERED_REASK)?;
-    beats.beat()?;
-    let mut first = true;
-    let mut last_status: Option<MissionStatus> = None;
-    loop {
-        let (mut beat, mut status_due, mut reask) = (false, std::mem::take(&mut first), false);
-        // Mission time runs `speed` times the wall clock.
-        let timeout = mission
-            .poll_timeout()
-            .map(|t| Duration::from_secs_f64(t.saturating_sub(clock()) as f64 / 1000.0 / speed));
-        let go_on = wait(&waits, timeout, |id| {
-            beat |= id.has_event_from(&beat_tick);
-            status_due |= id.has_event_from(&status_tick);
-            reask |= id.has_event_from(&reask_tick);
+
+    /// Consumes the wake-ups of every input (before their samples are
+    /// taken).
+    fn clear_wakeups(&self) {
+        self.tiles.clear_wakeups();
+        self.poses.clear_wakeups();
+        self.statuses.clear_wakeups();
+        self.operator.clear_wakeups();
+        self.table.clear_wakeups();
+    }
+}
+
+/// What the planner's loop sleeps on: its inputs, the planning thread's
+/// wake-up and its interval timers, attached to one WaitSet.
+struct Wakeups<'w, 'a> {
+    waits: &'w Waits,
+    _inputs: [Guard<'w, 'a>; 6],
+    beat: Guard<'w, 'static>,
+    status: Guard<'w, 'static>,
+    /// Requests still unanswered after a while are asked for again (same
+    /// ID: the gateway or the firmware answers from what it knows).
+    reask: Guard<'w, 'static>,
+}
+
+/// The timers of the planner's loop that fired in one wake-up.
+struct Due {
+    beat: bool,
+    status: bool,
+    reask: bool,
+}
+
+impl<'w, 'a> Wakeups<'w, 'a> {
+    /// Attaches the inputs, the plan's wake-up and the timers to `waits`.
+    fn attach(
+        waits: &'w Waits,
+        inputs: &'a Inputs,
+        plan_ready: &'a WakeUp,
+    ) -> anyhow::Result<Self> {
+        Ok(Self {
+            waits,
+            _inputs: [
+                waits.attach_notification(&inputs.tiles)?,
+                waits.attach_notification(&inputs.poses)?,
+                waits.attach_notification(&inputs.statuses)?,
+                waits.attach_notification(&inputs.operator)?,
+                waits.attach_notification(&inputs.table)?,
+                waits.attach_notification(plan_ready)?,
+            ],
+            beat: waits.attach_interval(HEARTBEAT_PERIOD)?,
+            status: waits.attach_interval(STATUS_EVERY)?,
+            reask: waits.attach_interval(UNANSWERED_REASK)?,
+        })
+    }
+
+    /// Sleeps until something fires, at most `timeout`, and says which
+    /// timers fired; `None` when SIGTERM or SIGINT came.
+    fn wait(&self, timeout: Option<Duration>) -> anyhow::Result<Option<Due>> {
+        let (mut beat, mut status, mut reask) = (false, false, false);
+        let go_on = wait(self.waits, timeout, |id| {
+            beat |= id.has_event_from(&self.beat);
+            status |= id.has_event_from(&self.status);
+            reask |= id.has_event_from(&self.reask);
         })?;
-        if !go_on {
-            break;
+        Ok(go_on.then_some(Due {
+            beat,
+            status,
+            reask,
+        }))
+    }
+}
+
+/// A plan the planning thread made, or why it could not.
+type PlanResult = Result<Vec<(f64, f64)>, PlanError>;
+
+/// The planner's state between wake-ups, its files and the ports it
+/// sends on.
+struct Planner {
+    mission: Mission,
+    resumes: u32,
+    ids: PersistentIds,
+    unresolved: BTreeMap<u64, CommandRequest>,
+    unresolved_path: PathBuf,
+    log: std::fs::File,
+    plan_path: PathBuf,
+    planner_name: String,
+    /// Whether the supervisor stopped the robot safely, as the service
+    /// table last said.
+    safe_stopped: bool,
+    requests: Sender<CommandRequest>,
+    mission_pub: Sender<MissionStatus>,
+    path_pub: SliceSender<PathPoint, PathHeader>,
+    beats: Heartbeats,
+    /// Mission time runs this many times the wall clock.
+    speed: f64,
+    /// Where mission time starts, wall clock.
+    start: Instant,
+    assembler: MapAssembler,
+    autopilot_path: PathBuf,
+    /// Whether the autopilot is still to be switched on.
+    autostart: bool,
+    /// What the autopilot file holds.
+    autopilot_saved: Option<bool>,
+    plan_revision: u64,
+    publish_plan: bool,
+    save_plan: bool,
+    plan_tx: std::sync::mpsc::Sender<PlanResult>,
+    plan_rx: std::sync::mpsc::Receiver<PlanResult>,
+    /// The planning thread wakes the loop when its plan is ready.
+    plan_waker: Waker,
+    last_status: Option<MissionStatus>,
+}
+
+impl Planner {
+    /// Opens the ports the planner sends on, with what it `loaded`, and
+    /// reads the autopilot's state. The wake-up of the planning thread is
+    /// returned apart, since the WaitSet's guard borrows it.
+    fn open(cfg: &MissionConfig, loaded: Loaded, ports: &Ports) -> anyhow::Result<(Self, WakeUp)> {
+        let Loaded {
+            mission,
+            resumes,
+            ids,
+            unresolved,
+            log,
+        } = loaded;
+        let requests = ports.command_requests()?.sender()?;
+        let mission_pub = ports.mission_status()?.sender()?;
+        let path_pub = ports.plan_path()?.sender(MAX_PATH_POINTS)?;
+        let beats = Heartbeats::open(ports, "planner")?;
+        let speed = cfg.speed.max(0.01);
+        let start = Instant::now();
+        let assembler = MapAssembler::new();
+        // The autopilot's state survives a restart of the planner: a planner
+        // that dies while mowing goes on mowing when it is back.
+        let autopilot_path = cfg.state_file("autopilot");
+        let autostart = match std::fs::read_to_string(&autopilot_path) {
+            Ok(s) => s.trim() == "on",
+            Err(_) => cfg.autostart,
+        };
+        let publish_plan = !mission.plan().0.is_empty();
+        let (plan_tx, plan_rx) = std::sync::mpsc::channel();
+        let (plan_waker, plan_ready) = wake_pair().context("creating the planner's wake-up")?;
+        let planner = Self {
+            mission,
+            resumes,
+            ids,
+            unresolved,
+            unresolved_path: cfg.state_file(UNRESOLVED_FILE),
+            log,
+            plan_path: cfg.state_file(PLAN_FILE),
+            planner_name: cfg.planner.clone(),
+            safe_stopped: false,
+            requests,
+            mission_pub,
+            path_pub,
+            beats,
+            speed,
+            start,
+            assembler,
+            autopilot_path,
+            autostart,
+            autopilot_saved: None,
+            plan_revision: 0,
+            publish_plan,
+            save_plan: false,
+            plan_tx,
+            plan_rx,
+            plan_waker,
+            last_status: None,
+        };
+        Ok((planner, plan_ready))
+    }
+
+    /// Mission time now, milliseconds.
+    fn clock(&self) -> u64 {
+        (self.start.elapsed().as_secs_f64() * 1000.0 * self.speed) as u64
+    }
+
+    /// How long the loop may sleep: until the mission's next timer, in
+    /// wall time (mission time runs `speed` times the wall clock).
+    fn timeout(&self) -> Option<Duration> {
+        self.mission.poll_timeout().map(|t| {
+            Duration::from_secs_f64(t.saturating_sub(self.clock()) as f64 / 1000.0 / self.speed)
+        })
+    }
+
+    /// Publishes again the requests made before the restart.
+    fn ask_again_after_restart(&self) -> anyhow::Result<()> {
+        for r in self.unresolved.values() {
+            tracing::info!(
+                id = r.id,
+                "asking again for a request made before the restart"
+            );
+            self.requests
+                .send_copy(*r)
+                .context("publishing a command request")?;
         }
-        tiles.clear_wakeups();
-        poses.clear_wakeups();
-        statuses.clear_wakeups();
-        operator.clear_wakeups();
-        table.clear_wakeups();
-        plan_ready.clear();
-        let now = clock();
+        Ok(())
+    }
+
+    /// Publishes again the requests still unanswered.
+    fn ask_again(&self) -> anyhow::Result<()> {
+        for r in self.unresolved.values() {
+            self.requests
+                .send_copy(*r)
+                .context("publishing a command request")?;
+        }
+        Ok(())
+    }
+
+    /// Takes what is waiting at `now`: the tiles make the mission's map,
+    /// the poses its pose, the commands' status, the operator's commands
+    /// and a safe stop by the supervisor go to the mission. Returns what
+    /// the mission has to do.
+    fn take_inputs(&mut self, inputs: &Inputs, now: u64) -> anyhow::Result<Vec<Output>> {
         let mut outputs = Vec::new();
-        while let Some(t) = tiles.receive().context("receiving map tiles")? {
-            assembler.add(t.user_header(), t.payload());
+        while let Some(t) = inputs.tiles.receive().context("receiving map tiles")? {
+            self.assembler.add(t.user_header(), t.payload());
         }
-        if let Some(map) = assembler.take_if_changed() {
-            mission.set_map(map);
+        if let Some(map) = self.assembler.take_if_changed() {
+            self.mission.set_map(map);
         }
-        while let Some(p) = poses.receive().context("receiving poses")? {
-            mission.set_pose(p.x, p.y, p.theta);
-            mission.set_covariance(p.covariance);
+        while let Some(p) = inputs.poses.receive().context("receiving poses")? {
+            self.mission.set_pose(p.x, p.y, p.theta);
+            self.mission.set_covariance(p.covariance);
         }
-        while let Some(s) = statuses.receive().context("receiving command status")? {
-            outputs.extend(mission.status(&s));
+        while let Some(s) = inputs
+            .statuses
+            .receive()
+            .context("receiving command status")?
+        {
+            outputs.extend(self.mission.status(&s));
         }
-        while let Some(op) = operator.receive().context("receiving operator commands")? {
+        while let Some(op) = inputs
+            .operator
+            .receive()
+            .context("receiving operator commands")?
+        {
             match OperatorAction::from_u8(op.action) {
-                Some(a) => outputs.extend(mission.operator(a, now, &mut ids)),
+                Some(a) => outputs.extend(self.mission.operator(a, now, &mut self.ids)),
                 None => tracing::warn!(action = op.action, "ignoring an unknown operator command"),
             }
         }
-        while let Some(t) = table.receive().context("receiving the service table")? {
-            if t.safe_stopped && !safe_stopped {
+        while let Some(t) = inputs
+            .table
+            .receive()
+            .context("receiving the service table")?
+        {
+            if t.safe_stopped && !self.safe_stopped {
                 tracing::warn!("the supervisor stopped the robot safely: autopilot off");
-                outputs.extend(mission.operator(OperatorAction::AutopilotOff, now, &mut ids));
+                outputs.extend(self.mission.operator(
+                    OperatorAction::AutopilotOff,
+                    now,
+                    &mut self.ids,
+                ));
             }
-            safe_stopped = t.safe_stopped;
+            self.safe_stopped = t.safe_stopped;
         }
-        if safe_stopped {
-            autostart = false;
+        Ok(outputs)
+    }
+
+    /// Switches the autopilot on once the mission is ready for it, unless
+    /// the supervisor stopped the robot safely.
+    fn apply_autostart(&mut self, now: u64, outputs: &mut Vec<Output>) {
+        if self.safe_stopped {
+            self.autostart = false;
         }
-        if autostart && mission.phase() == Phase::Manual {
-            autostart = false;
-            outputs.extend(mission.operator(OperatorAction::AutopilotOn, now, &mut ids));
+        if self.autostart && self.mission.phase() == Phase::Manual {
+            self.autostart = false;
+            outputs.extend(
+                self.mission
+                    .operator(OperatorAction::AutopilotOn, now, &mut self.ids),
+            );
         }
-        if reask {
-            for r in unresolved.values() {
-                requests
-                    .send_copy(*r)
-                    .context("publishing a command request")?;
-            }
-        }
-        while let Ok(result) = plan_rx.try_recv() {
+    }
+
+    /// Hands the plans the planning thread made to the mission.
+    fn take_plans(&mut self, outputs: &mut Vec<Output>) {
+        while let Ok(result) = self.plan_rx.try_recv() {
             if let Err(e) = &result {
                 tracing::warn!("cannot plan: {e}");
             }
-            outputs.extend(mission.plan_done(result));
+            outputs.extend(self.mission.plan_done(result));
         }
-        outputs.extend(mission.poll(now, &mut ids));
+    }
+
+    /// Does what the mission asked for: publishes and records requests,
+    /// logs final states, notes a plan to publish or save, starts planning.
+    fn carry_out(&mut self, outputs: Vec<Output>) -> anyhow::Result<()> {
         for o in outputs {
             match o {
                 Output::Request { request, first } => {
@@ -326,14 +573,14 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
                         "requested"
                     );
                     if first {
-                        unresolved.insert(request.id, request);
-                        save_unresolved(&unresolved)?;
+                        self.unresolved.insert(request.id, request);
+                        self.save_unresolved()?;
                         log_line(
-                            &mut log,
+                            &mut self.log,
                             &format!("req {} {} {}\n", request.id, request.kind, request.value),
                         )?;
                     }
-                    requests
+                    self.requests
                         .send_copy(request)
                         .context("publishing a command request")?;
                 }
@@ -342,21 +589,21 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
                     tracing::debug!(?state, "ended");
                     // Logged before it is forgotten: a kill in between
                     // means asking again and logging it twice, not losing it.
-                    log_line(&mut log, &format!("fin {} {}\n", id, state as u8))?;
-                    if unresolved.remove(&id).is_some() {
-                        save_unresolved(&unresolved)?;
+                    log_line(&mut self.log, &format!("fin {} {}\n", id, state as u8))?;
+                    if self.unresolved.remove(&id).is_some() {
+                        self.save_unresolved()?;
                     }
                 }
                 Output::NewPlan => {
-                    publish_plan = true;
-                    save_plan = true;
+                    self.publish_plan = true;
+                    self.save_plan = true;
                 }
-                Output::Progress => save_plan = true,
+                Output::Progress => self.save_plan = true,
                 Output::Plan(job) => {
                     // Off the loop: heartbeats and commands go on while a
                     // large lawn is planned.
-                    let tx = plan_tx.clone();
-                    let waker = plan_waker.clone();
+                    let tx = self.plan_tx.clone();
+                    let waker = self.plan_waker.clone();
                     std::thread::Builder::new()
                         .name("plan".into())
                         .spawn(move || {
@@ -370,26 +617,52 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
                 }
             }
         }
-        let autopilot = mission.phase() != Phase::Manual;
-        if autopilot_saved != Some(autopilot) && !autostart {
-            autopilot_saved = Some(autopilot);
-            write_atomic(&autopilot_path, if autopilot { b"on" } else { b"off" })
-                .with_context(|| format!("saving {}", autopilot_path.display()))?;
+        Ok(())
+    }
+
+    /// Writes the unresolved requests to [`UNRESOLVED_FILE`].
+    fn save_unresolved(&self) -> anyhow::Result<()> {
+        let v: Vec<(u64, u8, u32)> = self
+            .unresolved
+            .values()
+            .map(|r| (r.id, r.kind, r.value))
+            .collect();
+        write_atomic(
+            &self.unresolved_path,
+            &serde_json::to_vec(&v).expect("requests serialise"),
+        )
+        .with_context(|| format!("saving {}", self.unresolved_path.display()))
+    }
+
+    /// Writes whether the autopilot is on when that changed, once the
+    /// autostart is behind.
+    fn save_autopilot(&mut self) -> anyhow::Result<()> {
+        let autopilot = self.mission.phase() != Phase::Manual;
+        if self.autopilot_saved != Some(autopilot) && !self.autostart {
+            self.autopilot_saved = Some(autopilot);
+            write_atomic(&self.autopilot_path, if autopilot { b"on" } else { b"off" })
+                .with_context(|| format!("saving {}", self.autopilot_path.display()))?;
         }
-        let (plan, next) = mission.plan();
-        if std::mem::take(&mut save_plan) && !plan.is_empty() {
+        Ok(())
+    }
+
+    /// Saves the plan and its progress when they changed, and publishes a
+    /// new plan.
+    fn save_and_publish_plan(&mut self) -> anyhow::Result<()> {
+        let (plan, next) = self.mission.plan();
+        if std::mem::take(&mut self.save_plan) && !plan.is_empty() {
             let saved = SavedPlan {
-                planner: cfg.planner.clone(),
+                planner: self.planner_name.clone(),
                 waypoints: plan.to_vec(),
                 next,
             };
             let bytes = serde_json::to_vec(&saved).expect("plan serialises");
-            write_atomic(&plan_path, &bytes)
-                .with_context(|| format!("saving {}", plan_path.display()))?;
+            write_atomic(&self.plan_path, &bytes)
+                .with_context(|| format!("saving {}", self.plan_path.display()))?;
         }
-        if publish_plan {
-            publish_plan = false;
-            plan_revision += 1;
+        if self.publish_plan {
+            self.publish_plan = false;
+            self.plan_revision += 1;
             let pts: Vec<PathPoint> = plan
                 .iter()
                 .take(MAX_PATH_POINTS)
@@ -399,13 +672,23 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
                 })
                 .collect();
             let header = PathHeader {
-                revision: plan_revision,
+                revision: self.plan_revision,
                 next: next as u32,
             };
-            path_pub.send(header, &pts).context("publishing the path")?;
+            self.path_pub
+                .send(header, &pts)
+                .context("publishing the path")?;
         }
+        Ok(())
+    }
+
+    /// Publishes the mission status when it changed, or when the status
+    /// timer fired (`due`).
+    fn publish_status(&mut self, due: bool) -> anyhow::Result<()> {
         // The status goes out when it changed, and again every
         // STATUS_EVERY for late joiners that missed nothing else.
+        let mission = &self.mission;
+        let (plan, next) = mission.plan();
         let state = match mission.phase() {
             Phase::Completed => MissionState::Completed,
             Phase::Manual => MissionState::Idle,
@@ -422,15 +705,12 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
             last_command_kind: last.kind,
             last_command_value: last.value,
             commands_requested: mission.requested(),
-            resumes,
+            resumes: self.resumes,
         };
-        if status_due || last_status != Some(status) {
-            last_status = Some(status);
-            mission_pub.send_copy(status)?;
+        if due || self.last_status != Some(status) {
+            self.last_status = Some(status);
+            self.mission_pub.send_copy(status)?;
         }
-        if beat {
-            beats.beat()?;
-        }
+        Ok(())
     }
-    Ok(())
 }
