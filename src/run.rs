@@ -22,7 +22,7 @@ use tankerino_supervisor::{Deadlines, RestartPolicy, Strategy, Supervisor};
 use crate::cli::RunArgs;
 use crate::sdnotify::Notifier;
 use crate::sim::child_specs;
-use crate::supervision::Supervision;
+use crate::supervision::{Supervision, Woken};
 use crate::UsageError;
 
 /// The services of the brain on the robot, in start order.
@@ -221,14 +221,15 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         if let Some(every) = notifier.watchdog_interval() {
             next = next.min(last_watchdog + every);
         }
+        let mut woken = Woken::default();
         if !wait(
             &waits,
             Some(next.saturating_duration_since(Instant::now())),
-            |_| {},
+            |id| woken.note(&woken_by, |g| id.has_event_from(g)),
         )? {
             break;
         }
-        supervision.step(&mut supervisor)?;
+        supervision.step(&mut supervisor, woken)?;
         if !ready
             && ROBOT_SERVICES
                 .iter()

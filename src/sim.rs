@@ -32,7 +32,7 @@ use crate::cli::{Noise, SimArgs};
 use crate::history;
 use crate::kill::{KillSchedule, KillSpec};
 use crate::report::summary;
-use crate::supervision::Supervision;
+use crate::supervision::{Supervision, Woken};
 use crate::UsageError;
 use tankerino_model::link::LinkCounters;
 use tankerino_model::stats::percentile;
@@ -253,8 +253,8 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
         .iter()
         .map(|s| waits.attach_notification(s))
         .collect::<Result<Vec<_>, _>>()?;
-    // The ground truth (10 Hz) only feeds the progress line and the
-    // report: it is read at every round, without waking one of its own.
+    // The ground truth only feeds the progress line and the report: it is
+    // read at every round, without waking one of its own.
     let inputs_ready = [
         waits.attach_notification(&mission_sub)?,
         waits.attach_notification(&link_sub)?,
@@ -268,25 +268,36 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
         if let (Some(t), false) = (completed_at, reported_completion) {
             next = next.min(t + COMPLETION_GRACE);
         }
+        let (mut woken, mut mission_came, mut link_came) = (Woken::default(), false, false);
         if !wait(
             &waits,
             Some(next.saturating_duration_since(Instant::now())),
-            |_| {},
+            |id| {
+                woken.note(&woken_by, |g| id.has_event_from(g));
+                mission_came |= id.has_event_from(&inputs_ready[0]);
+                link_came |= id.has_event_from(&inputs_ready[1]);
+            },
         )? {
             break true;
         }
-        supervision.step(&mut supervisor)?;
-        mission_sub.clear_wakeups();
+        supervision.step(&mut supervisor, woken)?;
+        // What fired is cleared and read; the truth, which wakes nobody,
+        // is read at every round.
         truth_sub.clear_wakeups();
-        link_sub.clear_wakeups();
-        while let Some(s) = mission_sub.receive().context("receiving mission status")? {
-            seen.mission = Some(*s);
-        }
         while let Some(s) = truth_sub.receive().context("receiving ground truth")? {
             seen.truth = Some(*s);
         }
-        while let Some(s) = link_sub.receive().context("receiving link stats")? {
-            seen.add_link(*s);
+        if mission_came {
+            mission_sub.clear_wakeups();
+            while let Some(s) = mission_sub.receive().context("receiving mission status")? {
+                seen.mission = Some(*s);
+            }
+        }
+        if link_came {
+            link_sub.clear_wakeups();
+            while let Some(s) = link_sub.receive().context("receiving link stats")? {
+                seen.add_link(*s);
+            }
         }
         let sim_ms = seen.truth.map_or(0, |t| t.sim_time_ms);
         if let (Some(t), false) = (&seen.truth, reported_completion) {

@@ -25,6 +25,41 @@ const TABLE_EVERY: Duration = Duration::from_secs(1);
 /// not be the newest).
 const STOP_ID_BASE: u64 = 1 << 62;
 
+/// Which of [`Supervision::wake_sources`] fired in one wait, by their
+/// position in that list. A round clears and reads only what fired (the
+/// heartbeats are read in any case, before deadlines are judged): each
+/// listener cleared for nothing is a system call.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Woken(u8);
+
+impl Woken {
+    /// Notes that source `i` fired.
+    pub fn fired(&mut self, i: usize) {
+        self.0 |= 1 << i;
+    }
+
+    /// Notes the sources among `guards` (attached in the order of
+    /// [`Supervision::wake_sources`]) for which `fired` holds.
+    pub fn note<G>(&mut self, guards: &[G], fired: impl Fn(&G) -> bool) {
+        for (i, g) in guards.iter().enumerate() {
+            if fired(g) {
+                self.fired(i);
+            }
+        }
+    }
+
+    fn has(self, i: usize) -> bool {
+        self.0 & (1 << i) != 0
+    }
+}
+
+/// Positions in [`Supervision::wake_sources`].
+const HEARTBEATS: usize = 0;
+const REQUESTS: usize = 1;
+const STATUS: usize = 2;
+const OPERATOR: usize = 3;
+const CHILD_EXITS: usize = 4;
+
 /// Counters of supervision for the report.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct SupervisionStats {
@@ -100,6 +135,7 @@ impl Supervision {
     /// commands, and a child's exit. They borrow nothing: `self` must
     /// outlive their attachments.
     pub fn wake_sources(&self) -> Vec<Readable> {
+        // In the order of HEARTBEATS, REQUESTS, STATUS, OPERATOR, CHILD_EXITS.
         vec![
             Readable::behind(&self.heartbeats),
             Readable::behind(&self.requests_sub),
@@ -119,11 +155,12 @@ impl Supervision {
     }
 
     /// One round: the supervisor's events, heartbeats, the ledger, the
-    /// safe stop, the table.
-    pub fn step(&mut self, supervisor: &mut Supervisor) -> anyhow::Result<()> {
+    /// safe stop, the table. `woken` says which sources fired; what came
+    /// on the others since wakes the next round.
+    pub fn step(&mut self, supervisor: &mut Supervisor, woken: Woken) -> anyhow::Result<()> {
         let now = self.now_ms();
         let at = Instant::now();
-        self.clear_wakeups();
+        self.clear_wakeups(woken);
         // Beats that came count before deadlines are judged: a supervisor
         // woken late must not kill a child whose beat is waiting for it.
         let mut events = Vec::new();
@@ -133,25 +170,34 @@ impl Supervision {
             }
         }
         events.extend(supervisor.poll(at));
-        while let Some(r) = self
-            .requests_sub
-            .receive()
-            .context("receiving command requests")?
-        {
+        while woken.has(REQUESTS) {
+            let Some(r) = self
+                .requests_sub
+                .receive()
+                .context("receiving command requests")?
+            else {
+                break;
+            };
             self.ledger.requested(*r, now);
         }
-        while let Some(s) = self
-            .status_sub
-            .receive()
-            .context("receiving command status")?
-        {
+        while woken.has(STATUS) {
+            let Some(s) = self
+                .status_sub
+                .receive()
+                .context("receiving command status")?
+            else {
+                break;
+            };
             self.ledger.status(&s);
         }
-        while let Some(op) = self
-            .operator_sub
-            .receive()
-            .context("receiving operator commands")?
-        {
+        while woken.has(OPERATOR) {
+            let Some(op) = self
+                .operator_sub
+                .receive()
+                .context("receiving operator commands")?
+            else {
+                break;
+            };
             // The operator switching the autopilot on again ends a safe
             // stop once nothing is failing any more.
             if OperatorAction::from_u8(op.action) == Some(OperatorAction::AutopilotOn)
@@ -215,13 +261,23 @@ impl Supervision {
         Ok(())
     }
 
-    fn clear_wakeups(&self) {
-        self.heartbeats.clear_wakeups();
-        self.requests_sub.clear_wakeups();
-        self.status_sub.clear_wakeups();
-        self.operator_sub.clear_wakeups();
-        let mut buf = [0u8; 64];
-        while matches!(std::io::Read::read(&mut &self.child_exits, &mut buf), Ok(n) if n > 0) {}
+    fn clear_wakeups(&self, woken: Woken) {
+        if woken.has(HEARTBEATS) {
+            self.heartbeats.clear_wakeups();
+        }
+        if woken.has(REQUESTS) {
+            self.requests_sub.clear_wakeups();
+        }
+        if woken.has(STATUS) {
+            self.status_sub.clear_wakeups();
+        }
+        if woken.has(OPERATOR) {
+            self.operator_sub.clear_wakeups();
+        }
+        if woken.has(CHILD_EXITS) {
+            let mut buf = [0u8; 64];
+            while matches!(std::io::Read::read(&mut &self.child_exits, &mut buf), Ok(n) if n > 0) {}
+        }
     }
 
     /// Stops the robot and switches the autopilot off; the table tells the
@@ -246,5 +302,19 @@ impl Supervision {
             })
             .context("switching the autopilot off")?;
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn woken_names_the_sources_that_fired_by_position() {
+        let mut woken = Woken::default();
+        woken.note(&["heartbeats", "requests", "status"], |g| *g == "status");
+        woken.fired(CHILD_EXITS);
+        assert!(woken.has(STATUS) && woken.has(CHILD_EXITS));
+        assert!(!woken.has(HEARTBEATS) && !woken.has(REQUESTS) && !woken.has(OPERATOR));
     }
 }
