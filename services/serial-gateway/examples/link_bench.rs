@@ -107,12 +107,12 @@ fn run(n: usize, drop: f64, seed: u64) -> Run {
 fn main() {
     let command = HostFrame::Command {
         id: 1_000_000,
-        board: 0,
+        board: 3_000_000_000,
         command: Command::Forward { ticks: 27_200 },
     };
     let turn = HostFrame::Command {
         id: 1_000_001,
-        board: 0,
+        board: 3_000_000_000,
         command: Command::Turn {
             left: true,
             mdeg: 90_000,
