@@ -26,6 +26,9 @@ use crate::open::IpcError;
 pub type Waits = WaitSet<ipc::Service>;
 /// Which attachment of a [`Waits`] fired.
 pub type AttachmentId = WaitSetAttachmentId<ipc::Service>;
+/// An attachment to a [`Waits`]: it borrows the WaitSet (`'w`) and what is
+/// attached (`'a`; `'static` for an interval), and detaches when dropped.
+pub type Guard<'w, 'a> = WaitSetGuard<'w, 'a, ipc::Service>;
 
 /// Creates the WaitSet of a service loop. SIGINT and SIGTERM end its waits
 /// (see [`wait`]).

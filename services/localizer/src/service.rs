@@ -15,12 +15,11 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use iceoryx2::prelude::{ipc, WaitSetGuard};
 use serde::{Deserialize, Serialize};
 use tankerino_config::{start_pose, write_atomic, MissionConfig};
 use tankerino_ipc_types::channel::{Receiver, Sender};
 use tankerino_ipc_types::open::{create_node, Heartbeats, Ports, HEARTBEAT_PERIOD};
-use tankerino_ipc_types::wake::{wait, waitset, OneShot, Waits};
+use tankerino_ipc_types::wake::{wait, waitset, Guard, OneShot, Waits};
 use tankerino_ipc_types::{Pose, SensorReport};
 
 use crate::compass::CompassCalibration;
@@ -282,9 +281,6 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
     }
     shell.shutdown()
 }
-
-/// A WaitSet attachment of the localizer's loop.
-type Guard<'w, 'a> = WaitSetGuard<'w, 'a, ipc::Service>;
 
 /// What the localizer's loop sleeps on: the sensor reports and its
 /// interval timers, attached to one WaitSet.

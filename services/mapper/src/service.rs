@@ -4,13 +4,12 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use iceoryx2::prelude::{ipc, WaitSetGuard};
 use serde::{Deserialize, Serialize};
 use tankerino_config::write_atomic;
 use tankerino_config::MissionConfig;
 use tankerino_ipc_types::channel::{Receiver, SliceSender};
 use tankerino_ipc_types::open::{create_node, Heartbeats, Ports, HEARTBEAT_PERIOD};
-use tankerino_ipc_types::wake::{wait, waitset, OneShot, Waits};
+use tankerino_ipc_types::wake::{wait, waitset, Guard, OneShot, Waits};
 use tankerino_ipc_types::{Pose, SensorReport, TileHeader, TILE_SIZE};
 use tankerino_model::stats::{Histogram, TimingSummary};
 
@@ -166,9 +165,6 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
     }
     mapper.shutdown()
 }
-
-/// A WaitSet attachment of the mapper's loop.
-type Guard<'w, 'a> = WaitSetGuard<'w, 'a, ipc::Service>;
 
 /// What the mapper's loop receives: the estimated poses and the sensor
 /// reports. Kept apart from [`Mapper`], since the WaitSet's guards borrow

@@ -8,13 +8,12 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use iceoryx2::prelude::{ipc, WaitSetGuard};
 use serde::{Deserialize, Serialize};
 use tankerino_config::{write_atomic, MissionConfig};
 use tankerino_coverage::{mission_planner_by_name, PlanError};
 use tankerino_ipc_types::channel::{Receiver, Sender, SliceReceiver, SliceSender};
 use tankerino_ipc_types::open::{create_node, Heartbeats, Ports, HEARTBEAT_PERIOD};
-use tankerino_ipc_types::wake::{wait, waitset, wake_pair, Waits, WakeUp, Waker};
+use tankerino_ipc_types::wake::{wait, waitset, wake_pair, Guard, Waits, WakeUp, Waker};
 use tankerino_ipc_types::{
     CommandRequest, CommandStatus, FixedText, MissionState, MissionStatus, OperatorAction,
     OperatorCommand, PathHeader, PathPoint, Pose, ServiceTable, TileHeader, MAX_PATH_POINTS,
@@ -247,9 +246,6 @@ fn load(cfg: &MissionConfig) -> anyhow::Result<Loaded> {
         log,
     })
 }
-
-/// A WaitSet attachment of the planner's loop.
-type Guard<'w, 'a> = WaitSetGuard<'w, 'a, ipc::Service>;
 
 /// What the planner's loop receives: the map tiles, the poses, the
 /// commands' status, the operator's commands and the service table. Kept

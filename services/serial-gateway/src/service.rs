@@ -6,7 +6,6 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use iceoryx2::prelude::{ipc, WaitSetGuard};
 use tankerino_config::in_place::InPlace;
 use tankerino_config::MissionConfig;
 use tankerino_firmware::hal::RobotParams;
@@ -15,7 +14,7 @@ use tankerino_firmware::link::{
 };
 use tankerino_ipc_types::channel::{Receiver, Sender};
 use tankerino_ipc_types::open::{create_node, Heartbeats, Ports, HEARTBEAT_PERIOD};
-use tankerino_ipc_types::wake::{wait, waitset, Readable, Waits};
+use tankerino_ipc_types::wake::{wait, waitset, Guard, Readable, Waits};
 use tankerino_ipc_types::{
     CommandKind, CommandRequest, CommandState, CommandStatus, LinkStats, RefusalReason,
     SensorReport,
@@ -166,9 +165,6 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
     }
     Ok(())
 }
-
-/// A WaitSet attachment of the gateway's loop.
-type Guard<'w, 'a> = WaitSetGuard<'w, 'a, ipc::Service>;
 
 /// What the gateway's loop sleeps on: the serial line, the command
 /// requests and the heartbeat's interval, attached to one WaitSet.

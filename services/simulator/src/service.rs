@@ -8,13 +8,12 @@ use std::iter::Peekable;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use iceoryx2::prelude::{ipc, WaitSetGuard};
 use tankerino_config::{start_pose, MissionConfig, BODY_RADIUS_M};
 use tankerino_firmware::device::{Device, DeviceConfig, DeviceStats};
 use tankerino_firmware::link::MAX_FRAME;
 use tankerino_ipc_types::channel::{Receiver, Sender};
 use tankerino_ipc_types::open::{create_node, Heartbeats, Ports, HEARTBEAT_PERIOD};
-use tankerino_ipc_types::wake::{wait, waitset, Waits};
+use tankerino_ipc_types::wake::{wait, waitset, Guard, Waits};
 use tankerino_ipc_types::{GroundTruth, Pose};
 use tankerino_map::{encode_png, GridMap};
 use tankerino_model::sensors::ULTRASONIC_RADIUS_M;
@@ -103,9 +102,6 @@ fn open_pty(cfg: &MissionConfig, epoch: u32) -> anyhow::Result<Pty> {
     tracing::info!(terminal = %pty.terminal().display(), link = %cfg.serial_device.display(), epoch, "robot simulated behind a pty");
     Ok(pty)
 }
-
-/// A WaitSet attachment of the simulator's loop.
-type Guard<'w, 'a> = WaitSetGuard<'w, 'a, ipc::Service>;
 
 /// What the simulator's loop sleeps on between control periods: the poses
 /// and the heartbeat's interval, attached to one WaitSet.
