@@ -123,9 +123,14 @@ pub struct SimArgs {
 /// `tankerino plan`.
 #[derive(Args, Debug, Clone)]
 pub struct PlanArgs {
-    /// Map (PNG, ROS map YAML, or a polygon garden `.json`).
+    /// Map (PNG, ROS map YAML, a polygon garden `.json`, or an owner's
+    /// garden `.geojson`).
     #[arg(long, required_unless_present = "list")]
     pub map: Option<PathBuf>,
+    /// Of a `.geojson` garden, the zones to mow, in this order
+    /// (`front,back`); all, nearest first, when absent.
+    #[arg(long, value_delimiter = ',')]
+    pub zones: Vec<String>,
     /// Metres per pixel of a PNG map, and the raster a garden `.json` is
     /// scored on.
     #[arg(long, default_value_t = 0.10)]
@@ -142,7 +147,7 @@ pub struct PlanArgs {
     /// Print one JSON object on stdout.
     #[arg(long)]
     pub json: bool,
-    /// Write the path as CSV (`x,y`).
+    /// Write the path as CSV (`x,y`; `x,y,blade` for a `.geojson` garden).
     #[arg(long)]
     pub path_out: Option<PathBuf>,
     /// List the planners and exit.

@@ -162,3 +162,76 @@ fn plan_takes_a_polygon_garden_and_refuses_a_broken_one() {
     assert_eq!(err.trim().lines().count(), 1, "{err}");
     assert!(err.contains("fewer than 3 vertices"), "{err}");
 }
+
+#[test]
+fn plan_takes_an_owners_garden_zone_by_zone_and_refuses_a_broken_one() {
+    let s = Scratch::new("z");
+    let garden = shared().join("maps/zoned/front_back_16x20.geojson");
+    let csv = s.dir.join("path.csv");
+    let out = Command::new(bin())
+        .args(["plan", "--map", garden.to_str().unwrap(), "--json"])
+        .args(["--zones", "back,front", "--path-out", csv.to_str().unwrap()])
+        .output()
+        .unwrap();
+    ok(&out);
+    let j: Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+    for field in [
+        "planner",
+        "coverage_pct",
+        "length_m",
+        "turns",
+        "turning_deg",
+        "compute_ms",
+    ] {
+        assert!(!j[field].is_null(), "{field} missing: {j}");
+    }
+    let zones = j["zones"].as_array().expect("a zones list");
+    let names: Vec<&str> = zones.iter().map(|z| z["name"].as_str().unwrap()).collect();
+    assert_eq!(names, ["back", "front"], "in the owner's order");
+    for z in zones {
+        assert!(z["coverage_pct"].as_f64().unwrap() >= 99.0, "{z}");
+        assert!(z["edge_coverage_pct"].as_f64().unwrap() > 0.0, "{z}");
+        assert!(z["length_m"].as_f64().unwrap() > 0.0, "{z}");
+    }
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(lines.next(), Some("x,y,blade"));
+    let blades: Vec<&str> = lines.map(|l| l.rsplit(',').next().unwrap()).collect();
+    assert!(
+        blades.contains(&"0") && blades.contains(&"1"),
+        "transits and cuts"
+    );
+
+    // A zone that no passage joins: one error naming it, exit 2, nothing written.
+    let bad = s.dir.join("islands.geojson");
+    let square = |x0: f64, y0: f64| {
+        serde_json::json!({"type": "Polygon", "coordinates":
+            [[[x0, y0], [x0 + 4.0, y0], [x0 + 4.0, y0 + 4.0], [x0, y0 + 4.0], [x0, y0]]]})
+    };
+    let zone = |name: &str, x0: f64| {
+        serde_json::json!({"type": "Feature", "properties": {"kind": "zone", "name": name},
+                           "geometry": square(x0, 0.0)})
+    };
+    let text = serde_json::json!({"type": "FeatureCollection",
+                                  "features": [zone("east", 0.0), zone("west", 10.0)]});
+    std::fs::write(&bad, text.to_string()).unwrap();
+    let bad_csv = s.dir.join("bad.csv");
+    let out = Command::new(bin())
+        .args(["plan", "--map", bad.to_str().unwrap(), "--json"])
+        .args(["--path-out", bad_csv.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(out.stdout.is_empty());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(err.contains("zone `west` cannot be reached"), "{err}");
+    assert!(!bad_csv.exists());
+    // A zone the garden does not have.
+    let out = Command::new(bin())
+        .args(["plan", "--map", garden.to_str().unwrap(), "--zones", "side"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no zone `side`"));
+}

@@ -43,6 +43,7 @@ pub mod online;
 pub mod report;
 mod scratch;
 pub mod swath;
+pub mod zoned;
 
 use tankerino_map::GridMap;
 use thiserror::Error;

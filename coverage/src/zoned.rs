@@ -1,0 +1,436 @@
+//! Plans an owner's garden ([`tankerino_garden::Garden`]) zone by zone:
+//! each zone's lawn (the zone minus the no-go areas and solids in it) is
+//! planned exactly on its polygons by the [`SwathPlanner`], with the blade
+//! on, at the zone's `angle_deg` or the best angle; the zones are joined by
+//! transits with the blade off over the ground the mower may drive (zones
+//! and passages, never a no-go area or off-limits ground), planned on a
+//! fine raster of it ([`astar::transit`]). The zones go in the owner's
+//! order, or each next the nearest by transit from where the mower is.
+//!
+//! Each zone's figures are scored on a raster of its lawn: coverage of what
+//! a cutting disk can reach, and of the edge strip (within
+//! [`EDGE_STRIP_M`] of anything that is not lawn), as CONTRACT.md's
+//! `zones` list reports them.
+
+use geo::{Coord, InteriorPoint, MultiPolygon, Polygon};
+use tankerino_garden::Garden as Owner;
+use tankerino_map::distance_to_blocked;
+use tankerino_map::{Cell, GridMap};
+use thiserror::Error;
+
+use crate::astar::{self, Search};
+use crate::clearance::ClearanceGrid;
+use crate::garden::{Garden as Lawn, GardenError};
+use crate::metrics::{path_length, reachable_mask, swept_mask};
+use crate::swath::SwathPlanner;
+use crate::PlanError;
+
+/// The edge strip of a zone: lawn within this of anything that is not lawn,
+/// metres.
+pub const EDGE_STRIP_M: f64 = 0.30;
+/// Cell size of the rasters the transits are planned and the zones scored
+/// on, metres.
+pub const RASTER_M: f64 = 0.025;
+/// The most cells such a raster may have.
+const MAX_RASTER_CELLS: usize = 40_000_000;
+
+/// One point of the path, and whether the blade turns on the way from it
+/// to the next.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PathPoint {
+    /// Metres east.
+    pub x: f64,
+    /// Metres north.
+    pub y: f64,
+    /// The cutting disk turns on the segment from here to the next point.
+    pub blade: bool,
+}
+
+/// What the plan of one zone achieves.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ZoneFigures {
+    /// The zone's name.
+    pub name: String,
+    /// Share of the lawn a cutting disk can reach that the plan cuts, %.
+    pub coverage_pct: f64,
+    /// The same for the edge strip, %.
+    pub edge_coverage_pct: f64,
+    /// Length of the zone's own path (the transit to it not included), m.
+    pub length_m: f64,
+    /// Lawn cells of its raster ([`RASTER_M`]).
+    pub free_cells: usize,
+    /// Lawn cells a cutting disk can reach.
+    pub reachable_cells: usize,
+    /// Reachable cells the plan cuts.
+    pub covered_cells: usize,
+}
+
+/// A garden's plan.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ZonedPlan {
+    /// The whole path, transits included.
+    pub path: Vec<PathPoint>,
+    /// The zones in the order they are mowed.
+    pub zones: Vec<ZoneFigures>,
+}
+
+impl ZonedPlan {
+    /// The path's points without the blade.
+    pub fn points(&self) -> Vec<(f64, f64)> {
+        self.path.iter().map(|p| (p.x, p.y)).collect()
+    }
+}
+
+/// Why a garden could not be planned.
+#[derive(Debug, Error)]
+pub enum ZonedError {
+    /// `--zones` named a zone the garden does not have.
+    #[error("the garden has no zone `{0}`")]
+    UnknownZone(String),
+    /// A polygon could not be turned into the planner's lawn.
+    #[error("zone `{zone}`: {source}")]
+    Lawn {
+        /// The zone (or "the drivable ground").
+        zone: String,
+        /// What went wrong.
+        source: GardenError,
+    },
+    /// The swath planner failed on a zone.
+    #[error("zone `{zone}`: {source}")]
+    Plan {
+        /// The zone.
+        zone: String,
+        /// What went wrong.
+        source: PlanError,
+    },
+    /// The start is not on ground where the mower fits.
+    #[error("the start ({0:.2}, {1:.2}) is not on ground where the mower fits")]
+    StartBlocked(f64, f64),
+    /// No transit reaches a zone.
+    #[error("no way for the mower to zone `{0}` over zones and passages")]
+    NoWay(String),
+}
+
+/// The planner's lawn of one polygon: its outline and its holes.
+fn lawn_of(polygon: &Polygon<f64>, start: Option<(f64, f64)>) -> Lawn {
+    let ring = |coords: &[Coord<f64>]| -> Vec<(f64, f64)> {
+        let mut pts: Vec<(f64, f64)> = coords.iter().map(|c| (c.x, c.y)).collect();
+        if pts.len() > 1 && pts.first() == pts.last() {
+            pts.pop();
+        }
+        pts
+    };
+    Lawn {
+        name: String::new(),
+        perimeter: ring(&polygon.exterior().0),
+        obstacles: polygon.interiors().iter().map(|r| ring(&r.0)).collect(),
+        start,
+    }
+}
+
+/// The lawns of a multipolygon, each part one, largest first.
+fn lawns_of(ground: &MultiPolygon<f64>) -> Vec<Lawn> {
+    use geo::Area;
+    let mut parts: Vec<&Polygon<f64>> = ground.0.iter().collect();
+    parts.sort_by(|a, b| b.unsigned_area().total_cmp(&a.unsigned_area()));
+    parts.into_iter().map(|p| lawn_of(p, None)).collect()
+}
+
+/// Where a zone's plan can begin: its interior point, for a zone the mower
+/// reaches from nowhere nearer.
+fn inside(polygon: &Polygon<f64>) -> Option<(f64, f64)> {
+    polygon.interior_point().map(|p| (p.x(), p.y()))
+}
+
+/// A raster of `ground` at [`RASTER_M`].
+fn raster(ground: &MultiPolygon<f64>, what: &str) -> Result<GridMap, ZonedError> {
+    // The union of the parts' rasters, on the grid of the largest's bounds.
+    let lawns = lawns_of(ground);
+    let mut maps = Vec::new();
+    for lawn in &lawns {
+        maps.push(
+            lawn.rasterize(RASTER_M, MAX_RASTER_CELLS)
+                .map_err(|source| ZonedError::Lawn {
+                    zone: what.to_string(),
+                    source,
+                })?,
+        );
+    }
+    let Some(first) = maps.first() else {
+        return Err(ZonedError::Lawn {
+            zone: what.to_string(),
+            source: GardenError::TooFewVertices(what.to_string()),
+        });
+    };
+    // One grid covering every part.
+    let (mut x0, mut y0) = first.origin();
+    let (mut x1, mut y1) = (x0 + first.size_m().0, y0 + first.size_m().1);
+    for m in &maps[1..] {
+        let (ox, oy) = m.origin();
+        x0 = x0.min(ox);
+        y0 = y0.min(oy);
+        x1 = x1.max(ox + m.size_m().0);
+        y1 = y1.max(oy + m.size_m().1);
+    }
+    let w = ((x1 - x0) / RASTER_M).round().max(1.0) as usize;
+    let h = ((y1 - y0) / RASTER_M).round().max(1.0) as usize;
+    let mut out = GridMap::new(w, h, RASTER_M, (x0, y0), Cell::Occupied);
+    for m in &maps {
+        for cy in 0..m.height() {
+            for cx in 0..m.width() {
+                if m.get(cx as i64, cy as i64) == Cell::Free {
+                    let (x, y) = m.cell_center(cx as i64, cy as i64);
+                    let (ox, oy) = out.world_to_cell(x, y);
+                    if ox >= 0 && oy >= 0 && (ox as usize) < w && (oy as usize) < h {
+                        out.set(ox as usize, oy as usize, Cell::Free);
+                    }
+                }
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// A zone to plan: its name, the owner's angle, its lawns.
+struct ZoneJob {
+    name: String,
+    angle_deg: Option<f64>,
+    lawns: Vec<Lawn>,
+    ground: MultiPolygon<f64>,
+}
+
+/// Plans `garden` for a mower of width `cut` from `start` (else the
+/// garden's start, else inside the first zone). `order` names the zones to
+/// mow in that order; empty mows every zone, nearest first.
+pub fn plan_zoned(
+    garden: &Owner,
+    order: &[String],
+    cut: f64,
+    start: Option<(f64, f64)>,
+) -> Result<ZonedPlan, ZonedError> {
+    let zones: Vec<&tankerino_garden::Zone> = if order.is_empty() {
+        garden.zones.iter().collect()
+    } else {
+        order
+            .iter()
+            .map(|n| {
+                garden
+                    .zone(n)
+                    .ok_or_else(|| ZonedError::UnknownZone(n.clone()))
+            })
+            .collect::<Result<_, _>>()?
+    };
+    let mut jobs: Vec<ZoneJob> = zones
+        .iter()
+        .map(|z| {
+            let ground = garden.mowable(z);
+            ZoneJob {
+                name: z.name.clone(),
+                angle_deg: z.angle_deg,
+                lawns: lawns_of(&ground),
+                ground,
+            }
+        })
+        .collect();
+    let drive_map = raster(&garden.drivable(), "the drivable ground")?;
+    let drive = ClearanceGrid::new(&drive_map, cut);
+    let first_inside = jobs
+        .first()
+        .and_then(|j| j.ground.0.first())
+        .and_then(inside);
+    let start = start
+        .or_else(|| garden.start_point())
+        .or(first_inside)
+        .ok_or(ZonedError::StartBlocked(0.0, 0.0))?;
+    let start_cell = drive
+        .nearest_clear(start, cut)
+        .ok_or(ZonedError::StartBlocked(start.0, start.1))?;
+    let mut here = drive.center(start_cell);
+    let mut path = vec![PathPoint {
+        x: start.0,
+        y: start.1,
+        blade: false,
+    }];
+    if here != start {
+        push(&mut path, here, false);
+    }
+    let mut search = Search::new();
+    let mut figures = Vec::new();
+    let explicit = !order.is_empty();
+    while !jobs.is_empty() {
+        // The next zone: the owner's next, or the nearest by driving.
+        let (index, way) = next_zone(&drive, &mut search, here, &jobs, explicit, cut)?;
+        let job = jobs.remove(index);
+        for (x, y) in way.into_iter().skip(1) {
+            push(&mut path, (x, y), false);
+        }
+        here = path.last().map_or(here, |p| (p.x, p.y));
+        let mut zone_path: Vec<(f64, f64)> = Vec::new();
+        for (i, lawn) in job.lawns.iter().enumerate() {
+            if i > 0 {
+                // Another part of the same zone: drive there, blade off.
+                let to = lawn_entry(&drive, &mut search, here, lawn, cut)
+                    .ok_or_else(|| ZonedError::NoWay(job.name.clone()))?;
+                for (x, y) in to.into_iter().skip(1) {
+                    push(&mut path, (x, y), false);
+                }
+                here = path.last().map_or(here, |p| (p.x, p.y));
+            }
+            let planned = SwathPlanner::new()
+                .with_angle(job.angle_deg)
+                .plan_garden(lawn, here, cut)
+                .map_err(|source| ZonedError::Plan {
+                    zone: job.name.clone(),
+                    source,
+                })?;
+            if let Some(l) = path.last_mut() {
+                l.blade = true;
+            }
+            for &p in &planned {
+                push(&mut path, p, true);
+            }
+            if let Some(l) = path.last_mut() {
+                l.blade = false;
+            }
+            here = path.last().map_or(here, |p| (p.x, p.y));
+            zone_path.extend(planned);
+        }
+        figures.push(score_zone(&job, &zone_path, cut)?);
+    }
+    Ok(ZonedPlan {
+        path,
+        zones: figures,
+    })
+}
+
+/// Appends `p` unless it repeats the last point.
+fn push(path: &mut Vec<PathPoint>, p: (f64, f64), blade: bool) {
+    if path.last().is_some_and(|l| (l.x, l.y) == p) {
+        if let Some(l) = path.last_mut() {
+            l.blade = blade;
+        }
+        return;
+    }
+    path.push(PathPoint {
+        x: p.0,
+        y: p.1,
+        blade,
+    });
+}
+
+/// The next zone to mow and the transit to it from `here`.
+fn next_zone(
+    drive: &ClearanceGrid,
+    search: &mut Search,
+    here: (f64, f64),
+    jobs: &[ZoneJob],
+    explicit: bool,
+    cut: f64,
+) -> Result<(usize, Vec<(f64, f64)>), ZonedError> {
+    // (transit length, zone, transit)
+    type Best = (f64, usize, Vec<(f64, f64)>);
+    let mut best: Option<Best> = None;
+    let candidates = if explicit { 1 } else { jobs.len() };
+    for (i, job) in jobs.iter().enumerate().take(candidates) {
+        let Some(lawn) = job.lawns.first() else {
+            continue;
+        };
+        let Some(way) = lawn_entry(drive, search, here, lawn, cut) else {
+            continue;
+        };
+        let length = path_length(&way);
+        if best.as_ref().is_none_or(|(l, _, _)| length < *l) {
+            best = Some((length, i, way));
+        }
+    }
+    best.map(|(_, i, way)| (i, way))
+        .ok_or_else(|| ZonedError::NoWay(jobs[0].name.clone()))
+}
+
+/// The transit from `here` to the nearest point of `lawn` where the
+/// mower's disk fits inside it.
+fn lawn_entry(
+    drive: &ClearanceGrid,
+    search: &mut Search,
+    here: (f64, f64),
+    lawn: &Lawn,
+    cut: f64,
+) -> Option<Vec<(f64, f64)>> {
+    use crate::field::ClearanceField;
+    let field = lawn.field(cut + 0.3);
+    let need = cut / 2.0 + 0.03;
+    if field.clearance(here) >= need {
+        return Some(vec![here]);
+    }
+    let (fx, fy) = drive.cell_of(here);
+    if !drive.is_clear(fx, fy) {
+        return None;
+    }
+    let cells = search.nearest(
+        drive.mask(),
+        drive.width(),
+        drive.height(),
+        (fx as usize, fy as usize),
+        |cx, cy| field.clearance(drive.center((cx, cy))) >= need,
+    )?;
+    let to = drive.center(*cells.last()?);
+    astar::transit(drive, here, to)
+}
+
+/// The figures of a zone's path, scored on a raster of its lawn.
+fn score_zone(job: &ZoneJob, path: &[(f64, f64)], cut: f64) -> Result<ZoneFigures, ZonedError> {
+    let map = raster(&job.ground, &job.name)?;
+    let start = path.first().copied().unwrap_or(map.origin());
+    let reach = reachable_everywhere(&map, cut, start);
+    let swept = swept_mask(&map, path, cut);
+    let to_edge = distance_to_blocked(&map, |c| c != Cell::Free);
+    let free_cells = map.free_cells();
+    let (mut lawn, mut cut_lawn, mut edge, mut cut_edge) = (0usize, 0usize, 0usize, 0usize);
+    for i in 0..reach.len() {
+        if !reach[i] {
+            continue;
+        }
+        lawn += 1;
+        cut_lawn += usize::from(swept[i]);
+        if to_edge[i] <= EDGE_STRIP_M {
+            edge += 1;
+            cut_edge += usize::from(swept[i]);
+        }
+    }
+    let pct = |a: usize, b: usize| {
+        if b == 0 {
+            100.0
+        } else {
+            (100.0 * a as f64 / b as f64 * 100.0).round() / 100.0
+        }
+    };
+    Ok(ZoneFigures {
+        name: job.name.clone(),
+        coverage_pct: pct(cut_lawn, lawn),
+        edge_coverage_pct: pct(cut_edge, edge),
+        length_m: (path_length(path) * 100.0).round() / 100.0,
+        free_cells,
+        reachable_cells: lawn,
+        covered_cells: cut_lawn,
+    })
+}
+
+/// The cells of `map` a cutting disk can reach from any of its parts (a
+/// zone cut in two by a no-go area is mowed part by part).
+fn reachable_everywhere(map: &GridMap, cut: f64, start: (f64, f64)) -> Vec<bool> {
+    let mut all = reachable_mask(map, start, cut);
+    let grid = ClearanceGrid::new(map, cut);
+    // Parts the first did not reach: seeded from each clear cell left.
+    for cy in 0..map.height() {
+        for cx in 0..map.width() {
+            let i = map.index(cx, cy);
+            if !all[i] && grid.is_clear(cx as i64, cy as i64) {
+                let part = reachable_mask(map, map.cell_center(cx as i64, cy as i64), cut);
+                for (a, p) in all.iter_mut().zip(part) {
+                    *a |= p;
+                }
+            }
+        }
+    }
+    all
+}

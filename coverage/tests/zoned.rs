@@ -1,0 +1,89 @@
+//! The zoned planner on the example gardens of `shared/maps/zoned`: the
+//! zones mowed as asked, the blade on only inside a zone, the mower only
+//! on zones and passages.
+
+use std::path::Path;
+
+use geo::{Distance, Euclidean, Intersects, Point};
+use tankerino_coverage::zoned::{plan_zoned, ZonedError};
+use tankerino_garden::Garden;
+
+const CUT: f64 = 0.25;
+
+fn example(name: &str) -> Garden {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../shared/maps/zoned")
+        .join(name);
+    Garden::from_geojson(&std::fs::read(&path).unwrap()).unwrap()
+}
+
+#[test]
+fn every_zone_is_mowed_with_the_blade_on_only_inside_zones() {
+    for name in ["allotment_14x10.geojson", "front_back_16x20.geojson"] {
+        let garden = example(name);
+        let plan = plan_zoned(&garden, &[], CUT, None).unwrap();
+        assert_eq!(plan.zones.len(), garden.zones.len(), "{name}");
+        for z in &plan.zones {
+            assert!(
+                z.coverage_pct >= 99.0,
+                "{name} {}: {}",
+                z.name,
+                z.coverage_pct
+            );
+            assert!(
+                z.edge_coverage_pct >= 97.0,
+                "{name} {}: {}",
+                z.name,
+                z.edge_coverage_pct
+            );
+        }
+        let start = garden.start_point().unwrap();
+        assert_eq!((plan.path[0].x, plan.path[0].y), start, "{name}");
+        let drivable = garden.drivable();
+        let exclusions = garden.exclusions();
+        for w in plan.path.windows(2) {
+            // Points along each segment, every 5 cm.
+            let (a, b) = (w[0], w[1]);
+            let n = ((b.x - a.x).hypot(b.y - a.y) / 0.05).ceil().max(1.0) as usize;
+            for k in 0..=n {
+                let t = k as f64 / n as f64;
+                let p = Point::new(a.x + (b.x - a.x) * t, a.y + (b.y - a.y) * t);
+                assert!(drivable.intersects(&p), "{name}: {p:?} off the ground");
+                // The disk keeps out of no-go areas and solids, within the
+                // 2 cm the garden benchmark (zoned_eval.py) allows.
+                let d = Euclidean.distance(&p, &exclusions);
+                assert!(
+                    d >= CUT / 2.0 - 0.02,
+                    "{name}: {p:?} is {d:.3} m from an exclusion"
+                );
+                if a.blade {
+                    assert!(
+                        garden.zones.iter().any(|z| z.polygon.intersects(&p)),
+                        "{name}: blade on at {p:?}, outside every zone"
+                    );
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn the_owner_chooses_the_zones_and_their_order() {
+    let garden = example("front_back_16x20.geojson");
+    let plan = plan_zoned(&garden, &["back".to_string()], CUT, None).unwrap();
+    let names: Vec<&str> = plan.zones.iter().map(|z| z.name.as_str()).collect();
+    assert_eq!(names, ["back"]);
+    // The mower drives from the front, through the side path, blade off.
+    let back = garden.zone("back").unwrap();
+    let first_cut = plan.path.iter().position(|p| p.blade).unwrap();
+    let p = plan.path[first_cut];
+    assert!(back.polygon.intersects(&Point::new(p.x, p.y)));
+    assert!(plan.path[..first_cut].iter().all(|p| !p.blade));
+    let both = plan_zoned(&garden, &["back".into(), "front".into()], CUT, None).unwrap();
+    let names: Vec<&str> = both.zones.iter().map(|z| z.name.as_str()).collect();
+    assert_eq!(names, ["back", "front"]);
+    assert!(matches!(
+        plan_zoned(&garden, &["side".into()], CUT, None),
+        Err(ZonedError::UnknownZone(z)) if z == "side"
+    ));
+}
