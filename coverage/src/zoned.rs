@@ -1,7 +1,12 @@
-//! Plans an owner's garden ([`tankerino_garden::Garden`]) zone by zone:
-//! each zone's lawn (the zone minus the no-go areas and solids in it) is
-//! planned exactly on its polygons by the [`SwathPlanner`], with the blade
-//! on, at the zone's `angle_deg` or the best angle; the zones are joined by
+//! Plans an owner's garden ([`tankerino_garden::Garden`]) zone by zone.
+//! Each zone's lawn (the zone minus the no-go areas and solids in it) gets
+//! its `border_laps`: lap `k` follows every outline of the lawn (its edge
+//! and the edges of what is not lawn inside it) with the mower's centre
+//! `cut / 2 + k * cut` inside, the blade on. The interior is then planned
+//! exactly on its polygons by the [`SwathPlanner`] at the zone's
+//! `angle_deg` or the best angle; it reaches half a cut into the last lap,
+//! so the scallops between the ends of its lines fall on cut grass. The
+//! zones are joined by
 //! transits with the blade off over the ground the mower may drive (zones
 //! and passages, never a no-go area or off-limits ground), planned on a
 //! fine raster of it ([`astar::transit`]). The zones go in the owner's
@@ -12,7 +17,7 @@
 //! [`EDGE_STRIP_M`] of anything that is not lawn), as CONTRACT.md's
 //! `zones` list reports them.
 
-use geo::{Coord, InteriorPoint, MultiPolygon, Polygon};
+use geo::{BooleanOps, Buffer, Coord, InteriorPoint, MultiPolygon, Polygon};
 use tankerino_garden::Garden as Owner;
 use tankerino_map::distance_to_blocked;
 use tankerino_map::{Cell, GridMap};
@@ -21,8 +26,8 @@ use thiserror::Error;
 use crate::astar::{self, Search};
 use crate::clearance::ClearanceGrid;
 use crate::garden::{Garden as Lawn, GardenError};
-use crate::metrics::{path_length, reachable_mask, swept_mask};
-use crate::swath::SwathPlanner;
+use crate::metrics::{path_length, reachable_mask, score_path, swept_mask, turning};
+use crate::swath::{SwathPlanner, DEFAULT_CURVE_MARGIN_M, TURN_COST_M};
 use crate::PlanError;
 
 /// The edge strip of a zone: lawn within this of anything that is not lawn,
@@ -195,8 +200,28 @@ fn raster(ground: &MultiPolygon<f64>, what: &str) -> Result<GridMap, ZonedError>
 struct ZoneJob {
     name: String,
     angle_deg: Option<f64>,
+    border_laps: u32,
     lawns: Vec<Lawn>,
+    /// The zone's lawn, as the owner drew it: what it is scored on.
     ground: MultiPolygon<f64>,
+    /// The lawn less [`DEFAULT_CURVE_MARGIN_M`] more round every curve:
+    /// what its laps and interior keep half a cut inside.
+    lap_ground: MultiPolygon<f64>,
+}
+
+/// Whether `polygon` is a curve drawn through points (a tree, a pond): a
+/// vertex turns by less than 30 degrees. The true curve bulges beyond its
+/// chords, so the mower keeps [`DEFAULT_CURVE_MARGIN_M`] more from it, as
+/// the swath planner's laps do.
+fn is_curve(polygon: &Polygon<f64>) -> bool {
+    let pts = &polygon.exterior().0;
+    let n = pts.len().saturating_sub(1);
+    (0..n).any(|i| {
+        let (a, b, c) = (pts[(i + n - 1) % n], pts[i], pts[(i + 1) % n]);
+        let (u, v) = ((b.x - a.x, b.y - a.y), (c.x - b.x, c.y - b.y));
+        let turn = (u.0 * v.1 - u.1 * v.0).atan2(u.0 * v.0 + u.1 * v.1).abs();
+        turn > 1f64.to_radians() && turn < 30f64.to_radians()
+    })
 }
 
 /// Plans `garden` for a mower of width `cut` from `start` (else the
@@ -220,15 +245,28 @@ pub fn plan_zoned(
             })
             .collect::<Result<_, _>>()?
     };
+    let curves: Vec<Polygon<f64>> = garden
+        .no_go
+        .iter()
+        .chain(&garden.obstacles)
+        .chain(&garden.walls)
+        .map(|a| &a.polygon)
+        .filter(|p| is_curve(p))
+        .flat_map(|p| p.buffer(DEFAULT_CURVE_MARGIN_M).0)
+        .collect();
+    let curves = geo::unary_union(&curves);
     let mut jobs: Vec<ZoneJob> = zones
         .iter()
         .map(|z| {
             let ground = garden.mowable(z);
+            let lap_ground = ground.difference(&curves);
             ZoneJob {
                 name: z.name.clone(),
                 angle_deg: z.angle_deg,
-                lawns: lawns_of(&ground),
+                border_laps: z.border_laps,
+                lawns: lawns_of(&lap_ground),
                 ground,
+                lap_ground,
             }
         })
         .collect();
@@ -266,23 +304,52 @@ pub fn plan_zoned(
         }
         here = path.last().map_or(here, |p| (p.x, p.y));
         let mut zone_path: Vec<(f64, f64)> = Vec::new();
-        for (i, lawn) in job.lawns.iter().enumerate() {
-            if i > 0 {
-                // Another part of the same zone: drive there, blade off.
-                let to = lawn_entry(&drive, &mut search, here, lawn, cut)
-                    .ok_or_else(|| ZonedError::NoWay(job.name.clone()))?;
-                for (x, y) in to.into_iter().skip(1) {
-                    push(&mut path, (x, y), false);
-                }
-                here = path.last().map_or(here, |p| (p.x, p.y));
+        for ring in laps(&job.lap_ground, job.border_laps, cut, here) {
+            // Drive to the lap's nearest point, blade off, and go round.
+            let entry = ring[0];
+            let way =
+                drive_to(&drive, here, entry).ok_or_else(|| ZonedError::NoWay(job.name.clone()))?;
+            for p in way.into_iter().skip(1) {
+                push(&mut path, p, false);
             }
-            let planned = SwathPlanner::new()
-                .with_angle(job.angle_deg)
-                .plan_garden(lawn, here, cut)
-                .map_err(|source| ZonedError::Plan {
+            if let Some(l) = path.last_mut() {
+                l.blade = true;
+            }
+            for &p in ring.iter().skip(1).chain(std::iter::once(&entry)) {
+                push(&mut path, p, true);
+            }
+            if let Some(l) = path.last_mut() {
+                l.blade = false;
+            }
+            zone_path.extend(ring.iter().copied().chain(std::iter::once(entry)));
+            here = entry;
+        }
+        let interior = if job.border_laps == 0 {
+            job.lawns.clone()
+        } else {
+            let by = f64::from(job.border_laps) * cut - cut / 2.0;
+            lawns_of(&inset(&job.lap_ground, by))
+        };
+        for lawn in &interior {
+            // Drive to the part, blade off. A part too narrow for the
+            // disk is a sliver the laps cut already; any other part must
+            // be reached.
+            let Some(to) = lawn_entry(&drive, &mut search, here, lawn, cut) else {
+                if has_room(lawn, cut) {
+                    return Err(ZonedError::NoWay(job.name.clone()));
+                }
+                continue;
+            };
+            for (x, y) in to.into_iter().skip(1) {
+                push(&mut path, (x, y), false);
+            }
+            here = path.last().map_or(here, |p| (p.x, p.y));
+            let planned = plan_interior(lawn, here, cut, job.angle_deg).map_err(|source| {
+                ZonedError::Plan {
                     zone: job.name.clone(),
                     source,
-                })?;
+                }
+            })?;
             if let Some(l) = path.last_mut() {
                 l.blade = true;
             }
@@ -301,6 +368,79 @@ pub fn plan_zoned(
         path,
         zones: figures,
     })
+}
+
+/// The border laps of `ground`: lap `k` is every ring of `ground` inset by
+/// `cut / 2 + k * cut`, outer laps first, each ring starting at its
+/// vertex nearest to where the last one ended (from `from`) and closed
+/// by driving back to that vertex.
+fn laps(
+    ground: &MultiPolygon<f64>,
+    count: u32,
+    cut: f64,
+    from: (f64, f64),
+) -> Vec<Vec<(f64, f64)>> {
+    let mut out = Vec::new();
+    let mut here = from;
+    for k in 0..count {
+        let ring_ground = inset(ground, cut / 2.0 + f64::from(k) * cut);
+        let mut rings: Vec<Vec<(f64, f64)>> = ring_ground
+            .0
+            .iter()
+            .flat_map(|p| std::iter::once(p.exterior()).chain(p.interiors()))
+            .map(|r| {
+                let mut pts: Vec<(f64, f64)> = r.0.iter().map(|c| (c.x, c.y)).collect();
+                if pts.len() > 1 && pts.first() == pts.last() {
+                    pts.pop();
+                }
+                pts
+            })
+            .filter(|r| r.len() >= 3)
+            .collect();
+        // Each next ring: the nearest to where the mower is.
+        while !rings.is_empty() {
+            let dist = |p: &(f64, f64)| (p.0 - here.0).hypot(p.1 - here.1);
+            let (ri, vi) = rings
+                .iter()
+                .enumerate()
+                .flat_map(|(ri, r)| r.iter().enumerate().map(move |(vi, p)| (ri, vi, p)))
+                .min_by(|a, b| dist(a.2).total_cmp(&dist(b.2)))
+                .map_or((0, 0), |(ri, vi, _)| (ri, vi));
+            let mut ring = rings.swap_remove(ri);
+            ring.rotate_left(vi);
+            here = ring[0];
+            out.push(ring);
+        }
+    }
+    out
+}
+
+/// `ground` inset by `by` metres. Where what is not lawn has a corner
+/// (a bed, a shed), the inset keeps the corner sharp (a mitre) instead of
+/// rounding it: a lap then passes a corner no nearer than it passes the
+/// sides, which no polygon drawn of the corner (a benchmark's raster, a
+/// sensor's view) can cut.
+fn inset(ground: &MultiPolygon<f64>, by: f64) -> MultiPolygon<f64> {
+    use geo::algorithm::buffer::{BufferStyle, LineJoin};
+    ground.buffer_with_style(
+        BufferStyle::new(-by).line_join(LineJoin::Miter(std::f64::consts::PI / 8.0)),
+    )
+}
+
+/// A transit from `from` to `to` over the drivable raster: between the
+/// clear cells nearest to each (a lap runs exactly half a cut from an
+/// edge, where the raster's cells may not count as clear), straightened.
+fn drive_to(drive: &ClearanceGrid, from: (f64, f64), to: (f64, f64)) -> Option<Vec<(f64, f64)>> {
+    if (from.0 - to.0).hypot(from.1 - to.1) < 1e-9 {
+        return Some(vec![from]);
+    }
+    let snap = 0.1;
+    let a = drive.center(drive.nearest_clear(from, snap)?);
+    let b = drive.center(drive.nearest_clear(to, snap)?);
+    let mut way = vec![from];
+    way.extend(astar::transit(drive, a, b)?);
+    way.push(to);
+    Some(way)
 }
 
 /// Appends `p` unless it repeats the last point.
@@ -362,19 +502,88 @@ fn lawn_entry(
     if field.clearance(here) >= need {
         return Some(vec![here]);
     }
-    let (fx, fy) = drive.cell_of(here);
-    if !drive.is_clear(fx, fy) {
-        return None;
-    }
+    // From the clear cell nearest to the mower: a lap runs exactly half a
+    // cut from an edge, where the raster's cells may not count as clear.
+    let from = drive.nearest_clear(here, 0.1)?;
     let cells = search.nearest(
         drive.mask(),
         drive.width(),
         drive.height(),
-        (fx as usize, fy as usize),
+        from,
         |cx, cy| field.clearance(drive.center((cx, cy))) >= need,
     )?;
     let to = drive.center(*cells.last()?);
-    astar::transit(drive, here, to)
+    let mut way = vec![here];
+    way.extend(astar::transit(drive, drive.center(from), to)?);
+    Some(way)
+}
+
+/// The interior of a zone below this coverage of its own part, %, is
+/// planned again at the fixed angles of [`RETRY_ANGLES_DEG`].
+const RETRY_BELOW_PCT: f64 = 99.5;
+/// The angles tried when the best angle's plan left lawn uncut, degrees.
+const RETRY_ANGLES_DEG: [f64; 4] = [0.0, 90.0, 45.0, 135.0];
+
+/// The swath plan of one interior part from `here`, at the owner's angle,
+/// else at the swath planner's best. The best angle is chosen by length
+/// and turns, and on some outlines the shortest plan leaves lawn uncut (a
+/// lawn inset round mitred beds, planned at 90 degrees, loses 4 %): such
+/// a plan, scored on the part's raster, is planned again at fixed angles
+/// and the one that cuts most (then the shortest) is kept.
+fn plan_interior(
+    lawn: &Lawn,
+    here: (f64, f64),
+    cut: f64,
+    angle_deg: Option<f64>,
+) -> Result<Vec<(f64, f64)>, PlanError> {
+    let plan = |angle| {
+        SwathPlanner::new()
+            .with_angle(angle)
+            .plan_garden(lawn, here, cut)
+    };
+    let best = plan(angle_deg)?;
+    if angle_deg.is_some() {
+        return Ok(best);
+    }
+    let Ok(map) = lawn.rasterize(0.05, MAX_RASTER_CELLS) else {
+        return Ok(best);
+    };
+    let coverage = |path: &[(f64, f64)]| score_path(&map, path, here, cut).coverage_pct;
+    let mut kept = (coverage(&best), best);
+    if kept.0 >= RETRY_BELOW_PCT {
+        return Ok(kept.1);
+    }
+    // Length with a turn weighed as the swath planner weighs it.
+    let cost = |path: &[(f64, f64)]| path_length(path) + TURN_COST_M * turning(path).1 as f64;
+    for a in RETRY_ANGLES_DEG {
+        let Ok(path) = plan(Some(a)) else { continue };
+        let c = coverage(&path);
+        let better = c > kept.0 + 0.1 || ((c - kept.0).abs() <= 0.1 && cost(&path) < cost(&kept.1));
+        if better {
+            kept = (c, path);
+        }
+    }
+    Ok(kept.1)
+}
+
+/// Whether the mower's disk fits anywhere in `lawn` (with the margin
+/// [`lawn_entry`] asks for): sampled every 5 cm.
+fn has_room(lawn: &Lawn, cut: f64) -> bool {
+    use crate::field::ClearanceField;
+    let field = lawn.field(cut + 0.3);
+    let need = cut / 2.0 + 0.03;
+    let b = field.bounds();
+    let step = 0.05;
+    let (nx, ny) = (
+        ((b.max.0 - b.min.0) / step).ceil() as usize,
+        ((b.max.1 - b.min.1) / step).ceil() as usize,
+    );
+    (0..=ny).any(|j| {
+        (0..=nx).any(|i| {
+            let p = (b.min.0 + i as f64 * step, b.min.1 + j as f64 * step);
+            field.clearance(p) >= need
+        })
+    })
 }
 
 /// The figures of a zone's path, scored on a raster of its lawn.

@@ -10,28 +10,50 @@ use tankerino_garden::Garden;
 
 const CUT: f64 = 0.25;
 
-fn example(name: &str) -> Garden {
+fn example_text(name: &str) -> String {
     let path = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../../shared/maps/zoned")
         .join(name);
-    Garden::from_geojson(&std::fs::read(&path).unwrap()).unwrap()
+    std::fs::read_to_string(&path).unwrap()
+}
+
+fn example(name: &str) -> Garden {
+    Garden::from_geojson(example_text(name).as_bytes()).unwrap()
 }
 
 #[test]
 fn every_zone_is_mowed_with_the_blade_on_only_inside_zones() {
-    for name in ["allotment_14x10.geojson", "front_back_16x20.geojson"] {
-        let garden = example(name);
+    // The allotment also with one border lap: its interior, inset round
+    // the mitred beds, is an outline on which the swath planner's shortest
+    // angle leaves lawn uncut.
+    let one_lap =
+        example_text("allotment_14x10.geojson").replace("\"border_laps\": 2", "\"border_laps\": 1");
+    let gardens = [
+        (
+            "allotment_14x10.geojson",
+            example("allotment_14x10.geojson"),
+        ),
+        (
+            "allotment, one lap",
+            Garden::from_geojson(one_lap.as_bytes()).unwrap(),
+        ),
+        (
+            "front_back_16x20.geojson",
+            example("front_back_16x20.geojson"),
+        ),
+    ];
+    for (name, garden) in gardens {
         let plan = plan_zoned(&garden, &[], CUT, None).unwrap();
         assert_eq!(plan.zones.len(), garden.zones.len(), "{name}");
         for z in &plan.zones {
             assert!(
-                z.coverage_pct >= 99.0,
+                z.coverage_pct >= 99.5,
                 "{name} {}: {}",
                 z.name,
                 z.coverage_pct
             );
             assert!(
-                z.edge_coverage_pct >= 97.0,
+                z.edge_coverage_pct >= 99.5,
                 "{name} {}: {}",
                 z.name,
                 z.edge_coverage_pct

@@ -199,8 +199,13 @@ fn wall_of_line(me: &Named, geometry: &GeometryValue) -> Result<Polygon<f64>, Ga
     if line.0.len() < 2 || line.0.iter().any(|c| !(c.x.is_finite() && c.y.is_finite())) {
         return Err(me.error("a wall line needs at least two points with finite coordinates"));
     }
-    // A line gives one strip (with holes where it crosses itself).
-    line.buffer(WALL_THICKNESS_M / 2.0)
+    // A line gives one strip (with holes where it crosses itself), cut
+    // square at its ends and mitred at its corners, as a fence stands.
+    use geo::algorithm::buffer::{BufferStyle, LineCap, LineJoin};
+    let style = BufferStyle::new(WALL_THICKNESS_M / 2.0)
+        .line_cap(LineCap::Butt)
+        .line_join(LineJoin::Miter(std::f64::consts::PI / 8.0));
+    line.buffer_with_style(style)
         .0
         .into_iter()
         .max_by(|a, b| a.unsigned_area().total_cmp(&b.unsigned_area()))
