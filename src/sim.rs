@@ -156,6 +156,13 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
     let wall_start = Instant::now();
     // Refuse a bad map before anything is written.
     let map_name = match &args.map {
+        Some(p) if p.extension().is_some_and(|e| e == "geojson") => {
+            return Err(UsageError(format!(
+                "{}: a garden file is planned by `tankerino plan --map`; a mission does not take one yet (its world is a PNG or ROS map YAML raster)",
+                p.display()
+            ))
+            .into());
+        }
         Some(p) => {
             load_map(p, 0.1, &LoadLimits::default())
                 .map_err(|e| UsageError(format!("{}: {e}", p.display())))?;

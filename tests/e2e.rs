@@ -69,6 +69,14 @@ fn bad_maps_are_refused_with_exit_code_2_and_nothing_written() {
     assert_eq!(err.trim().lines().count(), 1, "{err}");
     assert!(err.contains("bad.png"), "{err}");
     assert!(!s.dir.join("mission.json").exists());
+    // A garden is planned, not yet simulated: said so, nothing written.
+    let garden = shared().join("maps/zoned/allotment_14x10.geojson");
+    let out = s.sim(&["--map", garden.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(err.contains("tankerino plan --map"), "{err}");
+    assert!(!s.dir.join("mission.json").exists());
     let out = Command::new(bin())
         .args(["plan", "--map", "/nonexistent/map.yaml", "--json"])
         .output()
