@@ -5,9 +5,10 @@ use std::process::ExitCode;
 use anyhow::Context;
 use tankerino_config::CUT_WIDTH_M;
 use tankerino_coverage::garden::Garden;
-use tankerino_coverage::metrics::{path_length, turning};
-use tankerino_coverage::report::{plan_garden_report, plan_report, write_path_csv, PlanReport};
-use tankerino_coverage::zoned::{plan_zoned, ZonedError, RASTER_M};
+use tankerino_coverage::report::{
+    plan_garden_report, plan_report, plan_zoned_report, write_blade_path_csv, write_path_csv,
+};
+use tankerino_coverage::zoned::ZonedError;
 use tankerino_coverage::{planner_by_name, DEFAULT_PLANNER, PLANNER_NAMES};
 use tankerino_map::GridMap;
 use tankerino_map::{load_map, LoadLimits};
@@ -26,109 +27,48 @@ fn parse_start(s: &str) -> Result<(f64, f64), UsageError> {
     Ok((x, y))
 }
 
+/// Reads `path`, refusing a file of more than `limit` bytes (a `what`)
+/// before reading it.
+fn read_within(path: &std::path::Path, limit: u64, what: &str) -> anyhow::Result<Vec<u8>> {
+    let size = std::fs::metadata(path).context("cannot read it")?.len();
+    if size > limit {
+        anyhow::bail!("{size} bytes, more than the {limit} a {what} may have");
+    }
+    std::fs::read(path).context("cannot read it")
+}
+
 /// Reads a polygon garden (`shared/maps/gardens/*.json`) and its raster at
 /// `resolution` metres per cell, within the limits maps are loaded with.
 fn load_garden(path: &std::path::Path, resolution: f64) -> anyhow::Result<(Garden, GridMap)> {
     let limits = LoadLimits::default();
-    let size = std::fs::metadata(path).context("cannot read it")?.len();
-    if size > limits.max_file_bytes {
-        anyhow::bail!(
-            "{size} bytes, more than the {} a map may have",
-            limits.max_file_bytes
-        );
-    }
-    let text = std::fs::read_to_string(path).context("cannot read it")?;
+    let bytes = read_within(path, limits.max_file_bytes, "map")?;
+    let text = String::from_utf8(bytes).context("cannot read it")?;
     let garden = Garden::from_json(&text)?;
     let map = garden.rasterize(resolution, limits.max_cells as usize)?;
     Ok((garden, map))
 }
 
-/// Reads an owner's garden (`.geojson`), refusing a file over the limit
-/// before reading it.
-pub fn load_owner_garden(path: &std::path::Path) -> anyhow::Result<tankerino_garden::Garden> {
-    let size = std::fs::metadata(path).context("cannot read it")?.len();
-    if size > tankerino_garden::MAX_FILE_BYTES as u64 {
-        anyhow::bail!(
-            "{size} bytes, more than the {} a garden may have",
-            tankerino_garden::MAX_FILE_BYTES
-        );
-    }
-    let bytes = std::fs::read(path).context("cannot read it")?;
-    Ok(tankerino_garden::Garden::from_geojson(&bytes)?)
-}
-
-/// The JSON `tankerino plan --json` prints for a `.geojson` garden: the
-/// plan's figures over all its zones, and each zone's.
-#[derive(serde::Serialize)]
-struct ZonedReport {
-    #[serde(flatten)]
-    plan: PlanReport,
-    zones: Vec<ZoneJson>,
-}
-
-/// One zone in [`ZonedReport`], as CONTRACT.md names its fields.
-#[derive(serde::Serialize)]
-struct ZoneJson {
-    name: String,
-    coverage_pct: f64,
-    edge_coverage_pct: f64,
-    length_m: f64,
-}
-
-/// Plans an owner's garden zone by zone ([`tankerino_coverage::zoned`]).
+/// Plans an owner's garden zone by zone
+/// ([`tankerino_coverage::report::plan_zoned_report`]).
 fn plan_owner_garden(
     args: &PlanArgs,
+    path: &std::path::Path,
     shown: &str,
     cut: f64,
     start: Option<(f64, f64)>,
 ) -> anyhow::Result<ExitCode> {
-    let path = args.map.as_deref().unwrap_or(std::path::Path::new(""));
-    let garden = load_owner_garden(path).map_err(|e| UsageError(format!("{shown}: {e}")))?;
-    let t0 = std::time::Instant::now();
-    let plan = plan_zoned(&garden, &args.zones, cut, start).map_err(|e| match e {
-        ZonedError::UnknownZone(_) => anyhow::Error::from(UsageError(format!("--zones: {e}"))),
-        other => UsageError(format!("cannot plan: {other}")).into(),
-    })?;
-    let compute_ms = t0.elapsed().as_secs_f64() * 1000.0;
-    let points = plan.points();
-    let (turning_deg, turns) = turning(&points);
-    let sum = |f: fn(&tankerino_coverage::zoned::ZoneFigures) -> usize| {
-        plan.zones.iter().map(f).sum::<usize>()
-    };
-    let (reachable, covered) = (sum(|z| z.reachable_cells), sum(|z| z.covered_cells));
-    let round = |x: f64, d: i32| (x * 10f64.powi(d)).round() / 10f64.powi(d);
-    let report = ZonedReport {
-        plan: PlanReport {
-            planner: "swath".into(),
-            map: shown.to_string(),
-            resolution_m: RASTER_M,
-            cut_width_m: cut,
-            free_cells: sum(|z| z.free_cells),
-            reachable_cells: reachable,
-            covered_cells: covered,
-            coverage_pct: round(100.0 * covered as f64 / reachable.max(1) as f64, 3),
-            length_m: round(path_length(&points), 3),
-            turns,
-            turning_deg: round(turning_deg, 1),
-            compute_ms: round(compute_ms, 3),
-        },
-        zones: plan
-            .zones
-            .iter()
-            .map(|z| ZoneJson {
-                name: z.name.clone(),
-                coverage_pct: z.coverage_pct,
-                edge_coverage_pct: z.edge_coverage_pct,
-                length_m: z.length_m,
-            })
-            .collect(),
-    };
+    let garden = read_within(path, tankerino_garden::MAX_FILE_BYTES as u64, "garden")
+        .and_then(|bytes| Ok(tankerino_garden::Garden::from_geojson(&bytes)?))
+        .map_err(|e| UsageError(format!("{shown}: {e}")))?;
+    let (report, plan) =
+        plan_zoned_report(&garden, shown, cut, &args.zones, start).map_err(|e| match e {
+            ZonedError::UnknownZone(_) => anyhow::Error::from(UsageError(format!("--zones: {e}"))),
+            other => UsageError(format!("cannot plan: {other}")).into(),
+        })?;
     if let Some(out) = &args.path_out {
-        let mut csv = String::from("x,y,blade\n");
-        for p in &plan.path {
-            csv.push_str(&format!("{:.6},{:.6},{}\n", p.x, p.y, u8::from(p.blade)));
-        }
-        std::fs::write(out, csv).with_context(|| format!("writing {}", out.display()))?;
+        let mut buf = Vec::new();
+        write_blade_path_csv(&plan.path, &mut buf).context("formatting the path")?;
+        std::fs::write(out, buf).with_context(|| format!("writing {}", out.display()))?;
     }
     if args.json {
         println!(
@@ -138,7 +78,8 @@ fn plan_owner_garden(
     } else {
         let r = &report.plan;
         println!(
-            "swath on {} zones: coverage {:.2}%, length {:.1} m, {} turns, {:.1} ms",
+            "{} on {} zones: coverage {:.2}%, length {:.1} m, {} turns, {:.1} ms",
+            r.planner,
             report.zones.len(),
             r.coverage_pct,
             r.length_m,
@@ -202,7 +143,7 @@ pub fn run(args: PlanArgs) -> anyhow::Result<ExitCode> {
             ))
             .into());
         }
-        return plan_owner_garden(&args, &shown, cut, start);
+        return plan_owner_garden(&args, &map_path, &shown, cut, start);
     }
     if !args.zones.is_empty() {
         return Err(UsageError("--zones needs a .geojson garden".into()).into());

@@ -1,9 +1,11 @@
 //! The offline plan report of `tankerino plan --json`, and the path CSV of
-//! `--path-out` (CONTRACT.md, `tankerino plan`).
+//! `--path-out` (CONTRACT.md, `tankerino plan`): of a raster map or a
+//! polygon garden ([`PlanReport`]), and of an owner's garden planned zone
+//! by zone ([`ZonedReport`], `x,y,blade`).
 //!
 //! This is the one place in the crate that reads a clock: [`plan_report`]
-//! times the planner's [`CoveragePlanner::plan`] call for `compute_ms`. The
-//! planners themselves never do.
+//! and its siblings time the planner's call for `compute_ms`. The planners
+//! themselves never do.
 
 use std::io::Write;
 use std::time::Instant;
@@ -12,7 +14,8 @@ use serde::Serialize;
 use tankerino_map::GridMap;
 
 use crate::garden::Garden;
-use crate::metrics::score_path;
+use crate::metrics::{path_length, score_path, turning};
+use crate::zoned::{plan_zoned, PathPoint, ZoneFigures, ZonedError, ZonedPlan, RASTER_M};
 use crate::{default_start, CoveragePlanner, PlanError, SwathPlanner};
 
 /// The JSON object `tankerino plan --json` prints, field for field as
@@ -140,6 +143,89 @@ fn report_of_path(
         turning_deg: round_to(m.turning_deg, 1),
         compute_ms: round_to(compute_ms, 3),
     }
+}
+
+/// The JSON object `tankerino plan --json` prints for an owner's garden:
+/// the figures over all its zones (scored on their [`RASTER_M`] rasters),
+/// and each zone's.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ZonedReport {
+    /// The figures over all zones.
+    #[serde(flatten)]
+    pub plan: PlanReport,
+    /// Each zone's, in the order they are mowed.
+    pub zones: Vec<ZoneReport>,
+}
+
+/// One zone of a [`ZonedReport`], field for field as CONTRACT.md names
+/// them.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ZoneReport {
+    /// The zone's name.
+    pub name: String,
+    /// See [`ZoneFigures::coverage_pct`].
+    pub coverage_pct: f64,
+    /// See [`ZoneFigures::edge_coverage_pct`].
+    pub edge_coverage_pct: f64,
+    /// See [`ZoneFigures::length_m`].
+    pub length_m: f64,
+}
+
+/// Plans an owner's garden zone by zone ([`plan_zoned`]: the zones of
+/// `order`, else all) for a mower of width `cut_width` from `start`, times
+/// it and reports it as [`ZonedReport`]. Returns the report and the plan.
+pub fn plan_zoned_report(
+    garden: &tankerino_garden::Garden,
+    map_name: &str,
+    cut_width: f64,
+    order: &[String],
+    start: Option<(f64, f64)>,
+) -> Result<(ZonedReport, ZonedPlan), ZonedError> {
+    let t0 = Instant::now();
+    let plan = plan_zoned(garden, order, cut_width, start)?;
+    let compute_ms = t0.elapsed().as_secs_f64() * 1000.0;
+    let points = plan.points();
+    let (turning_deg, turns) = turning(&points);
+    let sum = |f: fn(&ZoneFigures) -> usize| plan.zones.iter().map(f).sum::<usize>();
+    let (reachable, covered) = (sum(|z| z.reachable_cells), sum(|z| z.covered_cells));
+    let report = ZonedReport {
+        plan: PlanReport {
+            planner: SwathPlanner::new().name().to_string(),
+            map: map_name.to_string(),
+            resolution_m: RASTER_M,
+            cut_width_m: cut_width,
+            free_cells: sum(|z| z.free_cells),
+            reachable_cells: reachable,
+            covered_cells: covered,
+            coverage_pct: round_to(100.0 * covered as f64 / reachable.max(1) as f64, 3),
+            length_m: round_to(path_length(&points), 3),
+            turns,
+            turning_deg: round_to(turning_deg, 1),
+            compute_ms: round_to(compute_ms, 3),
+        },
+        zones: plan
+            .zones
+            .iter()
+            .map(|z| ZoneReport {
+                name: z.name.clone(),
+                coverage_pct: z.coverage_pct,
+                edge_coverage_pct: z.edge_coverage_pct,
+                length_m: z.length_m,
+            })
+            .collect(),
+    };
+    Ok((report, plan))
+}
+
+/// Writes a zoned plan's path as CSV: the header `x,y,blade`, then one
+/// point a line (blade 1 on the segment from it to the next where the
+/// cutting disk turns), metres in the world frame to the micrometre.
+pub fn write_blade_path_csv(path: &[PathPoint], mut w: impl Write) -> std::io::Result<()> {
+    writeln!(w, "x,y,blade")?;
+    for p in path {
+        writeln!(w, "{:.6},{:.6},{}", p.x, p.y, u8::from(p.blade))?;
+    }
+    w.flush()
 }
 
 /// Writes `path` as CSV: the header `x,y`, then one point a line, metres in

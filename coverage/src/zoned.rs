@@ -309,19 +309,9 @@ pub fn plan_zoned(
             let entry = ring[0];
             let way =
                 drive_to(&drive, here, entry).ok_or_else(|| ZonedError::NoWay(job.name.clone()))?;
-            for p in way.into_iter().skip(1) {
-                push(&mut path, p, false);
-            }
-            if let Some(l) = path.last_mut() {
-                l.blade = true;
-            }
-            for &p in ring.iter().skip(1).chain(std::iter::once(&entry)) {
-                push(&mut path, p, true);
-            }
-            if let Some(l) = path.last_mut() {
-                l.blade = false;
-            }
-            zone_path.extend(ring.iter().copied().chain(std::iter::once(entry)));
+            let round: Vec<(f64, f64)> = ring.iter().copied().chain([entry]).collect();
+            drive_then_cut(&mut path, way, &round);
+            zone_path.extend(round);
             here = entry;
         }
         let interior = if job.border_laps == 0 {
@@ -340,25 +330,14 @@ pub fn plan_zoned(
                 }
                 continue;
             };
-            for (x, y) in to.into_iter().skip(1) {
-                push(&mut path, (x, y), false);
-            }
-            here = path.last().map_or(here, |p| (p.x, p.y));
-            let planned = plan_interior(lawn, here, cut, job.angle_deg).map_err(|source| {
+            let from = to.last().copied().unwrap_or(here);
+            let planned = plan_interior(lawn, from, cut, job.angle_deg).map_err(|source| {
                 ZonedError::Plan {
                     zone: job.name.clone(),
                     source,
                 }
             })?;
-            if let Some(l) = path.last_mut() {
-                l.blade = true;
-            }
-            for &p in &planned {
-                push(&mut path, p, true);
-            }
-            if let Some(l) = path.last_mut() {
-                l.blade = false;
-            }
+            drive_then_cut(&mut path, to, &planned);
             here = path.last().map_or(here, |p| (p.x, p.y));
             zone_path.extend(planned);
         }
@@ -443,6 +422,26 @@ fn drive_to(drive: &ClearanceGrid, from: (f64, f64), to: (f64, f64)) -> Option<V
     Some(way)
 }
 
+/// Appends the drive `way` (from the path's last point on) with the blade
+/// off, then `cutting` with the blade on, turned off again at its end.
+fn drive_then_cut(path: &mut Vec<PathPoint>, way: Vec<(f64, f64)>, cutting: &[(f64, f64)]) {
+    for p in way.into_iter().skip(1) {
+        push(path, p, false);
+    }
+    if cutting.is_empty() {
+        return;
+    }
+    if let Some(l) = path.last_mut() {
+        l.blade = true;
+    }
+    for &p in cutting {
+        push(path, p, true);
+    }
+    if let Some(l) = path.last_mut() {
+        l.blade = false;
+    }
+}
+
 /// Appends `p` unless it repeats the last point.
 fn push(path: &mut Vec<PathPoint>, p: (f64, f64), blade: bool) {
     if path.last().is_some_and(|l| (l.x, l.y) == p) {
@@ -497,8 +496,7 @@ fn lawn_entry(
     cut: f64,
 ) -> Option<Vec<(f64, f64)>> {
     use crate::field::ClearanceField;
-    let field = lawn.field(cut + 0.3);
-    let need = cut / 2.0 + 0.03;
+    let (field, need) = entry_field(lawn, cut);
     if field.clearance(here) >= need {
         return Some(vec![here]);
     }
@@ -566,12 +564,21 @@ fn plan_interior(
     Ok(kept.1)
 }
 
+/// Beyond half the cut, the clearance a point needs to begin a plan of a
+/// lawn part, metres.
+const ENTRY_MARGIN_M: f64 = 0.03;
+
+/// The clearance field of `lawn` and the clearance a point of it needs to
+/// begin a plan there.
+fn entry_field(lawn: &Lawn, cut: f64) -> (crate::garden::PolygonField, f64) {
+    (lawn.field(cut + 0.3), cut / 2.0 + ENTRY_MARGIN_M)
+}
+
 /// Whether the mower's disk fits anywhere in `lawn` (with the margin
 /// [`lawn_entry`] asks for): sampled every 5 cm.
 fn has_room(lawn: &Lawn, cut: f64) -> bool {
     use crate::field::ClearanceField;
-    let field = lawn.field(cut + 0.3);
-    let need = cut / 2.0 + 0.03;
+    let (field, need) = entry_field(lawn, cut);
     let b = field.bounds();
     let step = 0.05;
     let (nx, ny) = (
