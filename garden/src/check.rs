@@ -32,13 +32,11 @@ pub(crate) fn check(garden: &Garden) -> Result<(), GardenError> {
         }
     }
     reachable(garden)?;
-    let ground: Vec<Polygon<f64>> = garden
-        .zones
-        .iter()
-        .map(|z| z.polygon.clone())
-        .chain(garden.passages.iter().map(|p| p.polygon.clone()))
-        .collect();
-    let on_ground = |(x, y): (f64, f64)| ground.iter().any(|g| g.intersects(&Point::new(x, y)));
+    let on_ground = |(x, y): (f64, f64)| {
+        garden
+            .ground()
+            .any(|(_, g)| g.intersects(&Point::new(x, y)))
+    };
     if let Some(dock) = garden.dock {
         if !on_ground(dock.position) {
             return Err(GardenError::DockOutside(dock.position.0, dock.position.1));
@@ -82,13 +80,7 @@ fn reachable(garden: &Garden) -> Result<(), GardenError> {
     let exclusions = garden.exclusions();
     // Each piece of ground, with the zone it belongs to (None: a passage).
     let mut pieces: Vec<(Option<usize>, MultiPolygon<f64>)> = Vec::new();
-    let outlines = garden
-        .zones
-        .iter()
-        .enumerate()
-        .map(|(i, z)| (Some(i), &z.polygon))
-        .chain(garden.passages.iter().map(|p| (None, &p.polygon)));
-    for (zone, outline) in outlines {
+    for (zone, outline) in garden.ground() {
         let ground = MultiPolygon::new(vec![outline.clone()]).difference(&exclusions);
         for part in ground.0 {
             if part.unsigned_area() > AREA_EPS_M2 {

@@ -160,13 +160,18 @@ impl Garden {
     /// areas and solids.
     pub fn drivable(&self) -> MultiPolygon<f64> {
         use geo::BooleanOps;
-        let ground: Vec<Polygon<f64>> = self
-            .zones
-            .iter()
-            .map(|z| z.polygon.clone())
-            .chain(self.passages.iter().map(|p| p.polygon.clone()))
-            .collect();
+        let ground: Vec<Polygon<f64>> = self.ground().map(|(_, p)| p.clone()).collect();
         check::union_all(&ground).difference(&self.exclusions())
+    }
+
+    /// The outlines of the ground the mower may be on: each zone's (with
+    /// its index) and then each passage's (`None`).
+    pub(crate) fn ground(&self) -> impl Iterator<Item = (Option<usize>, &Polygon<f64>)> {
+        self.zones
+            .iter()
+            .enumerate()
+            .map(|(i, z)| (Some(i), &z.polygon))
+            .chain(self.passages.iter().map(|p| (None, &p.polygon)))
     }
 
     /// Where the mower starts: the start point, else in front of the dock,
