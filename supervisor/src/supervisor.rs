@@ -346,7 +346,13 @@ impl Supervisor {
     }
 
     fn kill_hung(&mut self, now: Instant, events: &mut Vec<SupervisorEvent>) {
-        for slot in &mut self.slots {
+        let depends: Vec<bool> = self
+            .slots
+            .iter()
+            .map(|s| s.spec.depends_on_previous)
+            .collect();
+        for i in 0..self.slots.len() {
+            let slot = &mut self.slots[i];
             let (Some(child), Some(started)) = (&slot.child, slot.started) else {
                 continue;
             };
@@ -362,6 +368,19 @@ impl Supervisor {
                 events.push(SupervisorEvent::Hung {
                     name: slot.spec.name.clone(),
                 });
+                // What restarts with it is taken down now, as its death
+                // would take it down: whichever exit is reaped first, a
+                // dependent starts once, after what it depends on.
+                for j in restarted_with(self.strategy, i, &depends)
+                    .into_iter()
+                    .skip(1)
+                {
+                    let dep = &mut self.slots[j];
+                    if let Some(c) = &dep.child {
+                        dep.taken_down = true;
+                        let _ = signal(c.id(), Signal::SIGKILL);
+                    }
+                }
             }
         }
     }
