@@ -17,14 +17,19 @@
 //! The geometry the planner and the simulator work with comes from here
 //! too: [`Garden::mowable`] (a zone minus what is not lawn inside it),
 //! [`Garden::drivable`] (zones and passages minus no-go areas and solids),
-//! [`Garden::solids`] (obstacles, walls and the dock as polygons).
+//! [`Garden::solids`] (obstacles, walls and the dock as polygons), and the
+//! mission's world (`world`): [`Garden::world_map`], the grid where only
+//! solids are occupied, and [`GroundCheck`], the ground under the mower's
+//! disk.
 
 mod check;
 mod read;
+mod world;
 
 use geo::{Coord, LineString, MultiPolygon, Polygon};
 
 pub use read::MAX_FILE_BYTES;
+pub use world::{GroundCheck, UnderDisk, GROUND_TOLERANCE_M, WORLD_MARGIN_M, WORLD_RESOLUTION_M};
 
 /// How thick a wall given as a line is, metres.
 pub const WALL_THICKNESS_M: f64 = 0.10;
@@ -32,6 +37,9 @@ pub const WALL_THICKNESS_M: f64 = 0.10;
 pub const DOCK_SIZE_M: (f64, f64) = (0.4, 0.3);
 /// The most border laps a zone may ask for.
 pub const MAX_BORDER_LAPS: u32 = 20;
+/// The most zones a garden may have (a mission reports each zone's
+/// figures in a message of fixed size).
+pub const MAX_ZONES: usize = 16;
 
 /// A lawn to mow.
 #[derive(Clone, Debug, PartialEq)]
@@ -218,6 +226,9 @@ pub enum GardenError {
     /// The garden has no zone to mow.
     #[error("the garden has no zone")]
     NoZone,
+    /// The garden has more zones than [`MAX_ZONES`].
+    #[error("the garden has {0} zones, more than the {MAX_ZONES} a garden may have")]
+    TooManyZones(usize),
     /// Two features share a name.
     #[error("two features are named `{0}`")]
     DuplicateName(String),

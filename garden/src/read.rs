@@ -53,6 +53,9 @@ pub(crate) fn read(bytes: &[u8]) -> Result<Garden, GardenError> {
     if garden.zones.is_empty() {
         return Err(GardenError::NoZone);
     }
+    if garden.zones.len() > crate::MAX_ZONES {
+        return Err(GardenError::TooManyZones(garden.zones.len()));
+    }
     Ok(garden)
 }
 

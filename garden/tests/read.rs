@@ -87,6 +87,18 @@ fn every_bad_garden_gets_one_error_that_names_it() {
             "zones `a` and `b` overlap",
         ),
         (
+            "too many zones",
+            garden(
+                (0..17)
+                    .map(|i| {
+                        let x = f64::from(i);
+                        feature("zone", &format!("strip {i}"), square(x, 0.0, x + 1.0, 5.0))
+                    })
+                    .collect(),
+            ),
+            "17 zones, more than the 16",
+        ),
+        (
             "unreachable",
             garden(two_lawns().into_iter().take(2).collect()),
             "zone `back` cannot be reached from zone `front`",
