@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 pub mod in_place;
 
 use serde::{Deserialize, Serialize};
+use tankerino_garden::{Garden, GardenError};
 use tankerino_map::{builtin_garden, load_map, GridMap, LoadLimits, MapError};
 
 /// Diameter of the mower's cutting disk, metres.
@@ -144,12 +145,41 @@ impl MissionConfig {
         )?)
     }
 
-    /// Loads the mission's map.
-    pub fn load_map(&self) -> Result<GridMap, MapError> {
+    /// Whether the mission's map is an owner's garden (`.geojson`).
+    pub fn is_garden(&self) -> bool {
+        is_garden_file(Path::new(&self.map))
+    }
+
+    /// Reads the mission's garden, or `None` when its map is a raster.
+    pub fn load_garden(&self) -> Result<Option<Garden>, WorldError> {
+        if !self.is_garden() {
+            return Ok(None);
+        }
+        read_garden(Path::new(&self.map)).map(Some)
+    }
+
+    /// Loads the mission's map: a raster map as it is, or a garden's world
+    /// ([`Garden::world_map`]: only its solids are solid).
+    pub fn load_map(&self) -> Result<GridMap, WorldError> {
         if self.map == BUILTIN_MAP {
             Ok(builtin_garden())
+        } else if self.is_garden() {
+            Ok(read_garden(Path::new(&self.map))?.world_map())
         } else {
-            load_map(Path::new(&self.map), 0.1, &LoadLimits::default())
+            Ok(load_map(
+                Path::new(&self.map),
+                0.1,
+                &LoadLimits::default(),
+            )?)
+        }
+    }
+
+    /// Where the mower starts the mission on `map`, `(x, y, heading)`: a
+    /// garden's start ([`Garden::start_pose`]), else [`start_pose`].
+    pub fn start_pose(&self, map: &GridMap) -> Result<(f64, f64, f64), WorldError> {
+        match self.load_garden()? {
+            Some(garden) => Ok(garden.start_pose()),
+            None => start_pose(map, self.cut_width_m).ok_or(WorldError::NoRoom),
         }
     }
 
@@ -163,6 +193,68 @@ impl MissionConfig {
     pub fn state_file(&self, name: &str) -> PathBuf {
         self.state_dir().join(name)
     }
+}
+
+/// Why a mission's map or garden could not be loaded.
+#[derive(Debug, thiserror::Error)]
+pub enum WorldError {
+    /// The raster map is unusable.
+    #[error(transparent)]
+    Map(#[from] MapError),
+    /// The garden file could not be read.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// What the operating system said.
+        source: std::io::Error,
+    },
+    /// The garden is refused.
+    #[error("{path}: {source}")]
+    Garden {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong with it.
+        source: GardenError,
+    },
+    /// The mower fits nowhere on the map.
+    #[error("the map has no place where the mower fits")]
+    NoRoom,
+}
+
+/// Whether `path` names an owner's garden (`NAME.geojson`).
+pub fn is_garden_file(path: &Path) -> bool {
+    path.extension().is_some_and(|e| e == "geojson")
+}
+
+/// Reads and checks the garden at `path`, refusing a file over
+/// [`tankerino_garden::MAX_FILE_BYTES`] before reading it.
+pub fn read_garden(path: &Path) -> Result<Garden, WorldError> {
+    use std::io::Read;
+    let io = |source| WorldError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let refused = |source| WorldError::Garden {
+        path: path.to_path_buf(),
+        source,
+    };
+    let limit = tankerino_garden::MAX_FILE_BYTES;
+    let file = std::fs::File::open(path).map_err(io)?;
+    let size = file.metadata().map_err(io)?.len();
+    if size > limit as u64 {
+        return Err(refused(GardenError::TooLarge {
+            bytes: usize::try_from(size).unwrap_or(usize::MAX),
+            limit,
+        }));
+    }
+    // Read no more than the limit and one byte, should the file grow
+    // meanwhile: the reader refuses what is over.
+    let mut bytes = Vec::new();
+    file.take(limit as u64 + 1)
+        .read_to_end(&mut bytes)
+        .map_err(io)?;
+    Garden::from_geojson(&bytes).map_err(refused)
 }
 
 /// Where the mower starts on `map`: the centre of the cell nearest the

@@ -29,6 +29,8 @@
 //!   arcs at corners.
 //! - [`metrics`]: scores of a path, as CONTRACT.md defines them.
 //! - [`report`]: the `tankerino plan --json` report and the path CSV.
+//! - [`zoned`]: an owner's garden zone by zone; [`tally`]: a zone's cutting
+//!   scored on its lawn, alike for a plan and for the simulator's truth.
 
 pub mod astar;
 pub mod clearance;
@@ -43,6 +45,7 @@ pub mod online;
 pub mod report;
 mod scratch;
 pub mod swath;
+pub mod tally;
 pub mod zoned;
 
 use tankerino_map::GridMap;

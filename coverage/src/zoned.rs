@@ -19,14 +19,14 @@
 
 use geo::{BooleanOps, Buffer, Coord, InteriorPoint, MultiPolygon, Polygon};
 use tankerino_garden::Garden as Owner;
-use tankerino_map::distance_to_blocked;
 use tankerino_map::{Cell, GridMap};
 use thiserror::Error;
 
 use crate::astar::{self, Search};
 use crate::clearance::ClearanceGrid;
 use crate::garden::{Garden as Lawn, GardenError};
-use crate::metrics::{path_length, reachable_mask, score_path, swept_mask, turning};
+use crate::metrics::{path_length, score_path, turning};
+use crate::tally::ZoneTally;
 use crate::swath::{SwathPlanner, DEFAULT_CURVE_MARGIN_M, TURN_COST_M};
 use crate::PlanError;
 
@@ -148,7 +148,7 @@ fn inside(polygon: &Polygon<f64>) -> Option<(f64, f64)> {
 }
 
 /// A raster of `ground` at [`RASTER_M`].
-fn raster(ground: &MultiPolygon<f64>, what: &str) -> Result<GridMap, ZonedError> {
+pub(crate) fn raster(ground: &MultiPolygon<f64>, what: &str) -> Result<GridMap, ZonedError> {
     // The union of the parts' rasters, on the grid of the largest's bounds.
     let lawns = lawns_of(ground);
     let mut maps = Vec::new();
@@ -593,60 +593,10 @@ fn has_room(lawn: &Lawn, cut: f64) -> bool {
     })
 }
 
-/// The figures of a zone's path, scored on a raster of its lawn.
+/// The figures of a zone's path, scored on a raster of its lawn
+/// ([`ZoneTally`]).
 fn score_zone(job: &ZoneJob, path: &[(f64, f64)], cut: f64) -> Result<ZoneFigures, ZonedError> {
-    let map = raster(&job.ground, &job.name)?;
-    let start = path.first().copied().unwrap_or(map.origin());
-    let reach = reachable_everywhere(&map, cut, start);
-    let swept = swept_mask(&map, path, cut);
-    let to_edge = distance_to_blocked(&map, |c| c != Cell::Free);
-    let free_cells = map.free_cells();
-    let (mut lawn, mut cut_lawn, mut edge, mut cut_edge) = (0usize, 0usize, 0usize, 0usize);
-    for i in 0..reach.len() {
-        if !reach[i] {
-            continue;
-        }
-        lawn += 1;
-        cut_lawn += usize::from(swept[i]);
-        if to_edge[i] <= EDGE_STRIP_M {
-            edge += 1;
-            cut_edge += usize::from(swept[i]);
-        }
-    }
-    let pct = |a: usize, b: usize| {
-        if b == 0 {
-            100.0
-        } else {
-            (100.0 * a as f64 / b as f64 * 100.0).round() / 100.0
-        }
-    };
-    Ok(ZoneFigures {
-        name: job.name.clone(),
-        coverage_pct: pct(cut_lawn, lawn),
-        edge_coverage_pct: pct(cut_edge, edge),
-        length_m: (path_length(path) * 100.0).round() / 100.0,
-        free_cells,
-        reachable_cells: lawn,
-        covered_cells: cut_lawn,
-    })
-}
-
-/// The cells of `map` a cutting disk can reach from any of its parts (a
-/// zone cut in two by a no-go area is mowed part by part).
-fn reachable_everywhere(map: &GridMap, cut: f64, start: (f64, f64)) -> Vec<bool> {
-    let mut all = reachable_mask(map, start, cut);
-    let grid = ClearanceGrid::new(map, cut);
-    // Parts the first did not reach: seeded from each clear cell left.
-    for cy in 0..map.height() {
-        for cx in 0..map.width() {
-            let i = map.index(cx, cy);
-            if !all[i] && grid.is_clear(cx as i64, cy as i64) {
-                let part = reachable_mask(map, map.cell_center(cx as i64, cy as i64), cut);
-                for (a, p) in all.iter_mut().zip(part) {
-                    *a |= p;
-                }
-            }
-        }
-    }
-    all
+    let mut tally = ZoneTally::new(&job.name, &job.ground, cut)?;
+    tally.sweep_path(path);
+    Ok(tally.figures(path_length(path)))
 }

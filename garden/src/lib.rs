@@ -196,6 +196,28 @@ impl Garden {
     }
 }
 
+impl Garden {
+    /// The pose a mission starts from, `(x, y, heading)` in radians: the
+    /// start point heading east; else backed out of the dock, facing away
+    /// from it; else inside the first zone's lawn, heading east.
+    pub fn start_pose(&self) -> (f64, f64, f64) {
+        if let Some((x, y)) = self.start {
+            return (x, y, 0.0);
+        }
+        if let (Some(d), Some((x, y))) = (self.dock, self.start_point()) {
+            let away = (d.heading_deg + 180.0).to_radians();
+            return (x, y, away.sin().atan2(away.cos()));
+        }
+        use geo::InteriorPoint;
+        let inside = self
+            .zones
+            .first()
+            .and_then(|z| self.mowable(z).interior_point())
+            .map_or((0.0, 0.0), |p| (p.x(), p.y()));
+        (inside.0, inside.1, 0.0)
+    }
+}
+
 /// Why a garden file was refused.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum GardenError {
