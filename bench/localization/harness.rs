@@ -24,7 +24,7 @@ use std::time::Instant;
 use tankerino_config::start_pose;
 use tankerino_coverage::mission_planner_by_name;
 use tankerino_firmware::control::Controller;
-use tankerino_firmware::hal::{Compass, Encoders, Lidar, RobotParams, Ultrasonic};
+use tankerino_firmware::hal::{Blade, Compass, Encoders, Lidar, RobotParams, Ultrasonic};
 use tankerino_firmware::link::Command;
 use tankerino_ipc_types::{CommandKind, CommandState, CommandStatus, OperatorAction};
 use tankerino_localizer::estimator::{Localizer, Measurement};
@@ -214,6 +214,8 @@ pub fn run(setup: &Setup) -> Outcome {
             if let Output::Request { request, .. } = o {
                 match CommandKind::from_u8(request.kind) {
                     Some(CommandKind::Stop) => {
+                        // The whole mower stops: the blade too.
+                        board.set_blade(false);
                         if let Some(f) =
                             controller.stop(tankerino_firmware::link::Outcome::Stopped, &mut board)
                         {
@@ -221,8 +223,20 @@ pub fn run(setup: &Setup) -> Outcome {
                             outputs_status(&mut mission, f.id, f.outcome as u8);
                         }
                     }
+                    // The blade runs at once, beside a motion, as the
+                    // firmware runs it.
+                    Some(CommandKind::Blade) => {
+                        if let Ok(Command::Blade { on }) = wire_command(&request, &params) {
+                            board.set_blade(on);
+                            outputs_status(
+                                &mut mission,
+                                request.id,
+                                tankerino_firmware::link::Outcome::Completed as u8,
+                            );
+                        }
+                    }
                     Some(_) if active.is_none() => {
-                        if let Some(cmd) = wire_command(&request, &params) {
+                        if let Ok(cmd) = wire_command(&request, &params) {
                             if !matches!(cmd, Command::Stop)
                                 && controller.start(request.id, cmd, now, &mut board).is_ok()
                             {

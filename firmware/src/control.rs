@@ -99,7 +99,8 @@ impl Controller {
 
     /// Starts `command`. A motion or scan while another runs is refused
     /// with [`NakReason::Busy`]. [`Command::Stop`] is handled by
-    /// [`Controller::stop`], not here.
+    /// [`Controller::stop`], and [`Command::Blade`] by the device, not
+    /// here: both are refused as [`NakReason::UnknownCommand`].
     pub fn start(
         &mut self,
         id: u64,
@@ -128,7 +129,7 @@ impl Controller {
                 };
                 return Ok(());
             }
-            Command::Stop => return Err(NakReason::UnknownCommand),
+            Command::Stop | Command::Blade { .. } => return Err(NakReason::UnknownCommand),
         };
         self.active = Active::Drive {
             id,
@@ -271,6 +272,7 @@ pub(crate) mod tests {
         pub right_gain: f32,
         pub front_mm: u16,
         pub angle: i32,
+        pub blade: bool,
     }
 
     impl MockBoard {
@@ -281,6 +283,7 @@ pub(crate) mod tests {
                 right_gain: 1.0,
                 front_mm: 0,
                 angle: 0,
+                blade: false,
             }
         }
         pub fn physics(&mut self) {
@@ -313,6 +316,11 @@ pub(crate) mod tests {
         }
         fn range_mm(&mut self) -> u16 {
             1000
+        }
+    }
+    impl Blade for MockBoard {
+        fn set_blade(&mut self, on: bool) {
+            self.blade = on;
         }
     }
     impl Compass for MockBoard {

@@ -15,6 +15,14 @@
 //! [`DeviceConfig::deadman_ms`]; motion is refused (`NotArmed`) until the
 //! host sends [`HostFrame::Arm`]. The board boots disarmed.
 //!
+//! The device keeps the cutting motor's state and reports it
+//! ([`report_flags::BLADE`]). [`Command::Blade`] runs at once, beside a
+//! running motion; turning the blade on needs the switch armed, turning it
+//! off does not. Whatever stops the wheels for safety stops the blade
+//! with them: a stop (one meant for another boot too), a dead-man trip.
+//! The blade is off at boot: the device turns it off the first time it
+//! is given the board, before it runs anything.
+//!
 //! Shape (sans-IO): feed received bytes to [`Device::handle_bytes`], call
 //! [`Device::tick`] every control period, drain frames to send with
 //! [`Device::poll_transmit`] and the execution log with
@@ -23,8 +31,8 @@
 use crate::control::{Controller, Finished};
 use crate::hal::{Board, RobotParams};
 use crate::link::{
-    encode_frame, Command, DeviceFrame, DeviceMsg, FrameDecoder, HostFrame, NakReason, Outcome,
-    Report,
+    encode_frame, report_flags, Command, DeviceFrame, DeviceMsg, FrameDecoder, HostFrame,
+    NakReason, Outcome, Report,
 };
 
 /// Number of executed commands whose answers are kept for duplicates.
@@ -134,6 +142,10 @@ pub struct Device {
     report_seq: u32,
     next_report_ms: u64,
     obstacle_stop: bool,
+    /// The cutting motor is on.
+    blade_on: bool,
+    /// The board has been put in its boot state (blade off).
+    booted: bool,
     last_scan: Option<(i32, u16)>,
     now_ms: u64,
     stats: DeviceStats,
@@ -157,6 +169,8 @@ impl Device {
             report_seq: 0,
             next_report_ms: 0,
             obstacle_stop: false,
+            blade_on: false,
+            booted: false,
             last_scan: None,
             now_ms: 0,
             stats: DeviceStats::default(),
@@ -173,6 +187,11 @@ impl Device {
         self.armed
     }
 
+    /// Whether the cutting motor is on.
+    pub fn is_blade_on(&self) -> bool {
+        self.blade_on
+    }
+
     /// Device time of the last valid host frame, ms.
     pub fn last_host_frame_ms(&self) -> u64 {
         self.last_host_ms
@@ -185,6 +204,7 @@ impl Device {
 
     /// Feeds bytes received from the host.
     pub fn handle_bytes(&mut self, bytes: &[u8], now_ms: u64, board: &mut impl Board) {
+        self.boot(board);
         self.now_ms = now_ms;
         for &b in bytes {
             match self.decoder.push::<HostFrame>(b) {
@@ -203,6 +223,7 @@ impl Device {
 
     /// Handles one decoded host frame.
     pub fn handle_frame(&mut self, frame: HostFrame, now_ms: u64, board: &mut impl Board) {
+        self.boot(board);
         self.stats.frames += 1;
         self.last_host_ms = now_ms;
         match frame {
@@ -222,15 +243,39 @@ impl Device {
         }
     }
 
+    /// Puts the board in its boot state the first time the device is
+    /// given it: the blade off, whatever the pin was left at.
+    fn boot(&mut self, board: &mut impl Board) {
+        if !self.booted {
+            self.booted = true;
+            self.set_blade(false, board);
+        }
+    }
+
+    fn set_blade(&mut self, on: bool, board: &mut impl Board) {
+        board.set_blade(on);
+        self.blade_on = on;
+    }
+
+    /// Stops the whole mower: the motion in progress (reported ended with
+    /// `outcome`) and the blade.
+    fn stop_all(&mut self, outcome: Outcome, board: &mut impl Board) {
+        if let Some(f) = self.controller.stop(outcome, board) {
+            self.finish(f);
+        }
+        self.set_blade(false, board);
+    }
+
     /// A command meant for the board of another boot: it was sent before
     /// this board started, and may have run there. It is refused and not
-    /// run; a stop still stops the motors, which is always safe, though it
-    /// is not counted as that command's execution.
+    /// run; a stop still stops the motors and the blade, and a blade-off
+    /// still turns the blade off, which is always safe, though neither is
+    /// counted as that command's execution.
     fn refuse_other_board(&mut self, id: u64, command: Command, board: &mut impl Board) {
-        if command == Command::Stop {
-            if let Some(f) = self.controller.stop(Outcome::Stopped, board) {
-                self.finish(f);
-            }
+        match command {
+            Command::Stop => self.stop_all(Outcome::Stopped, board),
+            Command::Blade { on: false } => self.set_blade(false, board),
+            _ => {}
         }
         self.send(DeviceMsg::Nak {
             id,
@@ -258,21 +303,31 @@ impl Device {
                 reason: NakReason::Stale,
             });
         }
-        if command.is_motion() && !self.armed {
+        if command.needs_arming() && !self.armed {
             return self.send(DeviceMsg::Nak {
                 id,
                 reason: NakReason::NotArmed,
             });
         }
         if command == Command::Stop {
-            if let Some(f) = self.controller.stop(Outcome::Stopped, board) {
-                self.finish(f);
-            }
+            self.stop_all(Outcome::Stopped, board);
             // A stop does not move the newest ID: IDs of other sources
             // stay valid after it.
             let newest = self.newest_id;
             self.accept(id);
             self.newest_id = newest;
+            self.finish(Finished {
+                id,
+                outcome: Outcome::Completed,
+                ticks_left: 0,
+                ticks_right: 0,
+            });
+            return;
+        }
+        if let Command::Blade { on } = command {
+            // Not the controller's: it runs beside a motion, which goes on.
+            self.set_blade(on, board);
+            self.accept(id);
             self.finish(Finished {
                 id,
                 outcome: Outcome::Completed,
@@ -338,6 +393,7 @@ impl Device {
 
     /// One control period: the dead-man switch, the executor, reports.
     pub fn tick(&mut self, now_ms: u64, board: &mut impl Board) {
+        self.boot(board);
         self.now_ms = now_ms;
         if self.armed && now_ms.saturating_sub(self.last_host_ms) > self.config.deadman_ms {
             self.armed = false;
@@ -347,6 +403,8 @@ impl Device {
                     self.finish(f);
                 }
             }
+            // The blade stops with the wheels.
+            self.set_blade(false, board);
         }
         let out = self.controller.step(now_ms, board);
         if self.controller.is_moving() || out.finished.is_some() {
@@ -369,9 +427,11 @@ impl Device {
             Some(r) => r,
             None => (board.angle_mdeg(), board.range_mm()),
         };
-        let flags = u32::from(self.armed)
-            | u32::from(self.controller.is_moving()) << 1
-            | u32::from(self.obstacle_stop) << 2;
+        let flag = |on: bool, bit: u32| if on { bit } else { 0 };
+        let flags = flag(self.armed, report_flags::ARMED)
+            | flag(self.controller.is_moving(), report_flags::MOVING)
+            | flag(self.obstacle_stop, report_flags::OBSTACLE_STOP)
+            | flag(self.blade_on, report_flags::BLADE);
         let report = Report {
             seq: self.report_seq,
             time_ms: now_ms,
@@ -663,5 +723,262 @@ mod tests {
                 reason: NakReason::Garbled
             }]
         );
+    }
+
+    fn done(id: u64, outcome: Outcome) -> DeviceMsg {
+        DeviceMsg::Done {
+            id,
+            outcome,
+            ticks_left: 0,
+            ticks_right: 0,
+        }
+    }
+
+    /// The flags of the report the next tick at `t` sends (the report is
+    /// due: `t` is past the next report time).
+    fn report_flags_at(d: &mut Device, b: &mut MockBoard, t: u64) -> u32 {
+        d.next_report_ms = 0;
+        d.tick(t, b);
+        drain(d)
+            .into_iter()
+            .find_map(|m| match m {
+                DeviceMsg::Report(r) => Some(r.flags),
+                _ => None,
+            })
+            .expect("a report")
+    }
+
+    #[test]
+    fn the_blade_turns_on_and_off_at_once_and_the_reports_say_so() {
+        let mut b = MockBoard::new();
+        let mut d = Device::new(DeviceConfig::new(7));
+        d.handle_frame(HostFrame::Arm, 0, &mut b);
+        assert_eq!(report_flags_at(&mut d, &mut b, 0) & report_flags::BLADE, 0);
+        d.handle_frame(cmd(1, Command::Blade { on: true }), 1, &mut b);
+        assert_eq!(
+            drain(&mut d),
+            [DeviceMsg::Ack { id: 1 }, done(1, Outcome::Completed)]
+        );
+        assert!(b.blade && d.is_blade_on());
+        let flags = report_flags_at(&mut d, &mut b, 2);
+        assert_eq!(flags, report_flags::ARMED | report_flags::BLADE);
+        d.handle_frame(cmd(2, Command::Blade { on: false }), 3, &mut b);
+        assert_eq!(
+            drain(&mut d),
+            [DeviceMsg::Ack { id: 2 }, done(2, Outcome::Completed)]
+        );
+        assert!(!b.blade && !d.is_blade_on());
+        assert_eq!(report_flags_at(&mut d, &mut b, 4), report_flags::ARMED);
+        assert_eq!(d.poll_executed(), Some(1));
+        assert_eq!(d.poll_executed(), Some(2));
+        assert_eq!(d.poll_executed(), None);
+        assert_eq!(d.stats().executed, 2);
+    }
+
+    #[test]
+    fn a_repeated_blade_command_is_answered_from_the_cache_and_not_run_again() {
+        let mut b = MockBoard::new();
+        let mut d = Device::new(DeviceConfig::new(7));
+        d.handle_frame(HostFrame::Arm, 0, &mut b);
+        d.handle_frame(cmd(1, Command::Blade { on: true }), 0, &mut b);
+        d.handle_frame(cmd(2, Command::Blade { on: false }), 1, &mut b);
+        drain(&mut d);
+        // A late copy of the first: its cached DONE, and the blade stays off.
+        d.handle_frame(cmd(1, Command::Blade { on: true }), 2, &mut b);
+        assert_eq!(drain(&mut d), [done(1, Outcome::Completed)]);
+        assert!(!b.blade && !d.is_blade_on());
+        assert_eq!(d.stats().duplicates, 1);
+        assert_eq!(d.stats().executed, 2);
+        assert_eq!(d.poll_executed(), Some(1));
+        assert_eq!(d.poll_executed(), Some(2));
+        assert_eq!(d.poll_executed(), None);
+        // An older ID no longer cached is stale, on or off.
+        for id in 3..3 + ANSWER_CACHE as u64 {
+            d.handle_frame(cmd(id, Command::Blade { on: false }), 3, &mut b);
+        }
+        drain(&mut d);
+        for on in [true, false] {
+            d.handle_frame(cmd(2, Command::Blade { on }), 4, &mut b);
+            assert_eq!(
+                drain(&mut d),
+                [DeviceMsg::Nak {
+                    id: 2,
+                    reason: NakReason::Stale
+                }]
+            );
+        }
+        assert!(!b.blade);
+    }
+
+    #[test]
+    fn turning_the_blade_on_needs_arming_and_turning_it_off_does_not() {
+        let mut b = MockBoard::new();
+        let mut d = Device::new(DeviceConfig::new(7));
+        d.handle_frame(cmd(1, Command::Blade { on: true }), 0, &mut b);
+        assert_eq!(
+            drain(&mut d),
+            [DeviceMsg::Nak {
+                id: 1,
+                reason: NakReason::NotArmed
+            }]
+        );
+        assert!(!b.blade && !d.is_blade_on());
+        d.handle_frame(cmd(2, Command::Blade { on: false }), 1, &mut b);
+        assert_eq!(
+            drain(&mut d),
+            [DeviceMsg::Ack { id: 2 }, done(2, Outcome::Completed)]
+        );
+        assert_eq!(d.poll_executed(), Some(2));
+        assert_eq!(d.poll_executed(), None);
+        d.handle_frame(HostFrame::Arm, 2, &mut b);
+        d.handle_frame(cmd(3, Command::Blade { on: true }), 2, &mut b);
+        assert_eq!(
+            drain(&mut d),
+            [DeviceMsg::Ack { id: 3 }, done(3, Outcome::Completed)]
+        );
+        assert!(b.blade);
+    }
+
+    #[test]
+    fn the_blade_runs_beside_a_motion_which_is_neither_busy_nor_ended() {
+        let mut b = MockBoard::new();
+        let mut d = Device::new(DeviceConfig::new(7));
+        d.handle_frame(HostFrame::Arm, 0, &mut b);
+        d.handle_frame(cmd(1, Command::Forward { ticks: 2_000 }), 0, &mut b);
+        for t in 0..5 {
+            d.tick(t * 10, &mut b);
+            b.physics();
+        }
+        drain(&mut d);
+        d.handle_frame(cmd(2, Command::Blade { on: true }), 50, &mut b);
+        assert_eq!(
+            drain(&mut d),
+            [DeviceMsg::Ack { id: 2 }, done(2, Outcome::Completed)]
+        );
+        assert!(b.blade);
+        let flags = report_flags_at(&mut d, &mut b, 60);
+        assert_eq!(
+            flags,
+            report_flags::ARMED | report_flags::MOVING | report_flags::BLADE
+        );
+        // The motion runs to its end, the blade on all the way.
+        let mut msgs = Vec::new();
+        for t in 7..300 {
+            d.handle_frame(HostFrame::Heartbeat { seq: t as u32 }, t * 10, &mut b);
+            d.tick(t * 10, &mut b);
+            b.physics();
+            msgs.extend(drain(&mut d));
+        }
+        let ends: Vec<_> = msgs
+            .iter()
+            .filter_map(|m| match m {
+                DeviceMsg::Done { id, outcome, .. } => Some((*id, *outcome)),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(ends, [(1, Outcome::Completed)]);
+        assert!(b.blade && d.is_blade_on());
+    }
+
+    #[test]
+    fn a_stop_and_a_deadman_trip_turn_the_blade_off_with_the_wheels() {
+        let mut b = MockBoard::new();
+        let mut d = Device::new(DeviceConfig::new(9));
+        d.handle_frame(HostFrame::Arm, 0, &mut b);
+        d.handle_frame(cmd(1, Command::Blade { on: true }), 0, &mut b);
+        d.handle_frame(cmd(2, Command::Forward { ticks: 1_000_000 }), 0, &mut b);
+        d.tick(0, &mut b);
+        b.physics();
+        drain(&mut d);
+        d.handle_frame(cmd(3, Command::Stop), 10, &mut b);
+        let msgs = drain(&mut d);
+        assert!(
+            msgs.iter().any(|m| matches!(
+                m,
+                DeviceMsg::Done {
+                    id: 2,
+                    outcome: Outcome::Stopped,
+                    ..
+                }
+            )),
+            "{msgs:?}"
+        );
+        assert!(msgs.contains(&DeviceMsg::Ack { id: 3 }), "{msgs:?}");
+        assert_eq!((b.duty, b.blade, d.is_blade_on()), ((0, 0), false, false));
+        assert_eq!(report_flags_at(&mut d, &mut b, 20), report_flags::ARMED);
+        // On again, then the host falls silent: the switch trips.
+        d.handle_frame(cmd(4, Command::Blade { on: true }), 30, &mut b);
+        d.handle_frame(cmd(5, Command::Forward { ticks: 1_000_000 }), 30, &mut b);
+        assert!(b.blade);
+        let mut t = 30;
+        while d.is_armed() {
+            d.tick(t, &mut b);
+            b.physics();
+            t += 10;
+            assert!(t < 2_000);
+        }
+        assert_eq!((b.duty, b.blade, d.is_blade_on()), ((0, 0), false, false));
+        assert!(drain(&mut d).iter().any(|m| matches!(
+            m,
+            DeviceMsg::Done {
+                id: 5,
+                outcome: Outcome::DeadMan,
+                ..
+            }
+        )));
+        assert_eq!(report_flags_at(&mut d, &mut b, t), 0);
+    }
+
+    #[test]
+    fn a_blade_off_or_a_stop_meant_for_another_board_still_turns_the_blade_off() {
+        let mut b = MockBoard::new();
+        let mut d = Device::new(DeviceConfig::new(7));
+        let for_board = |id, board, command| HostFrame::Command { id, board, command };
+        let other_board = |id| DeviceMsg::Nak {
+            id,
+            reason: NakReason::OtherBoard,
+        };
+        d.handle_frame(HostFrame::Arm, 0, &mut b);
+        d.handle_frame(for_board(1, 7, Command::Blade { on: true }), 0, &mut b);
+        drain(&mut d);
+        d.handle_frame(for_board(2, 6, Command::Blade { on: false }), 1, &mut b);
+        assert_eq!(drain(&mut d), [other_board(2)]);
+        assert!(!b.blade && !d.is_blade_on());
+        // Turning it on for another board does not.
+        d.handle_frame(for_board(3, 6, Command::Blade { on: true }), 2, &mut b);
+        assert_eq!(drain(&mut d), [other_board(3)]);
+        assert!(!b.blade);
+        // A stop for another board stops the blade too.
+        d.handle_frame(for_board(4, 7, Command::Blade { on: true }), 3, &mut b);
+        drain(&mut d);
+        assert!(b.blade);
+        d.handle_frame(for_board(5, 6, Command::Stop), 4, &mut b);
+        assert_eq!(drain(&mut d), [other_board(5)]);
+        assert!(!b.blade && !d.is_blade_on());
+        // Only the board's own commands ran.
+        assert_eq!(d.poll_executed(), Some(1));
+        assert_eq!(d.poll_executed(), Some(4));
+        assert_eq!(d.poll_executed(), None);
+    }
+
+    #[test]
+    fn the_blade_is_off_at_boot_whatever_the_board_was_left_at() {
+        // Given the board first by a tick, or first by a frame.
+        for by_frame in [false, true] {
+            let mut b = MockBoard::new();
+            b.blade = true;
+            let mut d = Device::new(DeviceConfig::new(3));
+            if by_frame {
+                d.handle_frame(HostFrame::Heartbeat { seq: 0 }, 0, &mut b);
+            } else {
+                d.tick(0, &mut b);
+            }
+            assert!(!b.blade && !d.is_blade_on(), "by frame: {by_frame}");
+            // Booted once: a blade turned on stays on through later calls.
+            d.handle_frame(HostFrame::Arm, 1, &mut b);
+            d.handle_frame(cmd(1, Command::Blade { on: true }), 1, &mut b);
+            d.tick(10, &mut b);
+            assert!(b.blade);
+        }
     }
 }

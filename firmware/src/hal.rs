@@ -38,10 +38,16 @@ pub trait Compass {
     fn heading_mdeg(&mut self) -> i32;
 }
 
-/// Everything the firmware drives, as one bundle.
-pub trait Board: Motors + Encoders + Ultrasonic + Lidar + Compass {}
+/// The cutting motor (the blade).
+pub trait Blade {
+    /// Turns the cutting motor on or off.
+    fn set_blade(&mut self, on: bool);
+}
 
-impl<T: Motors + Encoders + Ultrasonic + Lidar + Compass> Board for T {}
+/// Everything the firmware drives, as one bundle.
+pub trait Board: Motors + Encoders + Ultrasonic + Lidar + Compass + Blade {}
+
+impl<T: Motors + Encoders + Ultrasonic + Lidar + Compass + Blade> Board for T {}
 
 /// Physical parameters of the robot.
 #[derive(Clone, Copy, Debug, PartialEq)]

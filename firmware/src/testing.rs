@@ -1,8 +1,9 @@
 //! A kinematic board for tests of the protocol: wheels that travel
-//! `duty / 10` ticks per millisecond, silent range sensors. Enabled by the
+//! `duty / 10` ticks per millisecond, silent range sensors, a blade that
+//! is on or off as told. Enabled by the
 //! `testing` feature (and in this crate's own tests).
 
-use crate::hal::{Compass, Encoders, Lidar, Motors, Ultrasonic};
+use crate::hal::{Blade, Compass, Encoders, Lidar, Motors, Ultrasonic};
 
 /// Wheels that move as they are told and sensors that see nothing.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
@@ -11,6 +12,8 @@ pub struct IdealBoard {
     pub ticks: (i64, i64),
     /// Last duties set.
     pub duty: (i16, i16),
+    /// The cutting motor runs.
+    pub blade: bool,
 }
 
 impl IdealBoard {
@@ -52,5 +55,11 @@ impl Lidar for IdealBoard {
 impl Compass for IdealBoard {
     fn heading_mdeg(&mut self) -> i32 {
         0
+    }
+}
+
+impl Blade for IdealBoard {
+    fn set_blade(&mut self, on: bool) {
+        self.blade = on;
     }
 }

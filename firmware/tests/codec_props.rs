@@ -12,6 +12,7 @@ fn command() -> impl Strategy<Value = Command> {
         (any::<bool>(), any::<u32>()).prop_map(|(left, mdeg)| Command::Turn { left, mdeg }),
         Just(Command::Stop),
         Just(Command::Scan),
+        any::<bool>().prop_map(|on| Command::Blade { on }),
     ]
 }
 

@@ -101,6 +101,8 @@ pub mod report_flags {
     pub const MOVING: u32 = 2;
     /// The last motion was stopped by an obstacle ahead.
     pub const OBSTACLE_STOP: u32 = 4;
+    /// The cutting motor is on.
+    pub const BLADE: u32 = 8;
 }
 
 /// The kind of a robot command.
@@ -119,6 +121,9 @@ pub enum CommandKind {
     Stop = 5,
     /// Sweep the lidar across the front half-plane.
     Scan = 6,
+    /// Turn the cutting motor on (`value` 1) or off (`value` 0). It runs
+    /// at once, beside a running motion.
+    Blade = 7,
 }
 
 impl CommandKind {
@@ -131,6 +136,7 @@ impl CommandKind {
             4 => Self::TurnRight,
             5 => Self::Stop,
             6 => Self::Scan,
+            7 => Self::Blade,
             _ => return None,
         })
     }
@@ -144,6 +150,7 @@ impl CommandKind {
             Self::TurnRight => "right",
             Self::Stop => "stop",
             Self::Scan => "scan",
+            Self::Blade => "blade",
         }
     }
 }
@@ -156,7 +163,8 @@ pub struct CommandRequest {
     pub id: u64,
     /// [`CommandKind`] code.
     pub kind: u8,
-    /// Distance in millimetres or angle in millidegrees.
+    /// Distance in millimetres or angle in millidegrees; for
+    /// [`CommandKind::Blade`] 1 (on) or 0 (off).
     pub value: u32,
 }
 
@@ -254,8 +262,8 @@ pub enum RefusalReason {
     Busy = 2,
     /// The ID is older than the newest executed one and no longer cached.
     Stale = 3,
-    /// The command is not known (to the firmware, or a request's kind to
-    /// the gateway).
+    /// The command is not known (to the firmware), or the gateway cannot
+    /// read the request (a kind it does not know, a value out of range).
     UnknownCommand = 4,
     /// The dead-man switch is not armed.
     NotArmed = 5,
@@ -661,6 +669,27 @@ mod tests {
         }
         for v in [0, 7, 255] {
             assert_eq!(RefusalReason::from_u8(v), None);
+        }
+    }
+
+    #[test]
+    fn command_kinds_round_trip_with_their_numbers_and_names() {
+        let kinds = [
+            (CommandKind::Forward, 1, "forward"),
+            (CommandKind::Backward, 2, "backward"),
+            (CommandKind::TurnLeft, 3, "left"),
+            (CommandKind::TurnRight, 4, "right"),
+            (CommandKind::Stop, 5, "stop"),
+            (CommandKind::Scan, 6, "scan"),
+            (CommandKind::Blade, 7, "blade"),
+        ];
+        for (kind, code, name) in kinds {
+            assert_eq!(kind as u8, code);
+            assert_eq!(CommandKind::from_u8(code), Some(kind));
+            assert_eq!(kind.name(), name);
+        }
+        for v in [0, 8, 255] {
+            assert_eq!(CommandKind::from_u8(v), None);
         }
     }
 }

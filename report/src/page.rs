@@ -159,7 +159,11 @@ pub struct CommandTotals {
     pub stops: u64,
     /// Lidar scans.
     pub scans: u64,
-    /// Requests of an unknown kind.
+    /// Requests to turn the blade on.
+    pub blade_on: u64,
+    /// Requests to turn the blade off.
+    pub blade_off: u64,
+    /// Requests of an unknown kind (or a bad blade value).
     pub unknown: u64,
 }
 
@@ -177,6 +181,8 @@ impl From<&CommandCounts> for CommandTotals {
             backward_m: c.backward_mm as f64 / 1000.0,
             stops: c.stops,
             scans: c.scans,
+            blade_on: c.blade_on,
+            blade_off: c.blade_off,
             unknown: c.unknown,
         }
     }
@@ -550,7 +556,7 @@ mod tests {
                 "commands": {
                     "total": 5, "turns": 2, "left": 2, "right": 0, "turn_deg": 180.0,
                     "forward": 3, "forward_m": 1.2, "backward": 0, "backward_m": 0.0,
-                    "stops": 0, "scans": 0, "unknown": 0,
+                    "stops": 0, "scans": 0, "blade_on": 0, "blade_off": 0, "unknown": 0,
                 },
                 "not_published": NOT_PUBLISHED
                     .iter()

@@ -61,7 +61,15 @@ pub struct CommandCounts {
     pub stops: u64,
     /// Lidar scans.
     pub scans: u64,
-    /// Requests of a kind this gateway does not know.
+    /// Requests to turn the blade on (0 in a record from before blade
+    /// commands).
+    #[serde(default)]
+    pub blade_on: u64,
+    /// Requests to turn the blade off.
+    #[serde(default)]
+    pub blade_off: u64,
+    /// Requests of a kind this gateway does not know, or a blade request
+    /// whose value is neither 1 (on) nor 0 (off).
     pub unknown: u64,
 }
 
@@ -92,6 +100,11 @@ impl CommandCounts {
             }
             Some(CommandKind::Stop) => self.stops += 1,
             Some(CommandKind::Scan) => self.scans += 1,
+            Some(CommandKind::Blade) => match request.value {
+                1 => self.blade_on += 1,
+                0 => self.blade_off += 1,
+                _ => self.unknown += 1,
+            },
             None => self.unknown += 1,
         }
     }
@@ -104,6 +117,8 @@ impl CommandCounts {
             + self.right
             + self.stops
             + self.scans
+            + self.blade_on
+            + self.blade_off
             + self.unknown
     }
 }
@@ -464,6 +479,25 @@ mod tests {
         assert_eq!((c.scans, c.stops, c.unknown), (1, 1, 1));
         assert_eq!(c.total(), 7);
         assert_eq!(c.max_id, 9);
+    }
+
+    #[test]
+    fn blade_requests_count_on_and_off_and_a_bad_value_as_unknown() {
+        let mut c = CommandCounts::default();
+        c.observe(&req(1, CommandKind::Blade, 1));
+        c.observe(&req(1, CommandKind::Blade, 1)); // a repeat
+        c.observe(&req(2, CommandKind::Forward, 400));
+        c.observe(&req(3, CommandKind::Blade, 0));
+        c.observe(&req(4, CommandKind::Blade, 1));
+        c.observe(&req(5, CommandKind::Blade, 2));
+        assert_eq!((c.blade_on, c.blade_off, c.unknown), (2, 1, 1));
+        assert_eq!(c.total(), 5);
+        // A record written before blade commands still reads.
+        let old = r#"{"max_id": 3, "forward": 1, "forward_mm": 400, "backward": 0,
+            "backward_mm": 0, "left": 0, "right": 0, "turn_mdeg": 0, "stops": 1,
+            "scans": 1, "unknown": 0}"#;
+        let c: CommandCounts = serde_json::from_str(old).unwrap();
+        assert_eq!((c.blade_on, c.blade_off, c.total()), (0, 0, 3));
     }
 
     /// Builds observations of one map that changes, as the gateway's mirror

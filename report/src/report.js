@@ -89,9 +89,10 @@ function messages(m) {
     ["Count forward", c.forward, "msg-forward"], ["metres", f1(c.forward_m)], ["Done", l.done],
     ["Count backwards", c.backward], ["metres", f1(c.backward_m)], ["Retransmits", l.retransmits],
     ["Count stop", c.stops], ["Count scan", c.scans], ["Bad frames", l.bad_frames],
+    ["Blade on", c.blade_on, "msg-blade-on"], ["Blade off", c.blade_off, "msg-blade-off"], ["Unknown", c.unknown],
   ], 3));
   if (!m.link) sec.append(el("p", { class: "empty" }, "No link counters were published."));
-  sec.append(el("p", { class: "sub" }, "Link counters from the serial gateway; moves, turns, stops and scans counted from the planner's command requests (metres as requested)."));
+  sec.append(el("p", { class: "sub" }, "Link counters from the serial gateway; moves, turns, stops, scans and blade commands counted from the planner's command requests (metres as requested)."));
   sec.append(el("h3", {}, "Not published"),
     el("ul", { class: "missing" }, ...m.not_published.map((x) => el("li", {}, x.name + ": " + x.why))));
   return sec;

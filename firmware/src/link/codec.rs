@@ -134,6 +134,33 @@ mod tests {
     }
 
     #[test]
+    fn commands_keep_their_numbers_on_the_wire() {
+        // A command added later is appended, so an older board or host
+        // reads the older ones as it always did.
+        let cases: [(Command, &[u8]); 7] = [
+            (Command::Forward { ticks: 1 }, &[0, 1]),
+            (Command::Backward { ticks: 1 }, &[1, 1]),
+            (
+                Command::Turn {
+                    left: true,
+                    mdeg: 1,
+                },
+                &[2, 1, 1],
+            ),
+            (Command::Stop, &[3]),
+            (Command::Scan, &[4]),
+            (Command::Blade { on: false }, &[5, 0]),
+            (Command::Blade { on: true }, &[5, 1]),
+        ];
+        for (command, expected) in cases {
+            let mut buf = [0u8; 8];
+            let n =
+                bincode::encode_into_slice(command, &mut buf, bincode::config::standard()).unwrap();
+            assert_eq!(&buf[..n], expected, "{command:?}");
+        }
+    }
+
+    #[test]
     fn largest_frame_fits() {
         let f = DeviceFrame {
             epoch: u32::MAX,

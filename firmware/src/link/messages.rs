@@ -50,6 +50,15 @@ pub enum Command {
     Stop,
     /// Sweep the lidar across the front half-plane, reporting each step.
     Scan,
+    /// Turn the cutting motor on or off. It runs and completes at once
+    /// (ACK, then DONE with no ticks), alongside a running motion, which it
+    /// neither waits for nor ends. Turning it on needs the dead-man switch
+    /// armed; turning it off is always accepted, like [`Command::Stop`].
+    /// A stop and a dead-man trip turn it off too.
+    Blade {
+        /// On when true, off when false.
+        on: bool,
+    },
 }
 
 impl Command {
@@ -59,6 +68,13 @@ impl Command {
             self,
             Command::Forward { .. } | Command::Backward { .. } | Command::Turn { .. }
         )
+    }
+
+    /// Whether the command needs the dead-man switch armed: the motions,
+    /// and turning the blade on. A stop and turning the blade off make the
+    /// robot safer, so they are accepted disarmed.
+    pub fn needs_arming(&self) -> bool {
+        self.is_motion() || *self == Command::Blade { on: true }
     }
 }
 
@@ -155,6 +171,21 @@ pub struct Report {
     pub heading_mdeg: i32,
     /// ID of the running command, 0 when idle.
     pub active_id: u64,
-    /// Bit 0 armed, bit 1 moving, bit 2 stopped by an obstacle.
+    /// Bits of [`report_flags`]: armed, moving, stopped by an obstacle,
+    /// blade on.
     pub flags: u32,
+}
+
+/// Bits of [`Report::flags`]. The serial gateway maps them to the flags
+/// that cross a process boundary (`tankerino_ipc_types::report_flags`) in
+/// one place, its `codes` module.
+pub mod report_flags {
+    /// The dead-man switch is armed: motion commands are accepted.
+    pub const ARMED: u32 = 1;
+    /// The wheels are being driven.
+    pub const MOVING: u32 = 1 << 1;
+    /// The last motion was stopped by an obstacle ahead.
+    pub const OBSTACLE_STOP: u32 = 1 << 2;
+    /// The cutting motor is on.
+    pub const BLADE: u32 = 1 << 3;
 }

@@ -3,10 +3,30 @@
 //! one place where the serial line's enumerations (`link::Outcome`,
 //! `link::NakReason`) meet the ones that cross a process boundary
 //! ([`CommandOutcome`], [`RefusalReason`]). The matches are exhaustive, so
-//! a code added on one side does not compile until it is mapped here.
+//! a code added on one side does not compile until it is mapped here. The
+//! report's flag bits meet there too ([`report_flags`]).
 
-use tankerino_firmware::link::{NakReason, Outcome};
-use tankerino_ipc_types::{CommandOutcome, RefusalReason};
+use tankerino_firmware::link::{report_flags as wire, NakReason, Outcome};
+use tankerino_ipc_types::{report_flags as ipc, CommandOutcome, RefusalReason};
+
+/// Each flag of the firmware's report with the flag of a sensor report
+/// that says the same.
+const FLAGS: [(u32, u32); 4] = [
+    (wire::ARMED, ipc::ARMED),
+    (wire::MOVING, ipc::MOVING),
+    (wire::OBSTACLE_STOP, ipc::OBSTACLE_STOP),
+    (wire::BLADE, ipc::BLADE),
+];
+
+/// The flags of a firmware report (`link::Report::flags`) as a sensor
+/// report carries them ([`SensorReport::flags`](tankerino_ipc_types::SensorReport)).
+/// A bit the firmware sets that is not mapped here is not passed on.
+pub fn report_flags(flags: u32) -> u32 {
+    FLAGS
+        .iter()
+        .filter(|(w, _)| flags & w != 0)
+        .fold(0, |out, (_, i)| out | i)
+}
 
 /// How a command ended, as a done status carries it.
 pub fn outcome(o: Outcome) -> CommandOutcome {
@@ -56,5 +76,27 @@ mod tests {
             assert_eq!(refusal(r) as u8, r as u8, "{r:?}");
             assert_eq!(RefusalReason::from_u8(r as u8), Some(refusal(r)));
         }
+    }
+
+    #[test]
+    fn each_report_flag_is_passed_on_as_its_own_sensor_report_flag() {
+        let pairs = [
+            (wire::ARMED, ipc::ARMED),
+            (wire::MOVING, ipc::MOVING),
+            (wire::OBSTACLE_STOP, ipc::OBSTACLE_STOP),
+            (wire::BLADE, ipc::BLADE),
+        ];
+        for (w, i) in pairs {
+            assert_eq!(report_flags(w), i);
+        }
+        assert_eq!(ipc::BLADE, 8);
+        let all = wire::ARMED | wire::MOVING | wire::OBSTACLE_STOP | wire::BLADE;
+        assert_eq!(
+            report_flags(all),
+            ipc::ARMED | ipc::MOVING | ipc::OBSTACLE_STOP | ipc::BLADE
+        );
+        assert_eq!(report_flags(0), 0);
+        // A bit nobody defined goes nowhere.
+        assert_eq!(report_flags(1 << 31), 0);
     }
 }

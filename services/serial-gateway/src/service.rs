@@ -33,9 +33,32 @@ const OPEN_RETRY: Duration = Duration::from_millis(50);
 /// Baud rate of the Arduino's USB serial port.
 pub const BAUD: u32 = 115_200;
 
-/// The wire command for a request, or `None` for an unknown kind.
-pub fn wire_command(req: &CommandRequest, params: &RobotParams) -> Option<Command> {
-    Some(match CommandKind::from_u8(req.kind)? {
+/// Why a command request has no wire command.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BadRequest {
+    /// The request's kind is no [`CommandKind`].
+    UnknownKind(u8),
+    /// A blade request's value is neither 1 (on) nor 0 (off).
+    BladeValue(u32),
+}
+
+impl std::fmt::Display for BadRequest {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::UnknownKind(kind) => write!(f, "unknown command kind {kind}"),
+            Self::BladeValue(value) => {
+                write!(f, "blade value {value} is neither 1 (on) nor 0 (off)")
+            }
+        }
+    }
+}
+
+impl std::error::Error for BadRequest {}
+
+/// The wire command for a request, or why there is none.
+pub fn wire_command(req: &CommandRequest, params: &RobotParams) -> Result<Command, BadRequest> {
+    let kind = CommandKind::from_u8(req.kind).ok_or(BadRequest::UnknownKind(req.kind))?;
+    Ok(match kind {
         CommandKind::Forward => Command::Forward {
             ticks: params.distance_ticks(req.value),
         },
@@ -52,6 +75,11 @@ pub fn wire_command(req: &CommandRequest, params: &RobotParams) -> Option<Comman
         },
         CommandKind::Stop => Command::Stop,
         CommandKind::Scan => Command::Scan,
+        CommandKind::Blade => match req.value {
+            0 => Command::Blade { on: false },
+            1 => Command::Blade { on: true },
+            v => return Err(BadRequest::BladeValue(v)),
+        },
     })
 }
 
@@ -309,8 +337,8 @@ impl Gateway {
         Duration::from_secs_f64(next.saturating_sub(now) as f64 / 1000.0 / self.speed)
     }
 
-    /// Submits the waiting requests to the link at `now`; a request of an
-    /// unknown kind is refused at once.
+    /// Submits the waiting requests to the link at `now`; a request the
+    /// gateway cannot read (see [`BadRequest`]) is refused at once.
     fn take_requests(
         &mut self,
         requests: &Receiver<CommandRequest>,
@@ -321,15 +349,16 @@ impl Gateway {
         while let Some(req) = requests.receive().context("receiving command requests")? {
             let _command = tracing::info_span!("command", id = req.id).entered();
             match wire_command(&req, &self.params) {
-                Some(cmd) => {
+                Ok(cmd) => {
                     tracing::debug!(?cmd, "submitted to the link");
                     self.link.submit(req.id, cmd, now);
                 }
-                None => {
+                Err(bad) => {
                     tracing::warn!(
                         id = req.id,
                         kind = req.kind,
-                        "refusing a request of unknown kind"
+                        value = req.value,
+                        "refusing a request: {bad}"
                     );
                     self.out.status.send_copy(CommandStatus {
                         id: req.id,
@@ -404,7 +433,7 @@ impl Gateway {
                         lidar_angle_mdeg: report.lidar_angle_mdeg,
                         heading_mdeg: report.heading_mdeg,
                         active_command: report.active_id,
-                        flags: report.flags,
+                        flags: codes::report_flags(report.flags),
                     })?;
                 }
                 HostEvent::Epoch { old, new } => {
@@ -492,6 +521,52 @@ fn wait_for_port(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn requests_map_to_wire_commands_and_a_bad_blade_value_is_refused() {
+        let p = RobotParams::THESIS;
+        let req = |kind: CommandKind, value| CommandRequest {
+            id: 1,
+            kind: kind as u8,
+            value,
+        };
+        assert_eq!(
+            wire_command(&req(CommandKind::Blade, 1), &p),
+            Ok(Command::Blade { on: true })
+        );
+        assert_eq!(
+            wire_command(&req(CommandKind::Blade, 0), &p),
+            Ok(Command::Blade { on: false })
+        );
+        for v in [2, u32::MAX] {
+            assert_eq!(
+                wire_command(&req(CommandKind::Blade, v), &p),
+                Err(BadRequest::BladeValue(v))
+            );
+        }
+        let seven = CommandRequest {
+            id: 1,
+            kind: 7,
+            value: 1,
+        };
+        assert_eq!(wire_command(&seven, &p), Ok(Command::Blade { on: true }));
+        let unknown = CommandRequest {
+            id: 1,
+            kind: 99,
+            value: 0,
+        };
+        assert_eq!(wire_command(&unknown, &p), Err(BadRequest::UnknownKind(99)));
+        assert_eq!(
+            wire_command(&req(CommandKind::Forward, 100), &p),
+            Ok(Command::Forward {
+                ticks: p.distance_ticks(100)
+            })
+        );
+        assert_eq!(
+            wire_command(&req(CommandKind::Stop, 0), &p),
+            Ok(Command::Stop)
+        );
+    }
 
     #[test]
     fn link_counters_go_out_when_they_have_news_and_now_and_then_when_not() {

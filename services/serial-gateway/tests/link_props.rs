@@ -25,6 +25,7 @@ fn command() -> impl Strategy<Value = Command> {
         (any::<bool>(), 1_000u32..90_000).prop_map(|(left, mdeg)| Command::Turn { left, mdeg }),
         Just(Command::Scan),
         Just(Command::Stop),
+        any::<bool>().prop_map(|on| Command::Blade { on }),
     ]
 }
 

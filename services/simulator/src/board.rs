@@ -1,6 +1,6 @@
 //! The HAL traits of the firmware, implemented on the simulated robot.
 
-use tankerino_firmware::hal::{Compass, Encoders, Lidar, Motors, Ultrasonic};
+use tankerino_firmware::hal::{Blade, Compass, Encoders, Lidar, Motors, Ultrasonic};
 use tankerino_model::angle::wrap;
 use tankerino_model::sensors::{LIDAR_MAX_M, ULTRASONIC_ANGLES, ULTRASONIC_MAX_M};
 
@@ -8,7 +8,9 @@ use crate::noise::{NoiseModel, NoiseSource};
 use crate::robot::RobotState;
 use crate::world::World;
 
-/// The simulated board: the robot's state seen through its sensors.
+/// The simulated board: the robot's state seen through its sensors, and
+/// driven by its actuators (the motors' duties, the blade in
+/// [`RobotState::blade_on`]).
 pub struct SimBoard<'w> {
     /// The true robot state, advanced by the physics between control steps.
     pub state: RobotState,
@@ -39,6 +41,12 @@ fn to_mm(d: f64) -> u16 {
 impl Motors for SimBoard<'_> {
     fn set_duty(&mut self, left: i16, right: i16) {
         self.duty = (left.clamp(-255, 255), right.clamp(-255, 255));
+    }
+}
+
+impl Blade for SimBoard<'_> {
+    fn set_blade(&mut self, on: bool) {
+        self.state.blade_on = on;
     }
 }
 
@@ -127,5 +135,73 @@ impl Compass for SimBoard<'_> {
             h += self.rng.uniform(-n.compass_spike_max, n.compass_spike_max);
         }
         (wrap(h).to_degrees() * 1000.0).round() as i32
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::robot::{Chassis, Physics};
+    use tankerino_config::NoiseLevel;
+    use tankerino_firmware::device::{Device, DeviceConfig};
+    use tankerino_firmware::link::{Command, HostFrame};
+    use tankerino_map::{Cell, GridMap};
+
+    #[test]
+    fn the_robot_state_says_whether_the_blade_runs_as_the_firmware_set_it() {
+        assert!(!RobotState::default().blade_on);
+        let w = World::new(GridMap::new(100, 100, 0.1, (0.0, 0.0), Cell::Free));
+        let noise = NoiseModel::for_level(NoiseLevel::Ideal);
+        let mut board = SimBoard {
+            state: RobotState {
+                x: 5.0,
+                y: 5.0,
+                ..Default::default()
+            },
+            duty: (0, 0),
+            world: &w,
+            noise,
+            rng: NoiseSource::new(1),
+            ticks_per_m: f64::from(tankerino_firmware::hal::RobotParams::THESIS.ticks_per_m),
+            sensor_radius: 0.125,
+            lidar_angle_mdeg: 0,
+            ultrasonic_cache: None,
+        };
+        let physics = Physics {
+            chassis: Chassis::thesis(0.125),
+            noise,
+            world: &w,
+        };
+        let cmd = |id, command| HostFrame::Command {
+            id,
+            board: 0,
+            command,
+        };
+        let mut device = Device::new(DeviceConfig::new(5));
+        device.handle_frame(HostFrame::Arm, 0, &mut board);
+        device.handle_frame(cmd(1, Command::Blade { on: true }), 0, &mut board);
+        device.handle_frame(cmd(2, Command::Forward { ticks: 5_000 }), 0, &mut board);
+        for t in 0..20 {
+            device.handle_frame(
+                HostFrame::Heartbeat { seq: t },
+                u64::from(t) * 10,
+                &mut board,
+            );
+            device.tick(u64::from(t) * 10, &mut board);
+            physics.step(&mut board.state, board.duty, 0.01, &mut board.rng, false);
+            assert!(board.state.blade_on, "on while driving, step {t}");
+        }
+        device.handle_frame(cmd(3, Command::Blade { on: false }), 200, &mut board);
+        assert!(!board.state.blade_on);
+        device.handle_frame(cmd(4, Command::Blade { on: true }), 210, &mut board);
+        device.handle_frame(cmd(5, Command::Stop), 220, &mut board);
+        assert!(!board.state.blade_on, "a stop stops the blade");
+        // A board reset with the blade on: the new firmware turns it off
+        // at its first control step.
+        device.handle_frame(cmd(6, Command::Blade { on: true }), 230, &mut board);
+        assert!(board.state.blade_on);
+        let mut device = Device::new(DeviceConfig::new(6));
+        device.tick(0, &mut board);
+        assert!(!board.state.blade_on, "off after a reset");
     }
 }

@@ -58,6 +58,10 @@ pub struct RobotState {
     pub steps: u64,
     /// The motion under way and its slip (see [`Slip`]).
     pub slip: Slip,
+    /// The cutting motor runs. The board sets it as the firmware says
+    /// ([`tankerino_firmware::hal::Blade`]); the firmware turns it off at
+    /// boot, so a board reset turns it off.
+    pub blade_on: bool,
 }
 
 /// What the wheels are doing, and the slip drawn for it: each straight

@@ -6,8 +6,9 @@
 //! [`HostLink::poll_transmit`] and outcomes from [`HostLink::poll_event`].
 //! Time is a value in milliseconds of the mission clock.
 //!
-//! One motion or scan is in flight at a time (the firmware runs one at a
-//! time); a stop is sent at once. An unanswered command is sent again with
+//! One command is in flight at a time (the firmware runs one motion or
+//! scan at a time; a blade command waits its turn too, so it keeps its
+//! place between the moves); a stop is sent at once. An unanswered command is sent again with
 //! the same ID after a timeout that doubles up to a cap, a bounded number
 //! of times. After the ACK the gateway waits for DONE; when a report shows
 //! the firmware idle with no DONE seen, or after a long timeout, it asks
@@ -27,7 +28,7 @@
 use std::collections::VecDeque;
 
 use tankerino_firmware::link::{
-    Command, DeviceFrame, DeviceMsg, HostFrame, NakReason, Outcome, Report,
+    report_flags, Command, DeviceFrame, DeviceMsg, HostFrame, NakReason, Outcome, Report,
 };
 use tankerino_model::link::LinkCounters;
 
@@ -367,7 +368,7 @@ impl HostLink {
             DeviceMsg::Report(report) => {
                 self.stats.reports += 1;
                 self.last_ticks = Some((report.ticks_left, report.ticks_right));
-                self.armed = report.flags & 1 != 0;
+                self.armed = report.flags & report_flags::ARMED != 0;
                 if !self.armed
                     && self
                         .arm_sent_at

@@ -120,6 +120,7 @@ function render(s) {
     rows.push(["pose-error", "Pose error", "rms " + fmt(t.pose_rms_error_m, 3) + " m, max " + fmt(t.pose_max_error_m, 3) + " m"]);
   }
   if (s.sensors) rows.push(["ultrasonic", "Ultrasonic (mm)", s.sensors.ultrasonic_mm.join(" ")]);
+  if (s.sensors) rows.push(["blade", "Blade", s.sensors.blade ? "on" : "off"]);
   fillTable($("status"), rows);
   const l = s.link, c = s.commands;
   const msg = l ? [
@@ -133,6 +134,7 @@ function render(s) {
   msg.push(["forward", "Forward", c.forward + " (" + fmt(c.forward_mm / 1000, 1) + " m)"]);
   msg.push(["backward", "Backward", c.backward + " (" + fmt(c.backward_mm / 1000, 1) + " m)"]);
   msg.push(["stops-scans", "Stops / scans", c.stops + " / " + c.scans]);
+  msg.push(["blade-commands", "Blade on / off", c.blade_on + " / " + c.blade_off]);
   fillTable($("messages"), msg);
   renderServices(s.services);
   if (s.path.revision !== path.revision) loadPath(); else path.next = s.path.next;

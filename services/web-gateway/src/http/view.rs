@@ -137,7 +137,8 @@ pub struct PoseView {
 pub struct CommandView {
     /// Command ID.
     pub id: u64,
-    /// "forward", "backward", "left", "right", "stop", "scan" or "unknown".
+    /// "forward", "backward", "left", "right", "stop", "scan", "blade" or
+    /// "unknown".
     pub kind: &'static str,
     /// Millimetres or millidegrees.
     pub value: u32,
@@ -270,6 +271,8 @@ pub struct SensorView {
     pub moving: bool,
     /// Last motion stopped by an obstacle.
     pub obstacle_stop: bool,
+    /// The cutting motor is on.
+    pub blade: bool,
     /// Age of the report.
     pub age_ms: u64,
 }
@@ -532,6 +535,7 @@ fn sensors(s: &SensorReport, age_ms: u64) -> SensorView {
         armed: s.flags & report_flags::ARMED != 0,
         moving: s.flags & report_flags::MOVING != 0,
         obstacle_stop: s.flags & report_flags::OBSTACLE_STOP != 0,
+        blade: s.flags & report_flags::BLADE != 0,
         age_ms,
     }
 }
@@ -586,6 +590,29 @@ mod tests {
         assert_eq!(v["pose"]["age_ms"], serde_json::Value::Null);
         assert_eq!(v["mission"]["state"], "idle");
         assert_eq!(v["services"], serde_json::json!([]));
+    }
+
+    #[test]
+    fn the_sensor_flags_say_armed_moving_obstacle_and_blade() {
+        let with = |flags| {
+            sensors(
+                &SensorReport {
+                    flags,
+                    ..SensorReport::default()
+                },
+                0,
+            )
+        };
+        let v = with(report_flags::ARMED | report_flags::BLADE);
+        assert_eq!(
+            (v.armed, v.moving, v.obstacle_stop, v.blade),
+            (true, false, false, true)
+        );
+        let v = with(report_flags::MOVING | report_flags::OBSTACLE_STOP);
+        assert_eq!(
+            (v.armed, v.moving, v.obstacle_stop, v.blade),
+            (false, true, true, false)
+        );
     }
 
     #[test]
