@@ -62,9 +62,14 @@ pub enum Noise {
 /// `tankerino sim`.
 #[derive(Args, Debug, Clone)]
 pub struct SimArgs {
-    /// Map (PNG or ROS map YAML); the built-in garden when absent.
+    /// Map (PNG, ROS map YAML, or an owner's garden `.geojson`); the
+    /// built-in garden when absent.
     #[arg(long)]
     pub map: Option<PathBuf>,
+    /// Of a `.geojson` garden, the zones to mow, in this order; all,
+    /// nearest first, when absent.
+    #[arg(long, value_delimiter = ',')]
+    pub zones: Vec<String>,
     /// Coverage planner (see `tankerino plan --list`).
     #[arg(long)]
     pub planner: Option<String>,

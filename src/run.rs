@@ -177,6 +177,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         autostart: false,
         mode: "arduino".into(),
         safety_guard: false,
+        zones: Vec::new(),
     };
     std::fs::create_dir_all(cfg.state_dir())
         .with_context(|| format!("creating {}", cfg.state_dir().display()))?;

@@ -22,7 +22,7 @@ use tankerino_ipc_types::{
 use tankerino_map::{load_map, LoadLimits};
 use tankerino_report::{
     Coverage, Link, Localization, PathStats, Report, ReportData, Safety, SupervisorStats,
-    REPORT_FILE,
+    ZoneSummary, REPORT_FILE,
 };
 use tankerino_supervisor::{
     ChildSpec, Deadlines, RestartPolicy, RestartType, Strategy, Supervisor,
@@ -155,13 +155,28 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
     validate(&args)?;
     let wall_start = Instant::now();
     // Refuse a bad map before anything is written.
+    if !args.zones.is_empty()
+        && !args
+            .map
+            .as_deref()
+            .is_some_and(tankerino_config::is_garden_file)
+    {
+        return Err(UsageError("--zones needs a .geojson garden".into()).into());
+    }
     let map_name = match &args.map {
-        Some(p) if p.extension().is_some_and(|e| e == "geojson") => {
-            return Err(UsageError(format!(
-                "{}: a garden file is planned by `tankerino plan --map`; a mission does not take one yet (its world is a PNG or ROS map YAML raster)",
-                p.display()
-            ))
-            .into());
+        Some(p) if tankerino_config::is_garden_file(p) => {
+            let garden = tankerino_config::read_garden(p).map_err(|e| UsageError(e.to_string()))?;
+            if let Some(unknown) = args.zones.iter().find(|z| garden.zone(z).is_none()) {
+                return Err(UsageError(format!(
+                    "--zones: {}: the garden has no zone `{unknown}`",
+                    p.display()
+                ))
+                .into());
+            }
+            std::fs::canonicalize(p)
+                .with_context(|| format!("resolving {}", p.display()))?
+                .display()
+                .to_string()
         }
         Some(p) => {
             load_map(p, 0.1, &LoadLimits::default())
@@ -204,6 +219,7 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
         autostart: !args.manual,
         mode: "simulation".into(),
         safety_guard: args.safety_guard,
+        zones: args.zones.clone(),
     };
     let kill = args
         .kill
@@ -477,6 +493,28 @@ fn build_report(
             100.0 * f64::from(a) / f64::from(b)
         }
     };
+    // A garden's zones are named in its file, their figures in the truth.
+    let garden = match cfg.load_garden() {
+        Ok(g) => g,
+        Err(e) => {
+            tracing::warn!("cannot name the zones of the report: {e}");
+            None
+        }
+    };
+    let on_garden = |v: f64| garden.is_some().then_some(v);
+    let zones = garden.as_ref().map_or_else(Vec::new, |g| {
+        let count = (truth.zone_count as usize).min(truth.zones.len());
+        g.zones
+            .iter()
+            .zip(&truth.zones[..count])
+            .map(|(z, t)| ZoneSummary {
+                name: z.name.clone(),
+                coverage_pct: t.coverage_pct(),
+                edge_coverage_pct: t.edge_coverage_pct(),
+                length_m: (t.length_m * 100.0).round() / 100.0,
+            })
+            .collect()
+    });
     Report {
         map: cfg.map.clone(),
         planner: cfg.planner.clone(),
@@ -498,6 +536,9 @@ fn build_report(
         safety: Safety {
             collisions: u64::from(truth.collisions),
             outside_area_cells: u64::from(truth.outside_area_cells),
+            no_go_violation_m: on_garden(truth.no_go_violation_m),
+            outside_m: on_garden(truth.outside_m),
+            blade_on_outside_zone_m: on_garden(truth.blade_on_outside_zone_m),
         },
         localization: Localization {
             rms_error_m: truth.pose_rms_error_m,
@@ -523,6 +564,7 @@ fn build_report(
             deadman_latency_max_ms: truth.deadman_latency_max_ms,
         },
         supervisor: supervisor.clone(),
+        zones,
     }
 }
 

@@ -89,6 +89,9 @@ pub struct MissionConfig {
     /// gardens, and the localizer holds on walled lawns without it.
     #[serde(default)]
     pub safety_guard: bool,
+    /// Of a garden, the zones to mow, in this order; empty mows them all.
+    #[serde(default)]
+    pub zones: Vec<String>,
 }
 
 /// Why the configuration could not be read.
@@ -166,11 +169,7 @@ impl MissionConfig {
         } else if self.is_garden() {
             Ok(read_garden(Path::new(&self.map))?.world_map())
         } else {
-            Ok(load_map(
-                Path::new(&self.map),
-                0.1,
-                &LoadLimits::default(),
-            )?)
+            Ok(load_map(Path::new(&self.map), 0.1, &LoadLimits::default())?)
         }
     }
 
@@ -338,6 +337,7 @@ mod tests {
             autostart: true,
             mode: "simulation".into(),
             safety_guard: true,
+            zones: Vec::new(),
         };
         c.save().unwrap();
         assert_eq!(MissionConfig::load(&dir).unwrap(), c);

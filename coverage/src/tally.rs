@@ -61,7 +61,10 @@ impl ZoneTally {
     }
 
     /// The tallies of every zone of `garden`, in its order.
-    pub fn for_garden(garden: &tankerino_garden::Garden, cut: f64) -> Result<Vec<Self>, ZonedError> {
+    pub fn for_garden(
+        garden: &tankerino_garden::Garden,
+        cut: f64,
+    ) -> Result<Vec<Self>, ZonedError> {
         garden
             .zones
             .iter()

@@ -26,8 +26,8 @@ use crate::astar::{self, Search};
 use crate::clearance::ClearanceGrid;
 use crate::garden::{Garden as Lawn, GardenError};
 use crate::metrics::{path_length, score_path, turning};
-use crate::tally::ZoneTally;
 use crate::swath::{SwathPlanner, DEFAULT_CURVE_MARGIN_M, TURN_COST_M};
+use crate::tally::ZoneTally;
 use crate::PlanError;
 
 /// The edge strip of a zone: lawn within this of anything that is not lawn,
@@ -347,6 +347,14 @@ pub fn plan_zoned(
         path,
         zones: figures,
     })
+}
+
+/// The raster of the ground the mower may drive on, grown by `margin`
+/// metres: the map a mission checks its moves against. The plan's border
+/// laps keep the disk exactly half a cut from the edges; the margin keeps
+/// rounding from taking their clearance away.
+pub fn drive_map(garden: &Owner, margin: f64) -> Result<GridMap, ZonedError> {
+    raster(&garden.drivable().buffer(margin), "the drivable ground")
 }
 
 /// The border laps of `ground`: lap `k` is every ring of `ground` inset by

@@ -9,23 +9,24 @@
 //! truth.
 
 use geo::{
-    BooleanOps, Contains, Distance, Euclidean, Intersects, LineString, MultiPolygon, Point,
-    Polygon, Rect,
+    BooleanOps, Contains, Distance, Euclidean, Intersects, LineString, MultiPolygon, Point, Polygon,
 };
 use tankerino_map::{Cell, GridMap};
 
 use crate::{check, Garden};
 
-/// Cell size of a garden's world map, metres: the size of the raster
-/// maps' cells.
-pub const WORLD_RESOLUTION_M: f64 = 0.10;
+/// Cell size of a garden's world map, metres: half a wall's thickness, so
+/// that a wall covers the centres of whole cells wherever it runs.
+pub const WORLD_RESOLUTION_M: f64 = 0.05;
 /// How far the world map reaches beyond the garden's features, metres:
 /// more than the lidar's 4 m range ([`tankerino_model::sensors::LIDAR_MAX_M`]).
 pub const WORLD_MARGIN_M: f64 = tankerino_model::sensors::LIDAR_MAX_M + 0.5;
-/// A disk reaching less than this into ground it must keep out of is
-/// rounding, not a violation, metres: a plan's border lap keeps its centre
-/// exactly half a cut from the edge.
-pub const GROUND_TOLERANCE_M: f64 = 1e-3;
+/// A disk reaching less than this into ground it must keep out of does
+/// not count, metres: a border lap keeps the centre exactly half a cut
+/// from the edge, and the mower follows it within millimetres. The same
+/// 2 cm as the zoned scorer's (`../shared/bench/zoned_eval.py`), so the
+/// simulator's truth and a plan are scored alike.
+pub const GROUND_TOLERANCE_M: f64 = 0.02;
 
 impl Garden {
     /// The smallest rectangle holding every feature, `((x0, y0), (x1, y1))`.
@@ -60,8 +61,10 @@ impl Garden {
     }
 
     /// The world's grid at [`WORLD_RESOLUTION_M`]: a cell is occupied where
-    /// a solid (obstacle, wall, dock) touches it, free everywhere else, and
-    /// the grid reaches [`WORLD_MARGIN_M`] beyond the garden.
+    /// its centre lies on a solid (obstacle, wall, dock), free everywhere
+    /// else, and the grid reaches [`WORLD_MARGIN_M`] beyond the garden. A
+    /// solid's face is within half a cell of where it is drawn, never
+    /// pushed out by a whole cell into the lawn a lap runs on.
     pub fn world_map(&self) -> GridMap {
         let res = WORLD_RESOLUTION_M;
         let ((x0, y0), (x1, y1)) = self.bounds();
@@ -78,9 +81,8 @@ impl Garden {
             let (cx1, cy1) = map.world_to_cell(b.max().x, b.max().y);
             for cy in cy0.max(0)..=cy1.min(h as i64 - 1) {
                 for cx in cx0.max(0)..=cx1.min(w as i64 - 1) {
-                    let (px, py) = (ox + cx as f64 * res, oy + cy as f64 * res);
-                    let cell = Rect::new((px, py), (px + res, py + res));
-                    if cell.intersects(&solid) {
+                    let (px, py) = map.cell_center(cx, cy);
+                    if solid.intersects(&Point::new(px, py)) {
                         map.set(cx as usize, cy as usize, Cell::Occupied);
                     }
                 }
@@ -131,10 +133,7 @@ impl GroundCheck {
         let p = Point::new(x, y);
         let reach = r - GROUND_TOLERANCE_M;
         UnderDisk {
-            over_no_go: self
-                .no_go
-                .iter()
-                .any(|a| Euclidean.distance(&p, a) < reach),
+            over_no_go: self.no_go.iter().any(|a| Euclidean.distance(&p, a) < reach),
             off_limits: !within(&self.ground, p, reach),
             outside_zones: !within(&self.lawn, p, reach),
         }

@@ -39,12 +39,16 @@ fn only_solids_are_solid_on_the_world_map() {
     assert!(ox <= -WORLD_MARGIN_M && oy <= -WORLD_MARGIN_M, "{ox} {oy}");
     assert!(ox + w >= 14.0 + WORLD_MARGIN_M && oy + h >= 10.05 + WORLD_MARGIN_M);
     assert!(ox + w < 14.0 + WORLD_MARGIN_M + 0.3, "not much more");
-    // Nothing else is solid: the shed's 2.5 x 3.5 m, the wall's 14 m and
-    // the dock, give or take the cells they touch.
+    // Nothing else is solid: the cells whose centres lie on the shed's
+    // 2.5 x 3.5 m, on the wall's 14 m by 0.10 m and on the dock.
     let solid = map.cells().iter().filter(|&&c| c != Cell::Free).count();
-    let (shed, wall, dock) = (26 * 36, 141 * 2, 6 * 6);
+    let (shed, wall, dock) = (51 * 71, 281 * 3, 9 * 7);
     assert!(solid <= shed + wall + dock, "{solid}");
-    assert!(solid >= 25 * 35 + 140 + 4 * 3, "{solid}");
+    assert!(solid >= 50 * 70 + 280 * 2 + 8 * 6, "{solid}");
+    // The shed's faces are where they are drawn: the lane beside its west
+    // face (x = 11) is free up to it.
+    assert_eq!(at(10.97, 8.0), Cell::Free);
+    assert_eq!(at(11.03, 8.0), Cell::Occupied);
 }
 
 #[test]
@@ -56,18 +60,26 @@ fn the_disk_is_told_over_no_go_off_limits_and_outside_zones() {
     // Well inside the front lawn.
     assert_eq!(check.under(8.0, 3.0, r), clear);
     // Touching the flower bed (x 1..4, y 5..7) from below, exactly half a
-    // cut away: rounding, not a violation; a centimetre nearer: over it.
+    // cut away, or a centimetre into it: within the tolerance; three
+    // centimetres in: over it.
     assert_eq!(check.under(2.0, 5.0 - r, r), clear);
-    let over = check.under(2.0, 5.0 - r + 0.01, r);
-    assert!(over.over_no_go && over.outside_zones && !over.off_limits, "{over:?}");
+    assert_eq!(check.under(2.0, 5.0 - r + 0.01, r), clear);
+    let over = check.under(2.0, 5.0 - r + 0.03, r);
+    assert!(
+        over.over_no_go && over.outside_zones && !over.off_limits,
+        "{over:?}"
+    );
     // On the side path: drivable, not lawn.
     let path = check.under(12.6, 10.0, r);
-    assert!(!path.off_limits && path.outside_zones && !path.over_no_go, "{path:?}");
+    assert!(
+        !path.off_limits && path.outside_zones && !path.over_no_go,
+        "{path:?}"
+    );
     // Where the path meets the front lawn the union has no edge.
     assert!(!check.under(12.6, 8.0, r).off_limits);
     // Off the garden to the east, or reaching past its south edge.
     assert!(check.under(17.0, 3.0, r).off_limits);
-    let edge = check.under(8.0, r - 2.0 * GROUND_TOLERANCE_M, r);
+    let edge = check.under(8.0, r - 1.5 * GROUND_TOLERANCE_M, r);
     assert!(edge.off_limits && edge.outside_zones, "{edge:?}");
     assert!(!check.under(8.0, r, r).off_limits);
 }

@@ -571,6 +571,59 @@ pub struct GroundTruth {
     pub deadman_latency_max_ms: u64,
     /// Frames the fault injector dropped, corrupted, duplicated, reordered or split.
     pub faults_injected: u64,
+    /// On a garden: path length driven with part of the disk over a no-go
+    /// area, metres.
+    pub no_go_violation_m: f64,
+    /// On a garden: path length driven with part of the disk off limits
+    /// (on neither a zone nor a passage), metres.
+    pub outside_m: f64,
+    /// On a garden: path length driven with the blade on and part of the
+    /// disk outside the zones' lawn, metres.
+    pub blade_on_outside_zone_m: f64,
+    /// On a garden: its zones, in the garden's order (0 on a raster map).
+    pub zone_count: u32,
+    /// The first [`GroundTruth::zone_count`] are the zones'.
+    pub zones: [ZoneTruth; MAX_ZONES],
+}
+
+/// The most zones a garden's ground truth reports.
+pub const MAX_ZONES: usize = 16;
+
+/// What of one zone the blade cut, scored on a raster of its lawn.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct ZoneTruth {
+    /// Lawn cells a cutting disk can reach.
+    pub reachable_cells: u32,
+    /// Of those, the cells the blade cut.
+    pub cut_cells: u32,
+    /// Reachable cells in the zone's edge strip.
+    pub edge_cells: u32,
+    /// Of those, the cells the blade cut.
+    pub cut_edge_cells: u32,
+    /// Path length driven with the blade on and the centre in the zone, metres.
+    pub length_m: f64,
+}
+
+impl ZoneTruth {
+    /// Share of the reachable lawn cut, %.
+    pub fn coverage_pct(&self) -> f64 {
+        pct(self.cut_cells, self.reachable_cells)
+    }
+
+    /// Share of the reachable edge strip cut, %.
+    pub fn edge_coverage_pct(&self) -> f64 {
+        pct(self.cut_edge_cells, self.edge_cells)
+    }
+}
+
+/// `part` of `whole` in per cent, to two decimals; 100 of nothing.
+fn pct(part: u32, whole: u32) -> f64 {
+    if whole == 0 {
+        100.0
+    } else {
+        (100.0 * f64::from(part) / f64::from(whole) * 100.0).round() / 100.0
+    }
 }
 
 /// The supervisor's view of one service.

@@ -66,6 +66,23 @@ pub struct Report {
     pub link: Link,
     /// Supervision.
     pub supervisor: SupervisorStats,
+    /// On a garden: each zone's figures from the mowed ground truth, in
+    /// the garden's order.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub zones: Vec<ZoneSummary>,
+}
+
+/// One zone of a garden mission, as CONTRACT.md's `zones` list has it.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ZoneSummary {
+    /// The zone's name.
+    pub name: String,
+    /// Share of the lawn a cutting disk can reach that the blade cut, %.
+    pub coverage_pct: f64,
+    /// The same for the strip within 0.30 m of the zone's outline, %.
+    pub edge_coverage_pct: f64,
+    /// Path length cut in the zone, metres.
+    pub length_m: f64,
 }
 
 /// Coverage section.
@@ -97,6 +114,17 @@ pub struct Safety {
     pub collisions: u64,
     /// Distinct non-lawn cells the centre was over.
     pub outside_area_cells: u64,
+    /// On a garden: path length with part of the mower over a no-go
+    /// area, metres.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub no_go_violation_m: Option<f64>,
+    /// On a garden: path length with part of the mower off limits, metres.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub outside_m: Option<f64>,
+    /// On a garden: path length with the blade on and part of the disk
+    /// outside the zones' lawn, metres.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub blade_on_outside_zone_m: Option<f64>,
 }
 
 /// Localization section.
@@ -241,6 +269,9 @@ mod tests {
             safety: Safety {
                 collisions: 1,
                 outside_area_cells: 2,
+                no_go_violation_m: Some(0.5),
+                outside_m: Some(0.25),
+                blade_on_outside_zone_m: Some(0.75),
             },
             localization: Localization {
                 rms_error_m: 0.031,
@@ -278,6 +309,12 @@ mod tests {
                 hung_killed: 0,
                 safe_stopped: false,
             },
+            zones: vec![ZoneSummary {
+                name: "front".into(),
+                coverage_pct: 99.5,
+                edge_coverage_pct: 98.25,
+                length_m: 120.5,
+            }],
         }
     }
 
@@ -366,8 +403,10 @@ mod tests {
         assert_eq!(report.link.retransmits, 1);
         assert_eq!(report.coverage.explored_pct, 70.0);
         assert_eq!(report.supervisor.restarts["mapper"], 1);
-        // Added later: read as zero.
+        // Added later: read as zero, or as absent on a raster map.
         assert_eq!(report.link.deadman_trips, 0);
+        assert_eq!(report.safety.no_go_violation_m, None);
+        assert!(report.zones.is_empty());
         assert_eq!(report.link.bad_frames, 0);
         assert_eq!(report.supervisor.recoveries, 0);
         assert_eq!(report.supervisor.recovery_ms_p99, 0);

@@ -16,7 +16,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
-use tankerino_config::{start_pose, write_atomic, MissionConfig};
+use tankerino_config::{write_atomic, MissionConfig};
 use tankerino_ipc_types::channel::{Receiver, Sender};
 use tankerino_ipc_types::open::{create_node, Heartbeats, Ports, HEARTBEAT_PERIOD};
 use tankerino_ipc_types::wake::{wait, waitset, Guard, OneShot, Waits};
@@ -150,8 +150,7 @@ pub fn initial_state(cfg: &MissionConfig) -> anyhow::Result<Saved> {
     let map = cfg
         .load_map()
         .with_context(|| format!("loading map {}", cfg.map))?;
-    let (x, y, theta) =
-        start_pose(&map, cfg.cut_width_m).context("the map has no place where the mower fits")?;
+    let (x, y, theta) = cfg.start_pose(&map)?;
     Ok(Saved {
         estimate: Estimate::at(x, y, theta),
         compass: None,
@@ -521,6 +520,7 @@ mod tests {
             autostart: true,
             mode: "simulation".into(),
             safety_guard: false,
+            zones: Vec::new(),
         };
         std::fs::create_dir_all(cfg.state_dir()).unwrap();
         let compass = CompassCalibration::default();

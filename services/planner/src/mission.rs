@@ -16,6 +16,17 @@
 //! again with the same ID: the gateway and the firmware answer a repeat
 //! from what they know, and never run it twice.
 //!
+//! On an owner's garden ([`Mission::set_garden`]) the plan is the zoned
+//! planner's, zone by zone, and each waypoint says whether the blade turns
+//! on the way to it: before the first move of a leg whose blade differs
+//! from what the blade last did, the mission switches it on or off with a
+//! command of its own. A raster map is all lawn: the blade turns on every
+//! leg. A stop, or a command that did not end well, leaves the blade's
+//! state unknown, and the next leg sets it again. The garden's drivable
+//! ground is the map its moves are checked on, and it reaches its
+//! waypoints closer ([`Precision::garden`]): its border laps run half a cut
+//! from open edges no sensor sees.
+//!
 //! With a [`SafetyPolicy`] set ([`Mission::set_safety`]), every straight
 //! move it drives passes the [`Guard`] first: shortened where the pose's
 //! uncertainty leaves too little room, refused (as if an obstacle had
@@ -27,7 +38,9 @@ use std::sync::Arc;
 use tankerino_coverage::astar::transit;
 use tankerino_coverage::clearance::ClearanceGrid;
 use tankerino_coverage::moves::{moves_to, Move, Pose};
-use tankerino_coverage::{CoveragePlanner, PlanError};
+use tankerino_coverage::zoned::plan_zoned;
+use tankerino_coverage::CoveragePlanner;
+use tankerino_garden::Garden;
 use tankerino_ipc_types::{
     CommandKind, CommandOutcome, CommandRequest, CommandState, CommandStatus, OperatorAction,
 };
@@ -69,6 +82,52 @@ pub const BACK_OFF_M: f64 = 0.10;
 pub const MAX_OBSTRUCTIONS: u32 = 2;
 /// Fresh poses to wait for after a command ends before the next move.
 const SETTLE_POSES: u32 = 2;
+
+/// How close the mission keeps to its plan.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Precision {
+    /// A waypoint nearer than this is reached, metres.
+    pub reached_m: f64,
+    /// A straight step may end this far to the side of the line, metres.
+    pub lateral_m: f64,
+}
+
+impl Precision {
+    /// On a walled lawn: [`REACHED_M`] and [`LATERAL_TOLERANCE_M`].
+    pub const LAWN: Self = Self {
+        reached_m: REACHED_M,
+        lateral_m: LATERAL_TOLERANCE_M,
+    };
+
+    /// On an owner's garden, whose open edges no sensor sees and whose
+    /// border laps keep the disk just inside them: 1 cm and 5 mm.
+    pub fn garden() -> Self {
+        Self {
+            reached_m: 0.01,
+            lateral_m: 0.005,
+        }
+    }
+}
+
+/// A plan: its waypoints, and whether the blade turns on the way to each.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Plan {
+    /// The mower's centre, in order.
+    pub points: Vec<(f64, f64)>,
+    /// `blade[i]`: the blade turns on the way to `points[i]`.
+    pub blade: Vec<bool>,
+}
+
+impl Plan {
+    /// A plan cut all along (a raster map is all lawn).
+    pub fn cut_all_along(points: Vec<(f64, f64)>) -> Self {
+        let blade = vec![true; points.len()];
+        Self { points, blade }
+    }
+}
+
+/// A plan, or why none could be made.
+pub type PlanResult = Result<Plan, String>;
 
 /// Hands out command IDs that are never reused (the shell persists them).
 pub trait IdSource {
@@ -129,19 +188,47 @@ pub enum Output {
     },
 }
 
+/// An owner's garden and the zones to mow, in order (empty: all).
+#[derive(Clone, Debug, PartialEq)]
+struct GardenJob {
+    garden: Arc<Garden>,
+    zones: Vec<String>,
+}
+
 /// A coverage plan to compute.
 #[derive(Clone)]
 pub struct PlanJob {
     planner: Arc<dyn CoveragePlanner>,
+    garden: Option<GardenJob>,
     map: GridMap,
     start: (f64, f64),
     cut_width: f64,
 }
 
 impl PlanJob {
-    /// Computes the plan.
-    pub fn run(&self) -> Result<Vec<(f64, f64)>, PlanError> {
-        self.planner.plan(&self.map, self.start, self.cut_width)
+    /// Computes the plan: the garden's zone by zone, or the planner's on
+    /// the map.
+    pub fn run(&self) -> PlanResult {
+        match &self.garden {
+            Some(g) => {
+                let plan = plan_zoned(&g.garden, &g.zones, self.cut_width, Some(self.start))
+                    .map_err(|e| e.to_string())?;
+                // The blade of a segment is its first point's.
+                let blade = std::iter::once(false)
+                    .chain(plan.path.iter().map(|p| p.blade))
+                    .take(plan.path.len())
+                    .collect();
+                Ok(Plan {
+                    points: plan.points(),
+                    blade,
+                })
+            }
+            None => self
+                .planner
+                .plan(&self.map, self.start, self.cut_width)
+                .map(Plan::cut_all_along)
+                .map_err(|e| e.to_string()),
+        }
     }
 }
 
@@ -157,6 +244,7 @@ impl std::fmt::Debug for PlanJob {
 impl PartialEq for PlanJob {
     fn eq(&self, other: &Self) -> bool {
         self.planner.name() == other.planner.name()
+            && self.garden == other.garden
             && self.start == other.start
             && self.map == other.map
     }
@@ -165,10 +253,16 @@ impl PartialEq for PlanJob {
 /// The mission executor.
 pub struct Mission {
     planner: Arc<dyn CoveragePlanner>,
+    garden: Option<GardenJob>,
+    precision: Precision,
     planning: bool,
     cut_width: f64,
     phase: Phase,
     plan: Vec<(f64, f64)>,
+    /// `blade[i]`: the blade turns on the way to `plan[i]`.
+    blade: Vec<bool>,
+    /// What the blade does, as far as the mission knows.
+    blade_on: Option<bool>,
     next: usize,
     leg: Vec<(f64, f64)>,
     /// Where the line to `leg[0]` starts: the point last reached.
@@ -212,10 +306,14 @@ impl Mission {
     pub fn new(planner: Box<dyn CoveragePlanner>, cut_width: f64) -> Self {
         Self {
             planner: Arc::from(planner),
+            garden: None,
+            precision: Precision::LAWN,
             planning: false,
             cut_width,
             phase: Phase::Manual,
             plan: Vec::new(),
+            blade: Vec::new(),
+            blade_on: None,
             next: 0,
             leg: Vec::new(),
             line_from: None,
@@ -249,15 +347,25 @@ impl Mission {
         };
     }
 
+    /// Plans `garden` zone by zone, the `zones` named in that order (all
+    /// when empty), and drives it with [`Precision::garden`]. The map its
+    /// moves are checked on is then the garden's drivable ground, given
+    /// once with [`Mission::set_map`].
+    pub fn set_garden(&mut self, garden: Arc<Garden>, zones: Vec<String>) {
+        self.garden = Some(GardenJob { garden, zones });
+        self.precision = Precision::garden();
+    }
+
     /// What the safety rule did so far.
     pub fn guarded(&self) -> GuardCounts {
         self.guarded
     }
 
     /// Continues a mission from a saved plan and progress.
-    pub fn resume(&mut self, plan: Vec<(f64, f64)>, next: usize) {
-        self.next = next.min(plan.len());
-        self.plan = plan;
+    pub fn resume(&mut self, plan: Plan, next: usize) {
+        self.next = next.min(plan.points.len());
+        self.plan = plan.points;
+        self.blade = plan.blade;
         self.phase = if self.next >= self.plan.len() {
             Phase::Completed
         } else {
@@ -266,7 +374,7 @@ impl Mission {
     }
 
     /// The result of a [`PlanJob`].
-    pub fn plan_done(&mut self, result: Result<Vec<(f64, f64)>, PlanError>) -> Vec<Output> {
+    pub fn plan_done(&mut self, result: PlanResult) -> Vec<Output> {
         self.planning = false;
         let mut out = Vec::new();
         if self.phase != Phase::Planning {
@@ -274,7 +382,8 @@ impl Mission {
         }
         match result {
             Ok(plan) => {
-                self.plan = plan;
+                self.plan = plan.points;
+                self.blade = plan.blade;
                 self.next = 0;
                 self.leg.clear();
                 self.plan_error = None;
@@ -285,7 +394,7 @@ impl Mission {
                 };
                 out.push(Output::NewPlan);
             }
-            Err(e) => self.plan_error = Some(plan_error_text(&e)),
+            Err(e) => self.plan_error = Some(e),
         }
         out
     }
@@ -298,6 +407,16 @@ impl Mission {
     /// The plan's waypoints and the index of the next one.
     pub fn plan(&self) -> (&[(f64, f64)], usize) {
         (&self.plan, self.next)
+    }
+
+    /// Whether the blade turns on the way to each waypoint.
+    pub fn blade_plan(&self) -> &[bool] {
+        &self.blade
+    }
+
+    /// What the blade does, as far as the mission knows.
+    pub fn blade_on(&self) -> Option<bool> {
+        self.blade_on
     }
 
     /// The planner's name.
@@ -407,7 +526,10 @@ impl Mission {
         };
         self.requested += 1;
         self.last_request = Some(request);
-        if kind != CommandKind::Stop {
+        if kind == CommandKind::Stop {
+            // A stop stops the blade too; the next leg sets it again.
+            self.blade_on = None;
+        } else {
             self.outstanding = Some(Outstanding {
                 request,
                 sent_at: now,
@@ -457,6 +579,14 @@ impl Mission {
         }
         if let Some(o) = self.outstanding.as_mut().filter(|o| o.request.id == s.id) {
             if state.is_final() {
+                let blade = o.request.kind == CommandKind::Blade as u8;
+                if state != CommandState::Done {
+                    // Refused, lost or of a board that reset: what the
+                    // blade does now is not known.
+                    self.blade_on = None;
+                } else if blade {
+                    self.blade_on = Some(o.request.value == 1);
+                }
                 if state == CommandState::Done
                     && CommandOutcome::from_u8(s.reason) == Some(CommandOutcome::Obstructed)
                     && self.phase == Phase::Driving
@@ -464,7 +594,10 @@ impl Mission {
                     self.obstructed = true;
                 }
                 self.outstanding = None;
-                self.settle_until = self.pose_count.wrapping_add(SETTLE_POSES);
+                if !blade {
+                    // The blade moves nothing: no fresh pose is needed.
+                    self.settle_until = self.pose_count.wrapping_add(SETTLE_POSES);
+                }
             } else {
                 o.accepted = true;
             }
@@ -529,6 +662,7 @@ impl Mission {
                     self.planning = true;
                     out.push(Output::Plan(PlanJob {
                         planner: Arc::clone(&self.planner),
+                        garden: self.garden.clone(),
                         map: map.clone(),
                         start: (pose.x, pose.y),
                         cut_width: self.cut_width,
@@ -609,7 +743,7 @@ impl Mission {
             let distance = (target.0 - pose.x).hypot(target.1 - pose.y);
             let bearing = wrap((target.1 - pose.y).atan2(target.0 - pose.x) - pose.theta);
             let passed = distance < PASSED_M && bearing.abs() > std::f64::consts::FRAC_PI_2;
-            if distance < REACHED_M || passed {
+            if distance < self.precision.reached_m || passed {
                 self.line_from = Some(target);
                 self.leg.remove(0);
                 if self.leg.is_empty() {
@@ -620,7 +754,13 @@ impl Mission {
                 continue;
             }
             let from = self.line_from.unwrap_or((pose.x, pose.y));
-            let first = line_step(pose, from, target);
+            let first = line_step(pose, from, target, self.precision);
+            // The blade as the leg wants it, before the leg's first move.
+            let want = self.blade.get(self.next).copied().unwrap_or(true);
+            if first.is_some() && self.blade_on != Some(want) {
+                self.request(CommandKind::Blade, u32::from(want), now, ids, out);
+                return;
+            }
             match first.as_ref() {
                 Some(Move::Turn { angle_rad }) => {
                     let mdeg = (angle_rad.abs().to_degrees() * 1000.0).round() as u32;
@@ -653,7 +793,12 @@ impl Mission {
 /// when a step would end within [`LATERAL_TOLERANCE_M`] of the line and the
 /// heading is near the carrot's bearing ([`LOOKAHEAD_M`]), else a turn
 /// towards the carrot. `None` when the target is reached.
-fn line_step(pose: Pose, from: (f64, f64), target: (f64, f64)) -> Option<Move> {
+fn line_step(
+    pose: Pose,
+    from: (f64, f64),
+    target: (f64, f64),
+    precision: Precision,
+) -> Option<Move> {
     let (lx, ly) = (target.0 - from.0, target.1 - from.1);
     let line = lx.hypot(ly);
     let aim = if line < 1e-3 {
@@ -680,10 +825,10 @@ fn line_step(pose: Pose, from: (f64, f64), target: (f64, f64)) -> Option<Move> {
     };
     let to_aim = wrap((aim.1 - pose.y).atan2(aim.0 - pose.x) - pose.theta);
     let (moves, _) = moves_to(pose, aim);
-    let straight_on = off_line <= LATERAL_TOLERANCE_M
+    let straight_on = off_line <= precision.lateral_m
         && to_aim.abs().to_degrees() < TURN_DEADBAND_DEG
         // Within the tolerance of the target itself: no turn is worth it.
-        || distance < LATERAL_TOLERANCE_M;
+        || distance < precision.lateral_m;
     match moves.first() {
         Some(&turn @ Move::Turn { .. }) if !straight_on => Some(turn),
         _ if distance >= tankerino_coverage::moves::MIN_DISTANCE_M => {
@@ -749,10 +894,6 @@ impl Mission {
     }
 }
 
-fn plan_error_text(e: &PlanError) -> String {
-    e.to_string()
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -770,20 +911,40 @@ mod tests {
     #[test]
     fn a_step_that_would_leave_the_line_turns_back_towards_it() {
         // On the line from (0, 0) to (5, 0), heading along it: straight on.
-        let on = line_step(Pose::new(1.0, 0.0, 0.0), (0.0, 0.0), (5.0, 0.0));
+        let on = line_step(
+            Pose::new(1.0, 0.0, 0.0),
+            (0.0, 0.0),
+            (5.0, 0.0),
+            Precision::LAWN,
+        );
         assert_eq!(on, Some(Move::Forward { distance_m: 0.4 }));
         // 5 cm to the left, heading along it: a right turn towards the
         // carrot, not a step parallel to the line.
-        let off = line_step(Pose::new(1.0, 0.05, 0.0), (0.0, 0.0), (5.0, 0.0));
+        let off = line_step(
+            Pose::new(1.0, 0.05, 0.0),
+            (0.0, 0.0),
+            (5.0, 0.0),
+            Precision::LAWN,
+        );
         assert!(
             matches!(off, Some(Move::Turn { angle_rad }) if angle_rad < 0.0),
             "{off:?}"
         );
         // Heading slightly off but ending within the tolerance: no turn.
-        let near = line_step(Pose::new(1.0, 0.0, 0.02), (0.0, 0.0), (5.0, 0.0));
+        let near = line_step(
+            Pose::new(1.0, 0.0, 0.02),
+            (0.0, 0.0),
+            (5.0, 0.0),
+            Precision::LAWN,
+        );
         assert_eq!(near, Some(Move::Forward { distance_m: 0.4 }));
         // Close to the target, the last short step.
-        let end = line_step(Pose::new(4.9, 0.0, 0.0), (0.0, 0.0), (5.0, 0.0));
+        let end = line_step(
+            Pose::new(4.9, 0.0, 0.0),
+            (0.0, 0.0),
+            (5.0, 0.0),
+            Precision::LAWN,
+        );
         assert!(
             matches!(end, Some(Move::Forward { distance_m }) if (distance_m - 0.1).abs() < 1e-9)
         );
@@ -870,6 +1031,89 @@ mod tests {
         assert!(commands > 20);
     }
 
+    /// Two lawns joined by a path: the blade turns on the lawns only.
+    const TWO_LAWNS: &str = r#"{"type": "FeatureCollection", "features": [
+      {"type": "Feature", "properties": {"kind": "zone", "name": "west"},
+       "geometry": {"type": "Polygon", "coordinates": [[[0,0],[2,0],[2,1.5],[0,1.5],[0,0]]]}},
+      {"type": "Feature", "properties": {"kind": "zone", "name": "east"},
+       "geometry": {"type": "Polygon", "coordinates": [[[3,0],[5,0],[5,1.5],[3,1.5],[3,0]]]}},
+      {"type": "Feature", "properties": {"kind": "passage", "name": "path"},
+       "geometry": {"type": "Polygon", "coordinates": [[[2,0.25],[3,0.25],[3,1.25],[2,1.25],[2,0.25]]]}},
+      {"type": "Feature", "properties": {"kind": "start"},
+       "geometry": {"type": "Point", "coordinates": [0.5, 0.75]}}
+    ]}"#;
+
+    /// Drives a garden with an ideal robot: the blade is switched before
+    /// the legs that need it, on over the lawns and off on the path, and
+    /// a stop leaves it to be set again.
+    #[test]
+    fn on_a_garden_the_blade_turns_on_the_lawns_only() {
+        let garden = Garden::from_geojson(TWO_LAWNS.as_bytes()).unwrap();
+        let mut m = Mission::new(planner_by_name("swath").unwrap(), 0.25);
+        m.set_garden(Arc::new(garden.clone()), Vec::new());
+        m.set_map(tankerino_coverage::zoned::drive_map(&garden, 0.03).unwrap());
+        let mut ids = Counter(0);
+        let (sx, sy, sth) = garden.start_pose();
+        let mut pose = Pose::new(sx, sy, sth);
+        m.set_pose(pose.x, pose.y, pose.theta);
+        m.operator(OperatorAction::AutopilotOn, 0, &mut ids);
+        let mut t = 0;
+        let (mut switches, mut on_path_cutting, mut lawn_cutting) = (Vec::new(), 0, 0);
+        let mut stopped_once = false;
+        while m.phase() != Phase::Completed {
+            t += 100;
+            assert!(t < 10_000_000, "mission does not end");
+            let polled = m_poll(&mut m, t, &mut ids);
+            for o in run_plans(&mut m, polled) {
+                let Output::Request {
+                    request,
+                    first: true,
+                } = o
+                else {
+                    continue;
+                };
+                let kind = CommandKind::from_u8(request.kind).unwrap();
+                if kind == CommandKind::Blade {
+                    switches.push(request.value);
+                }
+                if kind == CommandKind::Forward {
+                    // The blade is as the leg wants it when the wheels turn.
+                    let want = m.blade_plan()[m.plan().1];
+                    assert_eq!(m.blade_on(), Some(want), "at {pose:?}");
+                    let end = ideal_after(pose, request);
+                    let mid = ((pose.x + end.x) / 2.0, (pose.y + end.y) / 2.0);
+                    if want && (2.05..2.95).contains(&mid.0) {
+                        on_path_cutting += 1;
+                    }
+                    lawn_cutting += usize::from(want);
+                }
+                pose = ideal_after(pose, request);
+                m.status(&done(request.id));
+                for _ in 0..SETTLE_POSES {
+                    m.set_pose(pose.x, pose.y, pose.theta);
+                }
+                if !stopped_once && switches.len() == 1 && kind == CommandKind::Forward {
+                    // The operator stops the robot once while it cuts.
+                    stopped_once = true;
+                    m.operator(OperatorAction::Stop, t, &mut ids);
+                    assert_eq!(m.blade_on(), None);
+                }
+            }
+        }
+        assert_eq!(on_path_cutting, 0, "no cutting on the path");
+        assert!(lawn_cutting > 20, "{lawn_cutting}");
+        // Off to drive to the first lap, set off again after the stop, then
+        // on and off by turns (laps, interior, the path, the other lawn).
+        assert_eq!(&switches[..3], &[0, 0, 1], "{switches:?}");
+        assert!(
+            switches[2..].windows(2).all(|w| w[0] != w[1]),
+            "{switches:?}"
+        );
+        assert_eq!(switches.iter().filter(|&&v| v == 1).count(), 4);
+        let (plan, next) = m.plan();
+        assert_eq!(next, plan.len());
+    }
+
     #[test]
     fn unanswered_request_is_repeated_with_the_same_id() {
         let map = GridMap::new(20, 12, 0.1, (0.0, 0.0), Cell::Free);
@@ -901,7 +1145,8 @@ mod tests {
         );
     }
 
-    /// Polls until the executor asks for a new command.
+    /// Polls until the executor asks for a new command other than the
+    /// blade's (which it answers done).
     fn next_request(m: &mut Mission, t: &mut u64, ids: &mut Counter) -> CommandRequest {
         for _ in 0..100 {
             *t += 100;
@@ -913,6 +1158,10 @@ mod tests {
                 } => Some(*request),
                 _ => None,
             }) {
+                if r.kind == CommandKind::Blade as u8 {
+                    m.status(&done(r.id));
+                    continue;
+                }
                 return r;
             }
         }

@@ -10,7 +10,8 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
 use tankerino_config::{write_atomic, MissionConfig};
-use tankerino_coverage::{mission_planner_by_name, PlanError};
+use tankerino_coverage::mission_planner_by_name;
+use tankerino_coverage::zoned::drive_map;
 use tankerino_ipc_types::channel::{Receiver, Sender, SliceReceiver, SliceSender};
 use tankerino_ipc_types::open::{create_node, Heartbeats, Ports, HEARTBEAT_PERIOD};
 use tankerino_ipc_types::wake::{wait, waitset, wake_pair, Guard, Waits, WakeUp, Waker};
@@ -22,7 +23,7 @@ use tankerino_map::safety::SafetyPolicy;
 use tankerino_map::tiles::{GridAssembler, MapGeometry, TileRect};
 use tankerino_map::GridMap;
 
-use crate::mission::{IdSource, Mission, Output, Phase};
+use crate::mission::{IdSource, Mission, Output, Phase, Plan, PlanResult};
 
 /// The mission status is published when it changes, and again this often
 /// (wall time).
@@ -81,6 +82,10 @@ impl IdSource for PersistentIds {
 struct SavedPlan {
     planner: String,
     waypoints: Vec<(f64, f64)>,
+    /// Whether the blade turns on the way to each waypoint (a plan saved
+    /// without it was cut all along).
+    #[serde(default)]
+    blade: Vec<bool>,
     next: usize,
 }
 
@@ -169,6 +174,9 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
 
 /// The plan and its progress, in the state directory.
 const PLAN_FILE: &str = "plan.json";
+/// How far the drivable ground of a garden is grown for the mission's
+/// clearance checks, metres (see [`drive_map`]).
+const DRIVE_MARGIN_M: f64 = 0.03;
 /// The requests not answered yet, in the state directory.
 const UNRESOLVED_FILE: &str = "unresolved.json";
 
@@ -176,6 +184,8 @@ const UNRESOLVED_FILE: &str = "unresolved.json";
 /// is the same planner's) and what earlier runs left.
 struct Loaded {
     mission: Mission,
+    /// The mission's map is the garden's, not the mapper's.
+    fixed_map: bool,
     /// 1 when the mission resumed a saved plan, else 0.
     resumes: u32,
     ids: PersistentIds,
@@ -195,6 +205,21 @@ fn load(cfg: &MissionConfig) -> anyhow::Result<Loaded> {
             SafetyPolicy::for_mower(cfg.cut_width_m, tankerino_config::CONTACT_TOLERANCE_M)
         }),
     );
+    // An owner's garden is known: its plan is the zoned planner's, and its
+    // moves are checked on its drivable ground, not on the mapper's map.
+    let fixed_map = match cfg.load_garden()? {
+        Some(garden) => {
+            if let Some(unknown) = cfg.zones.iter().find(|z| garden.zone(z).is_none()) {
+                anyhow::bail!("the garden has no zone `{unknown}`");
+            }
+            let drive = drive_map(&garden, DRIVE_MARGIN_M)
+                .with_context(|| format!("the drivable ground of {}", cfg.map))?;
+            mission.set_garden(std::sync::Arc::new(garden), cfg.zones.clone());
+            mission.set_map(drive);
+            true
+        }
+        None => false,
+    };
     let plan_path = cfg.state_file(PLAN_FILE);
     let mut resumes = 0;
     match std::fs::read(&plan_path) {
@@ -205,7 +230,16 @@ fn load(cfg: &MissionConfig) -> anyhow::Result<Loaded> {
                     total = saved.waypoints.len(),
                     "resuming the saved plan"
                 );
-                mission.resume(saved.waypoints, saved.next);
+                let blade = if saved.blade.len() == saved.waypoints.len() {
+                    saved.blade
+                } else {
+                    vec![true; saved.waypoints.len()]
+                };
+                let plan = Plan {
+                    points: saved.waypoints,
+                    blade,
+                };
+                mission.resume(plan, saved.next);
                 resumes = 1;
             }
             Ok(_) => tracing::warn!("saved plan is from another planner; planning anew"),
@@ -240,6 +274,7 @@ fn load(cfg: &MissionConfig) -> anyhow::Result<Loaded> {
         .context("opening the command log")?;
     Ok(Loaded {
         mission,
+        fixed_map,
         resumes,
         ids,
         unresolved,
@@ -341,13 +376,13 @@ impl<'w, 'a> Wakeups<'w, 'a> {
     }
 }
 
-/// A plan the planning thread made, or why it could not.
-type PlanResult = Result<Vec<(f64, f64)>, PlanError>;
-
 /// The planner's state between wake-ups, its files and the ports it
 /// sends on.
 struct Planner {
     mission: Mission,
+    /// The mission's map is the garden's: the mapper's tiles do not
+    /// replace it.
+    fixed_map: bool,
     resumes: u32,
     ids: PersistentIds,
     unresolved: BTreeMap<u64, CommandRequest>,
@@ -389,6 +424,7 @@ impl Planner {
     fn open(cfg: &MissionConfig, loaded: Loaded, ports: &Ports) -> anyhow::Result<(Self, WakeUp)> {
         let Loaded {
             mission,
+            fixed_map,
             resumes,
             ids,
             unresolved,
@@ -413,6 +449,7 @@ impl Planner {
         let (plan_waker, plan_ready) = wake_pair().context("creating the planner's wake-up")?;
         let planner = Self {
             mission,
+            fixed_map,
             resumes,
             ids,
             unresolved,
@@ -489,7 +526,9 @@ impl Planner {
             self.assembler.add(t.user_header(), t.payload());
         }
         if let Some(map) = self.assembler.take_if_changed() {
-            self.mission.set_map(map);
+            if !self.fixed_map {
+                self.mission.set_map(map);
+            }
         }
         while let Some(p) = inputs.poses.receive().context("receiving poses")? {
             self.mission.set_pose(p.x, p.y, p.theta);
@@ -650,6 +689,7 @@ impl Planner {
             let saved = SavedPlan {
                 planner: self.planner_name.clone(),
                 waypoints: plan.to_vec(),
+                blade: self.mission.blade_plan().to_vec(),
                 next,
             };
             let bytes = serde_json::to_vec(&saved).expect("plan serialises");

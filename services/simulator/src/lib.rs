@@ -14,12 +14,14 @@
 //! - [`faults`]: the `--faults` spec: what the serial line injects, each
 //!   direction a `tankerino_model::line_faults::FaultyLine`.
 //! - [`board`]: the HAL traits implemented on the simulated robot.
-//! - [`truth`]: ground-truth accounting.
+//! - [`truth`]: ground-truth accounting; [`garden_truth`]: its part on an
+//!   owner's garden (no-go areas, off limits, the blade, each zone cut).
 //! - [`pty`]: the pseudo-terminal.
 //! - [`service`]: the process shell (clock, pty and iceoryx2 I/O).
 
 pub mod board;
 pub mod faults;
+pub mod garden_truth;
 pub mod noise;
 pub mod pty;
 pub mod robot;

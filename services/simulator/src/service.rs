@@ -8,18 +8,22 @@ use std::iter::Peekable;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use tankerino_config::{start_pose, MissionConfig, BODY_RADIUS_M};
+use tankerino_config::{MissionConfig, BODY_RADIUS_M};
 use tankerino_firmware::device::{Device, DeviceConfig, DeviceStats};
 use tankerino_firmware::link::MAX_FRAME;
 use tankerino_ipc_types::channel::{Receiver, Sender};
 use tankerino_ipc_types::open::{create_node, Heartbeats, Ports, HEARTBEAT_PERIOD};
 use tankerino_ipc_types::wake::{wait, waitset, Guard, Waits};
-use tankerino_ipc_types::{GroundTruth, Pose};
+use tankerino_ipc_types::{GroundTruth, Pose, ZoneTruth, MAX_ZONES};
+
+// Every zone of a garden has its place in the ground truth.
+const _: () = assert!(tankerino_garden::MAX_ZONES <= MAX_ZONES);
 use tankerino_map::{encode_png, GridMap};
 use tankerino_model::sensors::ULTRASONIC_RADIUS_M;
 
 use crate::board::SimBoard;
 use crate::faults::{FaultSpec, FaultyLine, BAUD};
+use crate::garden_truth::GardenTruth;
 use crate::noise::{NoiseModel, NoiseSource};
 use crate::pty::Pty;
 use crate::robot::{Chassis, Physics, RobotState};
@@ -62,8 +66,7 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
     let map = cfg
         .load_map()
         .with_context(|| format!("loading map {}", cfg.map))?;
-    let start =
-        start_pose(&map, cfg.cut_width_m).context("the map has no place where the mower fits")?;
+    let start = cfg.start_pose(&map)?;
     let world = World::new(map.clone());
     let robot = Robot::new(cfg, &world, map, start)?;
     let pty = open_pty(cfg, robot.device.epoch())?;
@@ -175,7 +178,12 @@ impl<'w> Robot<'w> {
         map: GridMap,
         (sx, sy, stheta): (f64, f64, f64),
     ) -> anyhow::Result<Self> {
-        let truth = Truth::new(map, cfg.cut_width_m, (sx, sy));
+        let mut truth = Truth::new(map, cfg.cut_width_m, (sx, sy));
+        if let Some(garden) = cfg.load_garden()? {
+            let on_garden = GardenTruth::new(&garden, cfg.cut_width_m)
+                .with_context(|| format!("scoring the zones of {}", cfg.map))?;
+            truth = truth.with_garden(on_garden);
+        }
         let noise = NoiseModel::for_level(cfg.noise);
         let physics = Physics {
             chassis: Chassis::thesis(BODY_RADIUS_M),
@@ -274,6 +282,36 @@ impl<'w> Robot<'w> {
                 .iter()
                 .map(|s| s.dropped + s.corrupted + s.duplicated + s.reordered + s.split)
                 .sum(),
+            ..self.garden_truth()
+        }
+    }
+
+    /// The garden's part of the ground truth (nothing on a raster map).
+    fn garden_truth(&self) -> GroundTruth {
+        let Some(g) = self.truth.garden() else {
+            return GroundTruth::default();
+        };
+        let mut zones = [ZoneTruth::default(); MAX_ZONES];
+        let figures = g.zones();
+        for ((slot, ((reach, cut), (edge, cut_edge))), f) in
+            zones.iter_mut().zip(g.zone_counts()).zip(&figures)
+        {
+            let n = |v: usize| u32::try_from(v).unwrap_or(u32::MAX);
+            *slot = ZoneTruth {
+                reachable_cells: n(reach),
+                cut_cells: n(cut),
+                edge_cells: n(edge),
+                cut_edge_cells: n(cut_edge),
+                length_m: f.length_m,
+            };
+        }
+        GroundTruth {
+            no_go_violation_m: g.no_go_violation_m,
+            outside_m: g.outside_m,
+            blade_on_outside_zone_m: g.blade_on_outside_zone_m,
+            zone_count: figures.len().min(MAX_ZONES) as u32,
+            zones,
+            ..GroundTruth::default()
         }
     }
 }

@@ -7,6 +7,7 @@ use tankerino_map::reach::reachable_cells;
 use tankerino_map::{Cell, GridMap};
 use tankerino_model::angle::wrap;
 
+use crate::garden_truth::GardenTruth;
 use crate::robot::RobotState;
 
 /// Counts turns the way the coverage scorer does: heading changes of over
@@ -95,6 +96,7 @@ pub struct Truth {
     err_sq_sum: f64,
     err_n: u64,
     err_max: f64,
+    garden: Option<GardenTruth>,
 }
 
 /// The position error the localization targets allow at most, metres.
@@ -131,7 +133,30 @@ impl Truth {
             err_sq_sum: 0.0,
             err_n: 0,
             err_max: 0.0,
+            garden: None,
         }
+    }
+
+    /// The same accounting on an owner's garden: only lawn cells count as
+    /// reachable, and [`GardenTruth`] keeps the rest.
+    pub fn with_garden(mut self, garden: GardenTruth) -> Self {
+        for y in 0..self.map.height() {
+            for x in 0..self.map.width() {
+                let i = self.map.index(x, y);
+                let (cx, cy) = self.map.cell_center(x as i64, y as i64);
+                if self.reachable[i] && !garden.on_lawn(cx, cy) {
+                    self.reachable[i] = false;
+                    self.reachable_count -= 1;
+                }
+            }
+        }
+        self.garden = Some(garden);
+        self
+    }
+
+    /// The garden part, on an owner's garden.
+    pub fn garden(&self) -> Option<&GardenTruth> {
+        self.garden.as_ref()
     }
 
     /// Records the robot at `state` at sim time `now_ms`, after it moved `moved` metres.
@@ -168,7 +193,12 @@ impl Truth {
                 }
             }
         }
+        if let Some(g) = self.garden.as_mut() {
+            g.observe(state.x, state.y, moved, state.blade_on);
+        }
         let reach = (self.radius / self.map.resolution()).ceil() as i64 + 1;
+        // Only a turning blade mows.
+        let reach = if state.blade_on { reach } else { -1 };
         for dy in -reach..=reach {
             for dx in -reach..=reach {
                 let (nx, ny) = (cx + dx, cy + dy);
@@ -340,11 +370,14 @@ mod tests {
     fn mows_a_disk_and_logs_double_execution() {
         let m = GridMap::new(20, 20, 0.1, (0.0, 0.0), Cell::Free);
         let mut t = Truth::new(m, 0.25, (1.0, 1.0));
-        let s = RobotState {
+        let mut s = RobotState {
             x: 1.0,
             y: 1.0,
             ..Default::default()
         };
+        t.observe(0, &s, 0.0, false);
+        assert_eq!(t.mowed_count(), 0, "a blade at rest cuts nothing");
+        s.blade_on = true;
         t.observe(0, &s, 0.0, false);
         // Only the 2 x 2 cells around (1.0, 1.0) have their centres within
         // 0.125 m of it; the next ring is 0.158 m away.
