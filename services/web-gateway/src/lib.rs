@@ -53,6 +53,7 @@ use std::path::PathBuf;
 use anyhow::Context;
 
 mod bridge;
+mod garden;
 mod http;
 mod recording;
 mod server;
@@ -85,7 +86,10 @@ pub struct WebConfig {
     pub iox_config: iceoryx2::config::Config,
     /// "simulation" or "arduino".
     pub mode: String,
-    /// The map's name, shown on the dashboard.
+    /// The map the mission runs on, shown on the dashboard: the map file
+    /// as the mission configuration names it, or `builtin:garden`. A
+    /// `.geojson` file is an owner's garden, read when the gateway starts
+    /// and served at `GET /api/garden`.
     pub map_name: String,
 }
 

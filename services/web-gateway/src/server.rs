@@ -13,6 +13,7 @@ use tokio::sync::{watch, Mutex, Semaphore};
 use tokio::task::JoinHandle;
 
 use crate::bridge::{Bridge, BridgeError, BridgeExit};
+use crate::garden::MissionGarden;
 use crate::http::auth::Auth;
 use crate::http::rate_limit::{RateLimiter, BURST, RATE_PER_S};
 use crate::http::routes::{self, AppState};
@@ -105,6 +106,10 @@ pub async fn start(config: WebConfig) -> Result<Gateway, StartError> {
     let counts = recorder.lock().record().commands;
     let store = MapStore::new(&config.data_dir);
     store.clean_up();
+    let map_file = config.map_name.clone();
+    let garden = tokio::task::spawn_blocking(move || MissionGarden::load(&map_file))
+        .await
+        .unwrap_or_else(|e| MissionGarden::Unreadable(format!("the garden was not read: {e}")));
     let bridge = Bridge::start(config.iox_config, counts).await?;
     let (shutdown, shutdown_rx) = watch::channel(false);
     let state = AppState {
@@ -112,6 +117,7 @@ pub async fn start(config: WebConfig) -> Result<Gateway, StartError> {
             address: format!("http://{}/", reachable(addr)),
             run_mode: config.mode,
             map_name: config.map_name,
+            garden,
             started: Instant::now(),
         }),
         auth: Arc::new(Auth::new(token.clone(), addr.port())),

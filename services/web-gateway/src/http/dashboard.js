@@ -8,6 +8,9 @@ let path = { revision: -1, next: 0, points: [] }, pathLoading = false;
 let track = { generation: -1, points: [] }, trackLoading = false;
 let history = [], historyCount = -1, historyLoading = false;
 let viewing = null;          // null: live; else an index into history
+// The mission's garden (GeoJSON from /api/garden): undefined while unknown,
+// null when the mission's map is not a garden.
+let garden;
 
 function fmt(v, digits) {
   if (v === null || v === undefined || (typeof v === "number" && !isFinite(v))) return "-";
@@ -137,6 +140,7 @@ function render(s) {
   msg.push(["blade-commands", "Blade on / off", c.blade_on + " / " + c.blade_off]);
   fillTable($("messages"), msg);
   renderServices(s.services);
+  renderZones(s.zones || []);
   if (s.path.revision !== path.revision) loadPath(); else path.next = s.path.next;
   if (s.record) {
     if (s.record.track_generation !== track.generation || s.record.track_points > track.points.length) later.track();
@@ -178,6 +182,122 @@ function renderServices(services) {
     td.colSpan = 6; td.textContent = "no service table from the supervisor yet"; tr.append(td); rows.push(tr);
   }
   $("services").replaceChildren(head, ...rows);
+}
+
+// The zones' progress, one row per zone, updated in place.
+function renderZones(zones) {
+  $("zones-section").style.display = zones.length ? "block" : "none";
+  const table = $("zones");
+  const keys = zones.map((z) => z.name).join("\u0000");
+  if (table.dataset.keys !== keys) {
+    const head = document.createElement("tr");
+    [["Zone", ""], ["Coverage", "num"], ["Edge", "num"], ["Blade on", "num"]].forEach(([h, cls]) => {
+      const th = document.createElement("th"); th.textContent = h; th.className = cls; head.append(th);
+    });
+    table.replaceChildren(head, ...zones.map((z, i) => {
+      const tr = document.createElement("tr"); tr.id = "zone-" + i;
+      const name = document.createElement("td"); name.textContent = z.name;
+      tr.append(name);
+      ["coverage", "edge", "length"].forEach((k) => {
+        const td = document.createElement("td"); td.className = "num"; td.dataset.k = k; tr.append(td);
+      });
+      return tr;
+    }));
+    table.dataset.keys = keys;
+  }
+  zones.forEach((z, i) => {
+    const cells = $("zone-" + i).querySelectorAll("td[data-k]");
+    const text = [fmt(z.coverage_pct, 1) + " %", fmt(z.edge_coverage_pct, 1) + " %", fmt(z.length_m, 1) + " m"];
+    cells.forEach((td, k) => { if (td.textContent !== text[k]) td.textContent = text[k]; });
+  });
+}
+
+async function loadGarden() {
+  try {
+    const r = await fetch("/api/garden", { cache: "no-store" });
+    if (r.status === 404) { garden = null; return; }
+    if (!r.ok) throw new Error(r.status);
+    garden = await r.json();
+    $("garden-legend").style.display = "flex";
+    draw();
+  } catch (e) { setTimeout(loadGarden, 5000); }
+}
+
+// A hatch of red lines for the no-go areas, made once.
+let hatch = null;
+function hatchPattern(ctx) {
+  if (hatch) return hatch;
+  const c = document.createElement("canvas"); c.width = c.height = 10;
+  const g = c.getContext("2d");
+  g.strokeStyle = "rgba(183,28,28,.8)"; g.lineWidth = 1.5;
+  g.beginPath(); g.moveTo(0, 10); g.lineTo(10, 0); g.moveTo(-5, 5); g.lineTo(5, -5); g.moveTo(5, 15); g.lineTo(15, 5); g.stroke();
+  hatch = ctx.createPattern(c, "repeat");
+  return hatch;
+}
+
+// The garden over the map, in the map's frame: `px`, `py` map metres to
+// the canvas, `ppm` is pixels per metre.
+function drawGarden(ctx, px, py, ppm, dpr) {
+  if (!garden || !Array.isArray(garden.features)) return;
+  const polygons = (geom) => geom.type === "Polygon" ? [geom.coordinates] : geom.type === "MultiPolygon" ? geom.coordinates : [];
+  const trace = (rings) => {
+    ctx.beginPath();
+    rings.forEach((ring) => ring.forEach(([x, y], i) => (i ? ctx.lineTo(px(x), py(y)) : ctx.moveTo(px(x), py(y)))));
+    ctx.closePath();
+  };
+  const styles = {
+    zone: { fill: "rgba(76,175,80,.18)", stroke: "#2e7d32", width: 2 },
+    passage: { fill: "rgba(120,120,120,.35)", stroke: "#616161", width: 1.5 },
+    no_go: { fill: "rgba(229,57,53,.28)", stroke: "#c62828", width: 2, hatch: true },
+    obstacle: { fill: "#37474f", stroke: "#263238", width: 1 },
+    wall: { fill: "#37474f", stroke: "#263238", width: 1 },
+  };
+  const order = ["zone", "passage", "no_go", "obstacle", "wall", "dock", "start"];
+  const features = garden.features.filter((f) => f && f.geometry && f.properties)
+    .sort((a, b) => order.indexOf(a.properties.kind) - order.indexOf(b.properties.kind));
+  ctx.save();
+  ctx.lineJoin = "round";
+  for (const f of features) {
+    const kind = f.properties.kind, geom = f.geometry, st = styles[kind];
+    if (st && (geom.type === "Polygon" || geom.type === "MultiPolygon")) {
+      for (const rings of polygons(geom)) {
+        trace(rings);
+        ctx.fillStyle = st.fill; ctx.fill("evenodd");
+        if (st.hatch) { ctx.fillStyle = hatchPattern(ctx); ctx.fill("evenodd"); }
+        ctx.strokeStyle = st.stroke; ctx.lineWidth = st.width * dpr; ctx.stroke();
+      }
+    } else if (kind === "wall" && geom.type === "LineString") {
+      ctx.beginPath();
+      geom.coordinates.forEach(([x, y], i) => (i ? ctx.lineTo(px(x), py(y)) : ctx.moveTo(px(x), py(y))));
+      ctx.strokeStyle = "#37474f"; ctx.lineWidth = Math.max(2 * dpr, 0.10 * ppm); ctx.lineCap = "butt"; ctx.stroke();
+    } else if (kind === "dock" && geom.type === "Point") {
+      const [x, y] = geom.coordinates, h = (Number(f.properties.heading_deg) || 0) * Math.PI / 180;
+      ctx.save();
+      ctx.translate(px(x), py(y)); ctx.rotate(-h);
+      const l = Math.max(6 * dpr, 0.4 * ppm), w = Math.max(4.5 * dpr, 0.3 * ppm);
+      ctx.fillStyle = "#37474f"; ctx.fillRect(-l / 2, -w / 2, l, w);
+      ctx.strokeStyle = "#ffeb3b"; ctx.lineWidth = Math.max(1, dpr);
+      ctx.beginPath(); ctx.moveTo(-l / 2 + 2 * dpr, 0); ctx.lineTo(l / 2 - 2 * dpr, 0); ctx.stroke();
+      ctx.restore();
+    } else if (kind === "start" && geom.type === "Point") {
+      const [x, y] = geom.coordinates;
+      ctx.beginPath(); ctx.arc(px(x), py(y), 4 * dpr, 0, 2 * Math.PI);
+      ctx.strokeStyle = "#1b5e20"; ctx.lineWidth = 2 * dpr; ctx.stroke();
+    }
+  }
+  // The zones' names, at the middle of their outlines' bounds.
+  ctx.font = "600 " + (12 * dpr) + "px system-ui";
+  ctx.textAlign = "center"; ctx.textBaseline = "middle";
+  for (const f of features) {
+    if (f.properties.kind !== "zone" || typeof f.properties.name !== "string") continue;
+    const ring = polygons(f.geometry)[0] && polygons(f.geometry)[0][0];
+    if (!ring || !ring.length) continue;
+    const xs = ring.map((p) => p[0]), ys = ring.map((p) => p[1]);
+    const cx = (Math.min(...xs) + Math.max(...xs)) / 2, cy = (Math.min(...ys) + Math.max(...ys)) / 2;
+    ctx.lineWidth = 3 * dpr; ctx.strokeStyle = "rgba(255,255,255,.85)"; ctx.strokeText(f.properties.name, px(cx), py(cy));
+    ctx.fillStyle = "#1b5e20"; ctx.fillText(f.properties.name, px(cx), py(cy));
+  }
+  ctx.restore();
 }
 
 // Runs `f` at most every `ms` milliseconds, and once more after the last
@@ -316,6 +436,7 @@ function drawOne(name, g, snap) {
   // The mower's body is a disk of about 0.25 m; the marker is as long.
   const size = Math.max((name === "trajectory" ? 7 : 5) * dpr, (0.16 / g.resolution_m) * scale);
   if (name === "trajectory") {
+    drawGarden(ctx, px, py, scale / g.resolution_m, dpr);
     if (!snap) {
       const pts = path.points || [];
       line(pts, "rgba(21,101,192,.3)", Math.max(1, dpr));
@@ -397,4 +518,5 @@ async function connect() {
 window.addEventListener("resize", draw);
 navText();
 draw();
+loadGarden();
 connect();

@@ -2,8 +2,9 @@
 //! and their scripts, the WebSocket, the token and its checks, the limits
 //! (flood, bodies, connections), the error answer and the JSON shapes.
 //!
-//! - `routes`, `map_routes`, `record_routes`: the router and the JSON
-//!   endpoints (state and commands, saved maps, layers, record and report).
+//! - `routes`, `map_routes`, `garden_routes`, `record_routes`: the router
+//!   and the JSON endpoints (state and commands, saved maps, the mission's
+//!   and the saved gardens, layers, record and report).
 //! - `live`: the WebSocket that pushes the state.
 //! - `page`: the pages, with `dashboard.html`, `dashboard.js`, `maps.html`
 //!   and `maps.js` beside it.
@@ -16,6 +17,7 @@
 
 pub mod auth;
 pub mod error;
+pub mod garden_routes;
 pub mod live;
 pub mod map_routes;
 pub mod page;

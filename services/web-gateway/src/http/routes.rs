@@ -9,13 +9,15 @@
 //! | `GET /api/state`      | no    | [`super::view::StateView`]              |
 //! | `GET /api/map`        | no    | the map as a PNG, 404 before the first  |
 //! | `GET /api/path`       | no    | [`super::view::PathView`]               |
+//! | `GET /api/garden`     | no    | the mission's garden (GeoJSON), 404 on a raster map |
 //! | `GET /api/session`    | no    | `{"authorized": bool}`                  |
 //! | `POST /api/autopilot` | yes   | `{"on": bool}` -> [`CommandAck`]        |
 //! | `POST /api/drive`     | yes   | `{"command": "forward", ...}` -> ack    |
 //! | `GET /api/live`       | yes   | WebSocket of state JSON, on change, 5 to 20 Hz |
 //!
 //! The layer, trajectory, history and report endpoints are in
-//! [`super::record_routes`], the saved maps' in [`super::map_routes`].
+//! [`super::record_routes`], the saved maps' in [`super::map_routes`], the
+//! gardens' in [`super::garden_routes`].
 //!
 //! Every request passes the rate limiter (429), the host check (421, see
 //! [`super::auth`]) and the body limit (413);
@@ -40,6 +42,7 @@ use tokio::sync::{watch, Mutex, Semaphore};
 
 use super::auth::{self, SharedAuth};
 use super::error::ApiError;
+use super::garden_routes;
 use super::map_routes::{self, UPLOAD_BODY_LIMIT};
 use super::rate_limit::{self, SharedLimiter};
 use super::record_routes;
@@ -127,6 +130,7 @@ pub fn router(state: AppState, limiter: SharedLimiter) -> Router {
         .route("/api/map", get(record_routes::map_png))
         .route("/api/map/{file}", get(record_routes::map_layer))
         .route("/api/path", get(path))
+        .route("/api/garden", get(garden_routes::mission_garden))
         .route("/api/trajectory", get(record_routes::trajectory))
         .route("/api/history", get(record_routes::history))
         .route(

@@ -16,6 +16,7 @@ use tankerino_ipc_types::{
 use tankerino_model::link::LinkCounters;
 
 use crate::bridge::mirror::{PlanPath, Snapshot, Stamped};
+use crate::garden::MissionGarden;
 use crate::record::{CommandCounts, Record};
 
 /// Facts about this gateway that go into every state.
@@ -27,6 +28,8 @@ pub struct ServerInfo {
     pub run_mode: String,
     /// The map the mission runs on.
     pub map_name: String,
+    /// The mission's garden, when its map is one.
+    pub garden: MissionGarden,
     /// When the gateway started.
     pub started: Instant,
 }
@@ -64,6 +67,9 @@ pub struct StateView<'a> {
     pub safe_stopped: bool,
     /// The simulator's ground truth.
     pub truth: Option<TruthView>,
+    /// On a garden, each zone's progress from the ground truth, in the
+    /// garden's order; empty on a raster map or before the first truth.
+    pub zones: Vec<ZoneView>,
     /// The last sensor report.
     pub sensors: Option<SensorView>,
     /// What this gateway sent.
@@ -252,6 +258,19 @@ pub struct TruthView {
     pub resets: u32,
 }
 
+/// One zone's progress, from the simulator's ground truth.
+#[derive(Debug, Serialize)]
+pub struct ZoneView {
+    /// The zone's name, from the garden.
+    pub name: String,
+    /// Share of its reachable lawn cut, percent.
+    pub coverage_pct: f64,
+    /// Share of its edge strip (within 0.30 m of its outline) cut, percent.
+    pub edge_coverage_pct: f64,
+    /// Path length driven with the blade on in it, metres.
+    pub length_m: f64,
+}
+
 /// The last sensor report.
 #[derive(Debug, Serialize)]
 pub struct SensorView {
@@ -406,6 +425,10 @@ pub fn state<'a>(snapshot: &Snapshot, info: &'a ServerInfo, now: Instant) -> Sta
         safe_stopped: snapshot.services.is_some_and(|s| s.value.safe_stopped)
             || mission.is_some_and(|m| MissionState::from_u8(m.state) == MissionState::SafeStopped),
         truth: snapshot.truth.map(|t| truth(&t.value)),
+        zones: snapshot
+            .truth
+            .map(|t| zones(&t.value, info.garden.zone_names()))
+            .unwrap_or_default(),
         sensors: snapshot.sensors.map(|s| sensors(&s.value, age_ms(&s, now))),
         operator: OperatorView {
             last_command: snapshot.last_command.map(|c| SentView {
@@ -525,6 +548,22 @@ fn truth(t: &GroundTruth) -> TruthView {
     }
 }
 
+/// The zones of the ground truth `t`, named by `names` (the garden's, in
+/// its order): as many as both have.
+fn zones(t: &GroundTruth, names: &[String]) -> Vec<ZoneView> {
+    let count = (t.zone_count as usize).min(t.zones.len());
+    names
+        .iter()
+        .zip(&t.zones[..count])
+        .map(|(name, z)| ZoneView {
+            name: name.clone(),
+            coverage_pct: z.coverage_pct(),
+            edge_coverage_pct: z.edge_coverage_pct(),
+            length_m: z.length_m,
+        })
+        .collect()
+}
+
 fn sensors(s: &SensorReport, age_ms: u64) -> SensorView {
     SensorView {
         ultrasonic_mm: s.ultrasonic_mm,
@@ -559,15 +598,58 @@ pub fn path(path: Option<&PlanPath>) -> PathView {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use tankerino_ipc_types::{FixedText, MissionStatus, Pose, ServiceEntry, ServiceTable};
+    use tankerino_ipc_types::{
+        FixedText, MissionStatus, Pose, ServiceEntry, ServiceTable, ZoneTruth,
+    };
 
     fn info() -> ServerInfo {
         ServerInfo {
             address: "http://127.0.0.1:1/".into(),
             run_mode: "simulation".into(),
             map_name: "garden".into(),
+            garden: MissionGarden::NotAGarden,
             started: Instant::now(),
         }
+    }
+
+    #[test]
+    fn zones_are_named_from_the_garden_in_its_order() {
+        let now = Instant::now();
+        let mut t = GroundTruth {
+            zone_count: 2,
+            ..GroundTruth::default()
+        };
+        t.zones[0] = ZoneTruth {
+            reachable_cells: 200,
+            cut_cells: 50,
+            edge_cells: 10,
+            cut_edge_cells: 10,
+            length_m: 12.5,
+        };
+        t.zones[1].reachable_cells = 100;
+        // A third zone's figures with no name are not shown.
+        t.zones[2].reachable_cells = 7;
+        let snapshot = Snapshot {
+            truth: Some(Stamped { value: t, at: now }),
+            ..Snapshot::default()
+        };
+        let mut info = info();
+        let v = serde_json::to_value(state(&snapshot, &info, now)).unwrap();
+        assert_eq!(v["zones"], serde_json::json!([]), "no garden, no zones");
+        info.garden = MissionGarden::Loaded {
+            text: axum::body::Bytes::new(),
+            zones: vec!["front".into(), "back".into(), "side".into()],
+        };
+        let v = serde_json::to_value(state(&snapshot, &info, now)).unwrap();
+        assert_eq!(
+            v["zones"],
+            serde_json::json!([
+                {"name": "front", "coverage_pct": 25.0, "edge_coverage_pct": 100.0, "length_m": 12.5},
+                {"name": "back", "coverage_pct": 0.0, "edge_coverage_pct": 100.0, "length_m": 0.0},
+            ])
+        );
+        let v = serde_json::to_value(state(&Snapshot::default(), &info, now)).unwrap();
+        assert_eq!(v["zones"], serde_json::json!([]), "no truth yet");
     }
 
     #[test]

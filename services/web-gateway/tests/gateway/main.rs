@@ -5,6 +5,7 @@
 //! resources are gone at the end.
 
 mod api;
+mod gardens;
 mod map_limits;
 mod maps;
 mod process;
@@ -51,11 +52,16 @@ fn web_config(iox: &Config, data: &std::path::Path) -> WebConfig {
 
 impl Harness {
     async fn start() -> Self {
+        Self::start_on("test-garden").await
+    }
+
+    /// A gateway of a mission on the map file `map_name`.
+    async fn start_on(map_name: &str) -> Self {
         let (instance, iox) = new_instance();
         let data = tempfile::tempdir().expect("temp dir");
-        let gateway = start(web_config(&iox, data.path()))
-            .await
-            .expect("gateway starts");
+        let mut config = web_config(&iox, data.path());
+        config.map_name = map_name.to_owned();
+        let gateway = start(config).await.expect("gateway starts");
         let base = format!("http://{}", gateway.local_addr());
         let token = gateway.token().to_owned();
         let http = reqwest::Client::builder()
