@@ -30,7 +30,9 @@
 //!   assembled from the tiles with its layer images.
 //! - `record` ([`tankerino_report::record`], sans-IO), `recording`: the
 //!   mission record and the task that feeds and persists it.
-//! - `store`: saved maps and the checked decoding of uploads.
+//! - `store`: saved maps and gardens, the checked decoding of uploads.
+//! - `garden`: reading a garden file within its limit, the mission's
+//!   garden.
 //! - `server`: start and stop.
 //!
 //! # Security
@@ -41,7 +43,8 @@
 //! or the login cookie set by `GET /?token=TOKEN`; otherwise 401 and nothing
 //! is published or saved. A browser request from another origin is refused
 //! with 403. Bodies over 64 KiB get 413 (map uploads: [`UPLOAD_BODY_LIMIT`],
-//! [`MAX_UPLOAD_FILE`] per file, [`MAX_NEW_MAP_CELLS`] per map); more than 50
+//! [`MAX_UPLOAD_FILE`] per file, [`MAX_NEW_MAP_CELLS`] per map; a garden:
+//! [`GARDEN_BODY_LIMIT`], the garden's own limit); more than 50
 //! requests per second (bursts of 100) from one IP get 429. At most
 //! [`MAX_MAPS_IN_PROGRESS`] maps are created, checked or uploaded at once
 //! (503 past that) and at most [`MAX_SAVED_MAPS`] are kept (507). No answer
@@ -64,12 +67,13 @@ use tankerino_map_layers::assembled as map;
 use tankerino_report::record;
 
 pub use bridge::{BridgeError, HEARTBEAT_PERIOD, NODE_NAME};
+pub use http::garden_routes::GARDEN_BODY_LIMIT;
 pub use http::live::{MIN_PUSH_PERIOD, PUSH_PERIOD};
 pub use http::map_routes::UPLOAD_BODY_LIMIT;
 pub use http::routes::BODY_LIMIT;
 pub use http::token::{TokenError, TOKEN_FILE};
 pub use server::{start, Gateway, StartError, StopError};
-pub use store::MAPS_DIR;
+pub use store::{GARDEN_FILE, MAPS_DIR, ZONES_FILE};
 pub use tankerino_map::manage::{
     MAX_MAPS_IN_PROGRESS, MAX_NEW_MAP_CELLS, MAX_SAVED_MAPS, MAX_UPLOAD_FILE,
 };

@@ -3,7 +3,7 @@
 //!
 //! | endpoint                        | token | answer |
 //! |---------------------------------|-------|--------|
-//! | `GET /api/maps`                 | no    | `{"dir": "maps", "maps": [SavedMap...]}` (`dir` relative to the data directory) |
+//! | `GET /api/maps`                 | no    | `{"dir": "maps", "maps": [...]}`: each a `SavedMap` with `"kind": "map"` or a `SavedGarden` with `"kind": "garden"` (`dir` relative to the data directory) |
 //! | `GET /api/maps/{name}/image.png`| no    | the saved map's PNG |
 //! | `POST /api/maps/create`         | yes   | create a blank map: `{"name", "width_m", "height_m", "resolution_cm"}` -> 201 `SavedMap` |
 //! | `POST /api/maps/check`          | yes   | multipart upload, checked but not saved -> `{"map": SavedMap, "preview": data URI}` |
@@ -33,6 +33,7 @@ use axum::http::{header, HeaderValue, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::Json;
 use serde::{Deserialize, Serialize};
+use tankerino_garden::GardenError;
 use tankerino_map::b64::png_data_uri;
 use tankerino_map::manage::{
     blank, check_name, decode_upload, ManageError, Upload, MAX_MAPS_IN_PROGRESS, MAX_NAME_LEN,
@@ -43,7 +44,7 @@ use tokio::sync::{OwnedSemaphorePermit, Semaphore};
 
 use super::error::ApiError;
 use super::routes::AppState;
-use crate::store::{SavedMap, StoreError, MAPS_DIR};
+use crate::store::{Listed, SavedMap, StoreError, MAPS_DIR};
 
 /// Largest body of a multipart upload: a map file, its image and the text
 /// fields.
@@ -59,7 +60,10 @@ impl From<StoreError> for ApiError {
         let status = match &e {
             StoreError::BadName | StoreError::Invalid(_) => StatusCode::UNPROCESSABLE_ENTITY,
             StoreError::Exists(_) => StatusCode::CONFLICT,
-            StoreError::NotFound(_) => StatusCode::NOT_FOUND,
+            StoreError::NotFound(_) | StoreError::NoGarden(_) => StatusCode::NOT_FOUND,
+            StoreError::MapNamed(_) => StatusCode::CONFLICT,
+            StoreError::Garden(GardenError::TooLarge { .. }) => StatusCode::PAYLOAD_TOO_LARGE,
+            StoreError::Garden(_) | StoreError::Zones(_) => StatusCode::UNPROCESSABLE_ENTITY,
             StoreError::Full => StatusCode::INSUFFICIENT_STORAGE,
             StoreError::TooLarge(_) | StoreError::Map(MapError::TooLarge(_)) => {
                 StatusCode::PAYLOAD_TOO_LARGE
@@ -84,8 +88,9 @@ pub struct MapList {
     /// map NAME is `DATA_DIR/DIR/NAME/map.yaml`. Never a path of the
     /// machine.
     pub dir: &'static str,
-    /// The saved maps, by name.
-    pub maps: Vec<SavedMap>,
+    /// The saved maps and gardens, by name, each with its `kind`, `map` or
+    /// `garden`.
+    pub maps: Vec<Listed>,
 }
 
 /// `GET /api/maps`.
@@ -124,13 +129,13 @@ pub fn png_response(png: Vec<u8>) -> Response {
         .into_response()
 }
 
-fn internal(e: impl std::fmt::Display) -> ApiError {
+pub(super) fn internal(e: impl std::fmt::Display) -> ApiError {
     ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string())
 }
 
 /// One of the [`MAX_MAPS_IN_PROGRESS`] permits of a map being created,
 /// checked, uploaded or saved; 503 when they are all taken.
-fn begin(state: &AppState) -> Result<OwnedSemaphorePermit, ApiError> {
+pub(super) fn begin(state: &AppState) -> Result<OwnedSemaphorePermit, ApiError> {
     Arc::clone(&state.decoding)
         .try_acquire_owned()
         .map_err(|_| {
@@ -146,7 +151,7 @@ fn begin(state: &AppState) -> Result<OwnedSemaphorePermit, ApiError> {
 
 /// Runs `job` off the async workers, holding `permit` until the job ends,
 /// also when the client has gone.
-async fn blocking<T: Send + 'static>(
+pub(super) async fn blocking<T: Send + 'static>(
     permit: OwnedSemaphorePermit,
     job: impl FnOnce() -> Result<T, ApiError> + Send + 'static,
 ) -> Result<T, ApiError> {

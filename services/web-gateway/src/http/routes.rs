@@ -10,6 +10,7 @@
 //! | `GET /api/map`        | no    | the map as a PNG, 404 before the first  |
 //! | `GET /api/path`       | no    | [`super::view::PathView`]               |
 //! | `GET /api/garden`     | no    | the mission's garden (GeoJSON), 404 on a raster map |
+//! | `PUT`, `GET /api/gardens/{name}[/zones]` | PUT | saved gardens and the zones to mow |
 //! | `GET /api/session`    | no    | `{"authorized": bool}`                  |
 //! | `POST /api/autopilot` | yes   | `{"on": bool}` -> [`CommandAck`]        |
 //! | `POST /api/drive`     | yes   | `{"command": "forward", ...}` -> ack    |
@@ -34,7 +35,7 @@ use axum::extract::{DefaultBodyLimit, Request, State};
 use axum::http::{header, HeaderMap, HeaderValue, StatusCode, Uri};
 use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Response};
-use axum::routing::{get, post};
+use axum::routing::{get, post, put};
 use axum::{Json, Router};
 use serde::{Deserialize, Serialize};
 use tankerino_ipc_types::OperatorAction;
@@ -42,7 +43,7 @@ use tokio::sync::{watch, Mutex, Semaphore};
 
 use super::auth::{self, SharedAuth};
 use super::error::ApiError;
-use super::garden_routes;
+use super::garden_routes::{self, GARDEN_BODY_LIMIT};
 use super::map_routes::{self, UPLOAD_BODY_LIMIT};
 use super::rate_limit::{self, SharedLimiter};
 use super::record_routes;
@@ -106,6 +107,11 @@ pub fn router(state: AppState, limiter: SharedLimiter) -> Router {
         .route("/api/maps/create", post(map_routes::create))
         .route("/api/maps/save-current", post(map_routes::save_current))
         .route(
+            "/api/gardens/{name}",
+            put(garden_routes::put_garden).layer(DefaultBodyLimit::max(GARDEN_BODY_LIMIT)),
+        )
+        .route("/api/gardens/{name}/zones", put(garden_routes::put_zones))
+        .route(
             "/api/maps/check",
             post(map_routes::check).layer(DefaultBodyLimit::max(UPLOAD_BODY_LIMIT)),
         )
@@ -140,6 +146,8 @@ pub fn router(state: AppState, limiter: SharedLimiter) -> Router {
         .route("/api/report", get(record_routes::report_document))
         .route("/api/maps", get(map_routes::list))
         .route("/api/maps/{name}/{file}", get(map_routes::image))
+        .route("/api/gardens/{name}", get(garden_routes::get_garden))
+        .route("/api/gardens/{name}/zones", get(garden_routes::get_zones))
         .route("/api/session", get(session))
         .merge(protected)
         .fallback(not_found)
@@ -156,10 +164,12 @@ pub fn router(state: AppState, limiter: SharedLimiter) -> Router {
 }
 
 /// The body limit of a request path: [`UPLOAD_BODY_LIMIT`] for map
-/// uploads, [`BODY_LIMIT`] for everything else.
+/// uploads, [`GARDEN_BODY_LIMIT`] for a garden, [`BODY_LIMIT`] for
+/// everything else.
 pub fn body_limit_of(path: &str) -> usize {
     match path {
         "/api/maps/check" | "/api/maps/upload" => UPLOAD_BODY_LIMIT,
+        p if garden_routes::is_garden_upload(p) => GARDEN_BODY_LIMIT,
         _ => BODY_LIMIT,
     }
 }
@@ -174,6 +184,9 @@ async fn body_limit(request: Request, next: Next) -> Response {
         .and_then(|v| v.to_str().ok())
         .and_then(|v| v.parse::<u64>().ok());
     if declared.is_some_and(|n| n > limit as u64) {
+        if garden_routes::is_garden_upload(request.uri().path()) {
+            return garden_routes::too_large(declared).into_response();
+        }
         return ApiError::new(
             StatusCode::PAYLOAD_TOO_LARGE,
             format!("request body over the limit of {limit} bytes"),
