@@ -115,11 +115,19 @@ fn reachable(garden: &Garden) -> Result<(), GardenError> {
     }
 }
 
-/// Whether `a` and `b` touch along more than a point: the union of the two
-/// has fewer parts than the two have.
+/// Boolean operations put their results on a grid of their own, a few
+/// nanometres off the input: pieces this close count as touching, metres.
+pub(crate) const SEAM_M: f64 = 1e-6;
+/// Two pieces share ground when they touch along at least this, metres.
+const MIN_SHARED_EDGE_M: f64 = 0.01;
+
+/// Whether `a` and `b` touch along more than a point: grown by [`SEAM_M`]
+/// each, they overlap along an edge of at least [`MIN_SHARED_EDGE_M`].
 fn shares_ground(a: &MultiPolygon<f64>, b: &MultiPolygon<f64>) -> bool {
-    if !a.intersects(b) {
+    use geo::Buffer;
+    let (a, b) = (a.buffer(SEAM_M), b.buffer(SEAM_M));
+    if !a.intersects(&b) {
         return false;
     }
-    a.union(b).0.len() < a.0.len() + b.0.len()
+    a.intersection(&b).unsigned_area() > MIN_SHARED_EDGE_M * 2.0 * SEAM_M
 }

@@ -9,7 +9,8 @@
 //! truth.
 
 use geo::{
-    BooleanOps, Contains, Distance, Euclidean, Intersects, LineString, MultiPolygon, Point, Polygon,
+    BooleanOps, Buffer, Contains, Distance, Euclidean, Intersects, LineString, MultiPolygon, Point,
+    Polygon,
 };
 use tankerino_map::{Cell, GridMap};
 
@@ -117,9 +118,17 @@ pub struct GroundCheck {
 impl GroundCheck {
     /// The check of `garden`.
     pub fn new(garden: &Garden) -> Self {
+        // Zones and passages that touch are one ground: each grown by the
+        // seam boolean operations leave, so that their union has no gap
+        // where they meet.
+        let grown = |p: &Polygon<f64>| p.buffer(check::SEAM_M).0;
         let no_go: Vec<Polygon<f64>> = garden.no_go.iter().map(|a| a.polygon.clone()).collect();
-        let ground: Vec<Polygon<f64>> = garden.ground().map(|(_, p)| p.clone()).collect();
-        let zones: Vec<Polygon<f64>> = garden.zones.iter().map(|z| z.polygon.clone()).collect();
+        let ground: Vec<Polygon<f64>> = garden.ground().flat_map(|(_, p)| grown(p)).collect();
+        let zones: Vec<Polygon<f64>> = garden
+            .zones
+            .iter()
+            .flat_map(|z| grown(&z.polygon))
+            .collect();
         Self {
             ground: check::union_all(&ground),
             lawn: check::union_all(&zones).difference(&check::union_all(&no_go)),

@@ -83,3 +83,19 @@ fn the_disk_is_told_over_no_go_off_limits_and_outside_zones() {
     assert!(edge.off_limits && edge.outside_zones, "{edge:?}");
     assert!(!check.under(8.0, r, r).off_limits);
 }
+
+/// A path between two lawns, with a tree in one and a fence by the other:
+/// the boolean operations put the pieces a few nanometres apart, and the
+/// path still joins them, with no seam where the mower is off limits.
+#[test]
+fn a_path_joins_two_lawns_without_a_seam() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/gardens/two_lawns.geojson");
+    let g = Garden::from_geojson(&std::fs::read(path).unwrap()).unwrap_or_else(|e| panic!("{e}"));
+    let check = GroundCheck::new(&g);
+    for x in [4.0, 4.5, 5.0] {
+        let under = check.under(x, 1.5, 0.125);
+        assert!(!under.off_limits && !under.over_no_go, "{x}: {under:?}");
+    }
+    assert!(check.under(4.0, 1.5, 0.125).outside_zones);
+    assert!(!check.under(3.5, 1.5, 0.125).outside_zones);
+}
