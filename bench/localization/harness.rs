@@ -294,6 +294,11 @@ pub fn run(setup: &Setup) -> Outcome {
                 lidar_angle_mdeg,
                 heading_mdeg: board.heading_mdeg(),
                 active_command: controller.active_id().unwrap_or(0),
+                flags: if board.state.blade_on {
+                    tankerino_ipc_types::report_flags::BLADE
+                } else {
+                    0
+                },
             };
             let mut m = m;
             if let Ok(mask) = std::env::var("HARNESS_MASK") {
@@ -350,6 +355,7 @@ pub fn run(setup: &Setup) -> Outcome {
                 .max(tankerino_localizer::sensors::wrap(e.theta - board.state.theta).abs());
             mission.set_pose(e.x, e.y, e.theta);
             mission.set_covariance(e.covariance);
+            mission.blade_reported(m.flags & tankerino_ipc_types::report_flags::BLADE != 0);
             let sigma_m = e.covariance[0].max(e.covariance[4]).max(0.0).sqrt();
             let sigma_rad = e.covariance[8].max(0.0).sqrt();
             layers.mow_segment(last_pose, (e.x, e.y), radius, 0.5);

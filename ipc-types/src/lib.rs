@@ -308,6 +308,9 @@ pub struct Pose {
     pub device_time_ms: u64,
     /// Increments with every published pose.
     pub seq: u32,
+    /// The flags of the report the estimate is valid at
+    /// ([`report_flags`]): what the board said it was doing then.
+    pub flags: u32,
 }
 
 /// Bits of a map cell byte in a tile.

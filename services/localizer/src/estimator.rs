@@ -35,6 +35,8 @@ pub struct Measurement {
     pub heading_mdeg: i32,
     /// ID of the command the board is executing, 0 when idle.
     pub active_command: u64,
+    /// The report's flags (`ipc_types::report_flags`).
+    pub flags: u32,
 }
 
 impl From<&tankerino_ipc_types::SensorReport> for Measurement {
@@ -49,6 +51,7 @@ impl From<&tankerino_ipc_types::SensorReport> for Measurement {
             lidar_angle_mdeg: r.lidar_angle_mdeg,
             heading_mdeg: r.heading_mdeg,
             active_command: r.active_command,
+            flags: r.flags,
         }
     }
 }

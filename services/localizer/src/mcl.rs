@@ -797,6 +797,7 @@ mod tests {
                 lidar_angle_mdeg: 0,
                 heading_mdeg: 0,
                 active_command: 1,
+                flags: 0,
             };
             f.update(&m);
         }

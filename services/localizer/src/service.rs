@@ -413,6 +413,7 @@ impl Shell {
         let weigh_from = self.batch.len().saturating_sub(WEIGH_NEWEST);
         for (i, m) in self.batch.iter().enumerate() {
             let (t0, c0) = (Instant::now(), thread_cpu_time());
+            let flags = m.flags;
             let e = if i >= weigh_from {
                 let e = self.loc.update(m);
                 self.wall.record(t0.elapsed().as_micros() as u64);
@@ -434,6 +435,7 @@ impl Shell {
                 epoch: e.epoch,
                 device_time_ms: e.device_time_ms,
                 seq: self.seq,
+                flags,
             })?;
         }
         Ok(())

@@ -22,7 +22,8 @@
 //! from what the blade last did, the mission switches it on or off with a
 //! command of its own. A raster map is all lawn: the blade turns on every
 //! leg. A stop, or a command that did not end well, leaves the blade's
-//! state unknown, and the next leg sets it again. The garden's drivable
+//! state unknown, and the next leg sets it again; so does a report that
+//! says the blade stopped (a dead-man trip, a reset). The garden's drivable
 //! ground is the map its moves are checked on, and it reaches its
 //! waypoints closer ([`Precision::garden`]): its border laps run half a cut
 //! from open edges no sensor sees.
@@ -80,6 +81,8 @@ pub const RESEND_AFTER_MS: u64 = 4_000;
 pub const BACK_OFF_M: f64 = 0.10;
 /// A waypoint whose approach was stopped by obstacles this often is skipped.
 pub const MAX_OBSTRUCTIONS: u32 = 2;
+/// Moves within [`REACHED_M`] of a target after which it counts as reached.
+const MAX_MOVES_CLOSE: u32 = 6;
 /// Fresh poses to wait for after a command ends before the next move.
 const SETTLE_POSES: u32 = 2;
 
@@ -90,6 +93,9 @@ pub struct Precision {
     pub reached_m: f64,
     /// A straight step may end this far to the side of the line, metres.
     pub lateral_m: f64,
+    /// The carrot's distance ahead on the line, metres: the robot stays
+    /// within this times the smallest turn's tangent of the line.
+    pub lookahead_m: f64,
 }
 
 impl Precision {
@@ -97,14 +103,18 @@ impl Precision {
     pub const LAWN: Self = Self {
         reached_m: REACHED_M,
         lateral_m: LATERAL_TOLERANCE_M,
+        lookahead_m: LOOKAHEAD_M,
     };
 
     /// On an owner's garden, whose open edges no sensor sees and whose
-    /// border laps keep the disk just inside them: 1 cm and 5 mm.
+    /// border laps keep the disk just inside them: 1 cm and 5 mm, and a
+    /// carrot 30 cm ahead, so that a drift under the smallest turn (1
+    /// degree) stays within 5 mm of the line.
     pub fn garden() -> Self {
         Self {
             reached_m: 0.01,
             lateral_m: 0.005,
+            lookahead_m: 0.30,
         }
     }
 }
@@ -263,6 +273,9 @@ pub struct Mission {
     blade: Vec<bool>,
     /// What the blade does, as far as the mission knows.
     blade_on: Option<bool>,
+    /// The pose count from which reports say what the blade does after
+    /// the last blade command.
+    blade_settle: u32,
     next: usize,
     leg: Vec<(f64, f64)>,
     /// Where the line to `leg[0]` starts: the point last reached.
@@ -278,6 +291,8 @@ pub struct Mission {
     map_changed: bool,
     plan_error: Option<String>,
     obstructions: u32,
+    /// Moves made within [`REACHED_M`] of the current target.
+    moves_to_target: u32,
     /// The last move was stopped by an obstacle ahead; what that means is
     /// decided once the robot has settled.
     obstructed: bool,
@@ -314,6 +329,7 @@ impl Mission {
             plan: Vec::new(),
             blade: Vec::new(),
             blade_on: None,
+            blade_settle: 0,
             next: 0,
             leg: Vec::new(),
             line_from: None,
@@ -328,6 +344,7 @@ impl Mission {
             map_changed: false,
             plan_error: None,
             obstructions: 0,
+            moves_to_target: 0,
             obstructed: false,
             back_off: false,
             safety: None,
@@ -455,6 +472,20 @@ impl Mission {
     pub fn set_pose(&mut self, x: f64, y: f64, theta: f64) {
         self.pose = Some(Pose::new(x, y, theta));
         self.pose_count = self.pose_count.wrapping_add(1);
+    }
+
+    /// What the board said of the blade in the report of the last pose.
+    /// Believed once the poses after the last blade command are of reports
+    /// that came after it: a dead-man trip or a reset turns the blade off
+    /// without a word to the mission, and the next leg turns it on again.
+    pub fn blade_reported(&mut self, on: bool) {
+        let blade_pending = self
+            .outstanding
+            .is_some_and(|o| o.request.kind == CommandKind::Blade as u8);
+        let settled = self.pose_count.wrapping_sub(self.blade_settle) <= u32::MAX / 2;
+        if !blade_pending && settled {
+            self.blade_on = Some(on);
+        }
     }
 
     /// An operator command.
@@ -586,6 +617,8 @@ impl Mission {
                     self.blade_on = None;
                 } else if blade {
                     self.blade_on = Some(o.request.value == 1);
+                    // The next poses may be of reports sent before it ran.
+                    self.blade_settle = self.pose_count.wrapping_add(SETTLE_POSES + 1);
                 }
                 if state == CommandState::Done
                     && CommandOutcome::from_u8(s.reason) == Some(CommandOutcome::Obstructed)
@@ -743,8 +776,12 @@ impl Mission {
             let distance = (target.0 - pose.x).hypot(target.1 - pose.y);
             let bearing = wrap((target.1 - pose.y).atan2(target.0 - pose.x) - pose.theta);
             let passed = distance < PASSED_M && bearing.abs() > std::f64::consts::FRAC_PI_2;
-            if distance < self.precision.reached_m || passed {
+            // A target the robot keeps circling close by is reached as a
+            // walled lawn's would be.
+            let worn = self.moves_to_target >= MAX_MOVES_CLOSE && distance < REACHED_M;
+            if distance < self.precision.reached_m || passed || worn {
                 self.line_from = Some(target);
+                self.moves_to_target = 0;
                 self.leg.remove(0);
                 if self.leg.is_empty() {
                     self.next += 1;
@@ -760,6 +797,9 @@ impl Mission {
             if first.is_some() && self.blade_on != Some(want) {
                 self.request(CommandKind::Blade, u32::from(want), now, ids, out);
                 return;
+            }
+            if distance < REACHED_M && first.is_some() {
+                self.moves_to_target += 1;
             }
             match first.as_ref() {
                 Some(Move::Turn { angle_rad }) => {
@@ -777,6 +817,7 @@ impl Mission {
                 }
                 None => {
                     self.leg.remove(0);
+                    self.moves_to_target = 0;
                     if self.leg.is_empty() {
                         self.next += 1;
                         out.push(Output::Progress);
@@ -805,7 +846,7 @@ fn line_step(
         target
     } else {
         let (ux, uy) = (lx / line, ly / line);
-        let s = (pose.x - from.0) * ux + (pose.y - from.1) * uy + LOOKAHEAD_M;
+        let s = (pose.x - from.0) * ux + (pose.y - from.1) * uy + precision.lookahead_m;
         if s >= line {
             target
         } else {
@@ -851,6 +892,16 @@ impl Mission {
             .first()
             .is_some_and(|t| (t.0 - pose.x).hypot(t.1 - pose.y) < REACHED_M);
         if at_target {
+            // Reached, however close the mission otherwise comes: the
+            // firmware stops it there again.
+            let target = self.leg.remove(0);
+            self.line_from = Some(target);
+            self.moves_to_target = 0;
+            if self.leg.is_empty() {
+                self.next += 1;
+                self.obstructions = 0;
+                out.push(Output::Progress);
+            }
             return;
         }
         self.back_off = true;
@@ -1112,6 +1163,69 @@ mod tests {
         assert_eq!(switches.iter().filter(|&&v| v == 1).count(), 4);
         let (plan, next) = m.plan();
         assert_eq!(next, plan.len());
+    }
+
+    /// A report that says the blade stopped (a dead-man trip) while the
+    /// mission cuts: the blade is turned on again before the next move,
+    /// and reports of before the blade command are not believed.
+    #[test]
+    fn a_blade_the_board_stopped_is_turned_on_again() {
+        let garden = Garden::from_geojson(TWO_LAWNS.as_bytes()).unwrap();
+        let mut m = Mission::new(planner_by_name("swath").unwrap(), 0.25);
+        m.set_garden(Arc::new(garden.clone()), Vec::new());
+        m.set_map(tankerino_coverage::zoned::drive_map(&garden, 0.03).unwrap());
+        let mut ids = Counter(0);
+        let (sx, sy, sth) = garden.start_pose();
+        let mut pose = Pose::new(sx, sy, sth);
+        m.set_pose(pose.x, pose.y, pose.theta);
+        m.operator(OperatorAction::AutopilotOn, 0, &mut ids);
+        let mut t = 0;
+        let answer = |m: &mut Mission, pose: &mut Pose, r: CommandRequest, blade: bool| {
+            *pose = ideal_after(*pose, r);
+            m.status(&done(r.id));
+            for _ in 0..SETTLE_POSES {
+                m.set_pose(pose.x, pose.y, pose.theta);
+                m.blade_reported(blade);
+            }
+        };
+        // Up to the blade's first turning on; the poses just after it still
+        // say off, and are not believed.
+        loop {
+            let r = next_request_any(&mut m, &mut t, &mut ids);
+            let on = r.kind == CommandKind::Blade as u8 && r.value == 1;
+            answer(&mut m, &mut pose, r, false);
+            if on {
+                assert_eq!(m.blade_on(), Some(true));
+                break;
+            }
+        }
+        let r = next_request_any(&mut m, &mut t, &mut ids);
+        assert_ne!(r.kind, CommandKind::Blade as u8, "{r:?}");
+        answer(&mut m, &mut pose, r, true);
+        // The board stops the blade: reports say so.
+        m.set_pose(pose.x, pose.y, pose.theta);
+        m.blade_reported(false);
+        assert_eq!(m.blade_on(), Some(false));
+        let r = next_request_any(&mut m, &mut t, &mut ids);
+        assert_eq!((r.kind, r.value), (CommandKind::Blade as u8, 1), "{r:?}");
+    }
+
+    /// Polls until the executor asks for a new command, whatever it is.
+    fn next_request_any(m: &mut Mission, t: &mut u64, ids: &mut Counter) -> CommandRequest {
+        for _ in 0..100 {
+            *t += 100;
+            let polled = m.poll(*t, ids);
+            if let Some(r) = run_plans(m, polled).iter().find_map(|o| match o {
+                Output::Request {
+                    request,
+                    first: true,
+                } => Some(*request),
+                _ => None,
+            }) {
+                return r;
+            }
+        }
+        panic!("no command asked for");
     }
 
     #[test]

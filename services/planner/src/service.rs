@@ -533,6 +533,8 @@ impl Planner {
         while let Some(p) = inputs.poses.receive().context("receiving poses")? {
             self.mission.set_pose(p.x, p.y, p.theta);
             self.mission.set_covariance(p.covariance);
+            self.mission
+                .blade_reported(p.flags & tankerino_ipc_types::report_flags::BLADE != 0);
         }
         while let Some(s) = inputs
             .statuses
