@@ -272,6 +272,10 @@ pub fn plan_zoned(
         .collect();
     let drive_map = raster(&garden.drivable(), "the drivable ground")?;
     let drive = ClearanceGrid::new(&drive_map, cut);
+    let ways = Ways {
+        roomy: ClearanceGrid::new(&drive_map, cut + 2.0 * TRANSIT_MARGIN_M),
+        tight: &drive,
+    };
     let first_inside = jobs
         .first()
         .and_then(|j| j.ground.0.first())
@@ -297,7 +301,7 @@ pub fn plan_zoned(
     let explicit = !order.is_empty();
     while !jobs.is_empty() {
         // The next zone: the owner's next, or the nearest by driving.
-        let (index, way) = next_zone(&drive, &mut search, here, &jobs, explicit, cut)?;
+        let (index, way) = next_zone(&ways, &mut search, here, &jobs, explicit, cut)?;
         let job = jobs.remove(index);
         for (x, y) in way.into_iter().skip(1) {
             push(&mut path, (x, y), false);
@@ -308,7 +312,7 @@ pub fn plan_zoned(
             // Drive to the lap's nearest point, blade off, and go round.
             let entry = ring[0];
             let way =
-                drive_to(&drive, here, entry).ok_or_else(|| ZonedError::NoWay(job.name.clone()))?;
+                drive_to(&ways, here, entry).ok_or_else(|| ZonedError::NoWay(job.name.clone()))?;
             let round: Vec<(f64, f64)> = ring.iter().copied().chain([entry]).collect();
             drive_then_cut(&mut path, way, &round);
             zone_path.extend(round);
@@ -324,7 +328,7 @@ pub fn plan_zoned(
             // Drive to the part, blade off. A part too narrow for the
             // disk is a sliver the laps cut already; any other part must
             // be reached.
-            let Some(to) = lawn_entry(&drive, &mut search, here, lawn, cut) else {
+            let Some(to) = lawn_entry(&ways, &mut search, here, lawn, cut) else {
                 if has_room(lawn, cut) {
                     return Err(ZonedError::NoWay(job.name.clone()));
                 }
@@ -417,17 +421,58 @@ fn inset(ground: &MultiPolygon<f64>, by: f64) -> MultiPolygon<f64> {
 /// A transit from `from` to `to` over the drivable raster: between the
 /// clear cells nearest to each (a lap runs exactly half a cut from an
 /// edge, where the raster's cells may not count as clear), straightened.
-fn drive_to(drive: &ClearanceGrid, from: (f64, f64), to: (f64, f64)) -> Option<Vec<(f64, f64)>> {
+fn drive_to(ways: &Ways, from: (f64, f64), to: (f64, f64)) -> Option<Vec<(f64, f64)>> {
     if (from.0 - to.0).hypot(from.1 - to.1) < 1e-9 {
         return Some(vec![from]);
     }
+    let drive = ways.tight;
     let snap = 0.1;
     let a = drive.center(drive.nearest_clear(from, snap)?);
     let b = drive.center(drive.nearest_clear(to, snap)?);
     let mut way = vec![from];
-    way.extend(astar::transit(drive, a, b)?);
+    way.extend(ways.transit(a, b)?);
     way.push(to);
     Some(way)
+}
+
+/// A transit keeps this much more than half a cut from the edges of the
+/// drivable ground where it has the room, metres: the mower follows it
+/// within a few millimetres, and an edge of a path is open.
+pub const TRANSIT_MARGIN_M: f64 = 0.05;
+
+/// The drivable ground's clearance, for the mower and with
+/// [`TRANSIT_MARGIN_M`] to spare.
+struct Ways<'a> {
+    roomy: ClearanceGrid,
+    tight: &'a ClearanceGrid,
+}
+
+impl Ways<'_> {
+    /// The transit from `a` to `b` (both clear for the mower): on the
+    /// roomy clearance where it leads there, else on the tight one.
+    fn transit(&self, a: (f64, f64), b: (f64, f64)) -> Option<Vec<(f64, f64)>> {
+        let snap = 2.0 * TRANSIT_MARGIN_M + 0.05;
+        let roomy = |p| {
+            self.roomy
+                .nearest_clear(p, snap)
+                .map(|c| self.roomy.center(c))
+        };
+        if let (Some(ra), Some(rb)) = (roomy(a), roomy(b)) {
+            let hops_clear =
+                self.tight.segment_is_clear(a, ra) && self.tight.segment_is_clear(rb, b);
+            if let Some(mid) = hops_clear
+                .then(|| astar::transit(&self.roomy, ra, rb))
+                .flatten()
+            {
+                let mut way = vec![a];
+                way.extend(mid);
+                way.push(b);
+                way.dedup_by(|p, q| (p.0 - q.0).hypot(p.1 - q.1) < 1e-9);
+                return Some(way);
+            }
+        }
+        astar::transit(self.tight, a, b)
+    }
 }
 
 /// Appends the drive `way` (from the path's last point on) with the blade
@@ -467,7 +512,7 @@ fn push(path: &mut Vec<PathPoint>, p: (f64, f64), blade: bool) {
 
 /// The next zone to mow and the transit to it from `here`.
 fn next_zone(
-    drive: &ClearanceGrid,
+    ways: &Ways,
     search: &mut Search,
     here: (f64, f64),
     jobs: &[ZoneJob],
@@ -482,7 +527,7 @@ fn next_zone(
         let Some(lawn) = job.lawns.first() else {
             continue;
         };
-        let Some(way) = lawn_entry(drive, search, here, lawn, cut) else {
+        let Some(way) = lawn_entry(ways, search, here, lawn, cut) else {
             continue;
         };
         let length = path_length(&way);
@@ -497,13 +542,14 @@ fn next_zone(
 /// The transit from `here` to the nearest point of `lawn` where the
 /// mower's disk fits inside it.
 fn lawn_entry(
-    drive: &ClearanceGrid,
+    ways: &Ways,
     search: &mut Search,
     here: (f64, f64),
     lawn: &Lawn,
     cut: f64,
 ) -> Option<Vec<(f64, f64)>> {
     use crate::field::ClearanceField;
+    let drive = ways.tight;
     let (field, need) = entry_field(lawn, cut);
     if field.clearance(here) >= need {
         return Some(vec![here]);
@@ -520,7 +566,7 @@ fn lawn_entry(
     )?;
     let to = drive.center(*cells.last()?);
     let mut way = vec![here];
-    way.extend(astar::transit(drive, drive.center(from), to)?);
+    way.extend(ways.transit(drive.center(from), to)?);
     Some(way)
 }
 
