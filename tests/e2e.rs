@@ -58,6 +58,56 @@ fn mission_on_a_shared_garden_completes_and_cleans_up() {
     s.assert_nothing_left();
 }
 
+/// An owner's garden: two lawns, a bed, a tree, a fence and a dock. The
+/// mower cuts both lawns and their edges, never over the bed or off the
+/// lawns and the path, the blade off on the path; the report says so from
+/// the simulator's ground truth.
+#[test]
+fn mission_on_an_owners_garden_cuts_inside_its_zones_only() {
+    let s = Scratch::new("z");
+    let garden =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/gardens/two_lawns.geojson");
+    let out = s.sim(&[
+        "--map",
+        garden.to_str().unwrap(),
+        "--noise",
+        "ideal",
+        "--localizer",
+        "odometry",
+        "--speed",
+        "30",
+        "--max-sim-minutes",
+        "60",
+    ]);
+    ok(&out);
+    let r = s.report();
+    assert_eq!(r["completed"], true, "{r}");
+    let safety = &r["safety"];
+    for field in ["no_go_violation_m", "outside_m", "blade_on_outside_zone_m"] {
+        assert_eq!(safety[field].as_f64(), Some(0.0), "{field}: {r}");
+    }
+    assert_eq!(safety["collisions"], 0, "{r}");
+    let zones = r["zones"].as_array().expect("zones in the report");
+    let names: Vec<&str> = zones.iter().map(|z| z["name"].as_str().unwrap()).collect();
+    assert_eq!(names, ["west", "east"]);
+    for z in zones {
+        assert!(z["coverage_pct"].as_f64().unwrap() >= 99.0, "{z}: {r}");
+        assert!(z["edge_coverage_pct"].as_f64().unwrap() >= 99.0, "{z}: {r}");
+        assert!(z["length_m"].as_f64().unwrap() > 10.0, "{z}");
+    }
+    assert_eq!(r["link"]["executed_twice"], 0, "{r}");
+    assert_eq!(r["link"]["lost"], 0, "{r}");
+    // The blade was switched by commands of its own, both ways.
+    let log = std::fs::read_to_string(s.dir.join("state/commands.log")).unwrap();
+    let blade = |v: &str| {
+        log.lines()
+            .filter(|l| l.starts_with("req ") && l.ends_with(&format!(" 7 {v}")))
+            .count()
+    };
+    assert!(blade("1") >= 2 && blade("0") >= 2, "{log}");
+    s.assert_nothing_left();
+}
+
 #[test]
 fn bad_maps_are_refused_with_exit_code_2_and_nothing_written() {
     let s = Scratch::new("b");
@@ -69,14 +119,36 @@ fn bad_maps_are_refused_with_exit_code_2_and_nothing_written() {
     assert_eq!(err.trim().lines().count(), 1, "{err}");
     assert!(err.contains("bad.png"), "{err}");
     assert!(!s.dir.join("mission.json").exists());
-    // A garden is planned, not yet simulated: said so, nothing written.
+    // A broken garden, a zone it does not have, zones of a raster map:
+    // one line each, naming what is wrong, nothing written.
+    let broken = s.dir.join("broken.geojson");
+    std::fs::write(
+        &broken,
+        r#"{"type": "FeatureCollection", "features": [{"type": "Feature",
+            "properties": {"kind": "zone", "name": "bow"}, "geometry": {"type": "Polygon",
+            "coordinates": [[[0, 0], [4, 4], [4, 0], [0, 4], [0, 0]]]}}]}"#,
+    )
+    .unwrap();
     let garden = shared().join("maps/zoned/allotment_14x10.geojson");
-    let out = s.sim(&["--map", garden.to_str().unwrap()]);
-    assert_eq!(out.status.code(), Some(2));
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(err.trim().lines().count(), 1, "{err}");
-    assert!(err.contains("tankerino plan --map"), "{err}");
-    assert!(!s.dir.join("mission.json").exists());
+    let raster = shared().join("maps/gardens/forest_rows_7x7.yaml");
+    for (args, says) in [
+        (vec!["--map", broken.to_str().unwrap()], "zone `bow`"),
+        (
+            vec!["--map", garden.to_str().unwrap(), "--zones", "lawn,orchard"],
+            "no zone `orchard`",
+        ),
+        (
+            vec!["--map", raster.to_str().unwrap(), "--zones", "lawn"],
+            "--zones needs a .geojson garden",
+        ),
+    ] {
+        let out = s.sim(&args);
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(err.trim().lines().count(), 1, "{err}");
+        assert!(err.contains(says), "{args:?}: {err}");
+        assert!(!s.dir.join("mission.json").exists());
+    }
     let out = Command::new(bin())
         .args(["plan", "--map", "/nonexistent/map.yaml", "--json"])
         .output()
