@@ -460,6 +460,22 @@ async fn dashboard_in_headless_chromium_drives_the_mission() {
     )
     .await;
 
+    // The manual step, shown beside its buttons: Increase takes the next one.
+    until(Duration::from_secs(10), "the manual step", || async {
+        (text_of(&client, "#manual-step").await?.as_str() == "step 0.20 m / 15 deg").then_some(())
+    })
+    .await;
+    click(&client, "[data-drive=increase]").await;
+    until(
+        Duration::from_secs(10),
+        "the larger manual step",
+        || async {
+            (text_of(&client, "#manual-step").await?.as_str() == "step 0.50 m / 30 deg")
+                .then_some(())
+        },
+    )
+    .await;
+
     // Autopilot ON, with the dashboard's button.
     let button = client
         .find(Locator::Css("#ap-on"))

@@ -436,6 +436,10 @@ pub struct MissionStatus {
     pub commands_requested: u32,
     /// Planner process restarts seen (resumed missions).
     pub resumes: u32,
+    /// Manual drive: the length of one forward or backward step, mm.
+    pub manual_step_mm: u32,
+    /// Manual drive: the angle of one turn step, millidegrees.
+    pub manual_turn_mdeg: u32,
 }
 
 /// An operator command from the browser.
@@ -468,6 +472,14 @@ pub enum OperatorAction {
     Stop = 7,
     /// Lidar scan.
     Scan = 8,
+    /// Manual drive: the next larger step (forward, backward and turns).
+    IncreaseStep = 9,
+    /// Manual drive: the next smaller step.
+    DecreaseStep = 10,
+    /// Manual mode: turn the cutting blade on (ignored in automatic mode).
+    BladeOn = 11,
+    /// Manual mode: turn the cutting blade off (ignored in automatic mode).
+    BladeOff = 12,
 }
 
 impl OperatorAction {
@@ -482,6 +494,10 @@ impl OperatorAction {
             6 => Self::Right,
             7 => Self::Stop,
             8 => Self::Scan,
+            9 => Self::IncreaseStep,
+            10 => Self::DecreaseStep,
+            11 => Self::BladeOn,
+            12 => Self::BladeOff,
             _ => return None,
         })
     }
@@ -746,6 +762,31 @@ mod tests {
         }
         for v in [0, 8, 255] {
             assert_eq!(CommandKind::from_u8(v), None);
+        }
+    }
+
+    #[test]
+    fn operator_actions_keep_their_codes_and_unknown_codes_are_none() {
+        let actions = [
+            (OperatorAction::AutopilotOn, 1),
+            (OperatorAction::AutopilotOff, 2),
+            (OperatorAction::Forward, 3),
+            (OperatorAction::Backward, 4),
+            (OperatorAction::Left, 5),
+            (OperatorAction::Right, 6),
+            (OperatorAction::Stop, 7),
+            (OperatorAction::Scan, 8),
+            (OperatorAction::IncreaseStep, 9),
+            (OperatorAction::DecreaseStep, 10),
+            (OperatorAction::BladeOn, 11),
+            (OperatorAction::BladeOff, 12),
+        ];
+        for (action, code) in actions {
+            assert_eq!(action as u8, code);
+            assert_eq!(OperatorAction::from_u8(code), Some(action));
+        }
+        for v in [0, 13, 255] {
+            assert_eq!(OperatorAction::from_u8(v), None);
         }
     }
 }

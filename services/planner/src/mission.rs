@@ -12,6 +12,13 @@
 //! that the map now shows blocked is driven around with A*; a waypoint that
 //! no longer has clearance is skipped.
 //!
+//! In manual mode it drives only what the operator asks for, one command
+//! at a time: a step forward or backward, a turn, a scan, or the blade on
+//! or off (in automatic mode the mission decides the blade and ignores the
+//! operator's). The step climbs or descends a ladder ([`MANUAL_STEPS`],
+//! 5 cm and 5 degrees to 1 m and 45 degrees) by the operator's Increase and
+//! Decrease, clamped at its ends.
+//!
 //! A command whose outcome it has not heard of after a while is requested
 //! again with the same ID: the gateway and the firmware answer a repeat
 //! from what they know, and never run it twice.
@@ -75,6 +82,33 @@ const SNAP_M: f64 = 0.5;
 pub const MANUAL_STEP_M: f64 = 0.20;
 /// Manual drive: the angle of one turn step, degrees.
 pub const MANUAL_TURN_DEG: f64 = 15.0;
+/// Manual drive: the steps [`OperatorAction::IncreaseStep`] and
+/// [`OperatorAction::DecreaseStep`] go through, smallest first. A mission
+/// starts on [`MANUAL_START`], [`MANUAL_STEP_M`] and [`MANUAL_TURN_DEG`].
+pub const MANUAL_STEPS: [ManualStep; 5] = [
+    ManualStep {
+        step_mm: 50,
+        turn_mdeg: 5_000,
+    },
+    ManualStep {
+        step_mm: 100,
+        turn_mdeg: 10_000,
+    },
+    ManualStep {
+        step_mm: 200,
+        turn_mdeg: 15_000,
+    },
+    ManualStep {
+        step_mm: 500,
+        turn_mdeg: 30_000,
+    },
+    ManualStep {
+        step_mm: 1_000,
+        turn_mdeg: 45_000,
+    },
+];
+/// The index in [`MANUAL_STEPS`] a mission starts on.
+pub const MANUAL_START: usize = 2;
 /// A command with no final outcome after this long is requested again, ms.
 pub const RESEND_AFTER_MS: u64 = 4_000;
 /// After a move was stopped by an obstacle ahead, the robot backs off this far, metres.
@@ -85,6 +119,15 @@ pub const MAX_OBSTRUCTIONS: u32 = 2;
 const MAX_MOVES_CLOSE: u32 = 6;
 /// Fresh poses to wait for after a command ends before the next move.
 const SETTLE_POSES: u32 = 2;
+
+/// One rung of the manual drive's ladder ([`MANUAL_STEPS`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ManualStep {
+    /// A forward or backward step, mm.
+    pub step_mm: u32,
+    /// A turn step, millidegrees.
+    pub turn_mdeg: u32,
+}
 
 /// How close the mission keeps to its plan.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -303,6 +346,8 @@ pub struct Mission {
     /// The pose estimate's covariance of (x, y, theta), row-major.
     covariance: [f64; 9],
     guarded: GuardCounts,
+    /// The manual drive's step: an index into [`MANUAL_STEPS`].
+    manual_step: usize,
 }
 
 /// What the safety rule did to the mission's moves.
@@ -351,6 +396,7 @@ impl Mission {
             guard: None,
             covariance: [0.0; 9],
             guarded: GuardCounts::default(),
+            manual_step: MANUAL_START,
         }
     }
 
@@ -376,6 +422,11 @@ impl Mission {
     /// What the safety rule did so far.
     pub fn guarded(&self) -> GuardCounts {
         self.guarded
+    }
+
+    /// The manual drive's current step (a rung of [`MANUAL_STEPS`]).
+    pub fn manual_step(&self) -> ManualStep {
+        MANUAL_STEPS[self.manual_step]
     }
 
     /// Continues a mission from a saved plan and progress.
@@ -514,20 +565,23 @@ impl Mission {
             }
             OperatorAction::AutopilotOn | OperatorAction::AutopilotOff => {}
             OperatorAction::Stop => self.request(CommandKind::Stop, 0, now, ids, &mut out),
+            // The step changes in either mode; it is only driven in manual.
+            OperatorAction::IncreaseStep => {
+                self.manual_step = (self.manual_step + 1).min(MANUAL_STEPS.len() - 1);
+            }
+            OperatorAction::DecreaseStep => {
+                self.manual_step = self.manual_step.saturating_sub(1);
+            }
             manual if self.phase == Phase::Manual && self.outstanding.is_none() => {
+                let step = self.manual_step();
                 let (kind, value) = match manual {
-                    OperatorAction::Forward => {
-                        (CommandKind::Forward, (MANUAL_STEP_M * 1000.0) as u32)
-                    }
-                    OperatorAction::Backward => {
-                        (CommandKind::Backward, (MANUAL_STEP_M * 1000.0) as u32)
-                    }
-                    OperatorAction::Left => {
-                        (CommandKind::TurnLeft, (MANUAL_TURN_DEG * 1000.0) as u32)
-                    }
-                    OperatorAction::Right => {
-                        (CommandKind::TurnRight, (MANUAL_TURN_DEG * 1000.0) as u32)
-                    }
+                    OperatorAction::Forward => (CommandKind::Forward, step.step_mm),
+                    OperatorAction::Backward => (CommandKind::Backward, step.step_mm),
+                    OperatorAction::Left => (CommandKind::TurnLeft, step.turn_mdeg),
+                    OperatorAction::Right => (CommandKind::TurnRight, step.turn_mdeg),
+                    // In automatic mode the mission decides the blade.
+                    OperatorAction::BladeOn => (CommandKind::Blade, 1),
+                    OperatorAction::BladeOff => (CommandKind::Blade, 0),
                     _ => (CommandKind::Scan, 0),
                 };
                 self.request(kind, value, now, ids, &mut out);
@@ -1440,5 +1494,113 @@ mod tests {
         assert!(m.operator(OperatorAction::Forward, 30, &mut ids).is_empty());
         m.status(&done(1));
         assert_eq!(m.operator(OperatorAction::Forward, 40, &mut ids).len(), 1);
+    }
+
+    /// The one request in `out`, first sent.
+    fn only_request(out: &[Output]) -> CommandRequest {
+        match out {
+            [Output::Request {
+                request,
+                first: true,
+            }] => *request,
+            _ => panic!("not one request: {out:?}"),
+        }
+    }
+
+    #[test]
+    fn the_manual_step_climbs_and_descends_its_ladder_clamped_at_the_ends() {
+        let mut m = Mission::new(planner_by_name("grid").unwrap(), 0.25);
+        let mut ids = Counter(0);
+        let start = m.manual_step();
+        assert_eq!(start.step_mm, (MANUAL_STEP_M * 1000.0).round() as u32);
+        assert_eq!(start.turn_mdeg, (MANUAL_TURN_DEG * 1000.0).round() as u32);
+        let mut seen = vec![start];
+        for _ in 0..MANUAL_STEPS.len() + 2 {
+            assert!(m
+                .operator(OperatorAction::IncreaseStep, 0, &mut ids)
+                .is_empty());
+            seen.push(m.manual_step());
+        }
+        // 0.20 -> 0.50 -> 1.00 m, then it stays at the top.
+        let steps: Vec<u32> = seen.iter().map(|s| s.step_mm).collect();
+        assert_eq!(steps, [200, 500, 1000, 1000, 1000, 1000, 1000, 1000]);
+        assert_eq!(m.manual_step().turn_mdeg, 45_000);
+        let mut down = Vec::new();
+        for _ in 0..MANUAL_STEPS.len() + 2 {
+            m.operator(OperatorAction::DecreaseStep, 0, &mut ids);
+            down.push(m.manual_step());
+        }
+        let expected: Vec<ManualStep> = MANUAL_STEPS
+            .iter()
+            .rev()
+            .skip(1)
+            .chain([MANUAL_STEPS[0]; 3].iter())
+            .copied()
+            .collect();
+        assert_eq!(down, expected);
+        assert_eq!(
+            m.manual_step(),
+            ManualStep {
+                step_mm: 50,
+                turn_mdeg: 5_000
+            }
+        );
+        // Changing the step asks the robot for nothing.
+        assert_eq!(m.requested(), 0);
+    }
+
+    #[test]
+    fn manual_moves_use_the_current_step() {
+        let mut m = Mission::new(planner_by_name("grid").unwrap(), 0.25);
+        let mut ids = Counter(0);
+        m.set_map(GridMap::new(20, 12, 0.1, (0.0, 0.0), Cell::Free));
+        m.set_pose(0.5, 0.5, 0.0);
+        let r = only_request(&m.operator(OperatorAction::Forward, 10, &mut ids));
+        assert_eq!((r.kind, r.value), (CommandKind::Forward as u8, 200));
+        m.status(&done(r.id));
+        m.operator(OperatorAction::IncreaseStep, 20, &mut ids);
+        let r = only_request(&m.operator(OperatorAction::Forward, 30, &mut ids));
+        assert_eq!((r.kind, r.value), (CommandKind::Forward as u8, 500));
+        m.status(&done(r.id));
+        let r = only_request(&m.operator(OperatorAction::Left, 40, &mut ids));
+        assert_eq!((r.kind, r.value), (CommandKind::TurnLeft as u8, 30_000));
+        m.status(&done(r.id));
+        m.operator(OperatorAction::DecreaseStep, 50, &mut ids);
+        m.operator(OperatorAction::DecreaseStep, 60, &mut ids);
+        let r = only_request(&m.operator(OperatorAction::Backward, 70, &mut ids));
+        assert_eq!((r.kind, r.value), (CommandKind::Backward as u8, 100));
+        m.status(&done(r.id));
+        let r = only_request(&m.operator(OperatorAction::Right, 80, &mut ids));
+        assert_eq!((r.kind, r.value), (CommandKind::TurnRight as u8, 10_000));
+    }
+
+    #[test]
+    fn the_owner_switches_the_blade_in_manual_mode_only() {
+        let mut m = Mission::new(planner_by_name("grid").unwrap(), 0.25);
+        let mut ids = Counter(0);
+        m.set_map(GridMap::new(20, 12, 0.1, (0.0, 0.0), Cell::Free));
+        m.set_pose(0.5, 0.5, 0.0);
+        let r = only_request(&m.operator(OperatorAction::BladeOn, 10, &mut ids));
+        assert_eq!((r.kind, r.value), (CommandKind::Blade as u8, 1));
+        // One command at a time, as every manual command.
+        assert!(m
+            .operator(OperatorAction::BladeOff, 15, &mut ids)
+            .is_empty());
+        m.status(&done(r.id));
+        let r = only_request(&m.operator(OperatorAction::BladeOff, 20, &mut ids));
+        assert_eq!((r.kind, r.value), (CommandKind::Blade as u8, 0));
+        m.status(&done(r.id));
+        // In automatic mode the mission decides the blade: ignored.
+        m.operator(OperatorAction::AutopilotOn, 30, &mut ids);
+        let requested = m.requested();
+        assert!(m.operator(OperatorAction::BladeOn, 40, &mut ids).is_empty());
+        assert!(m
+            .operator(OperatorAction::BladeOff, 50, &mut ids)
+            .is_empty());
+        assert_eq!(m.requested(), requested);
+        // ... and it drives its plan as before.
+        let mut t = 100;
+        let r = next_request(&mut m, &mut t, &mut ids);
+        assert_ne!(r.kind, CommandKind::Blade as u8, "{r:?}");
     }
 }

@@ -744,6 +744,8 @@ impl Planner {
             last_command_value: last.value,
             commands_requested: mission.requested(),
             resumes: self.resumes,
+            manual_step_mm: mission.manual_step().step_mm,
+            manual_turn_mdeg: mission.manual_step().turn_mdeg,
         };
         if due || self.last_status != Some(status) {
             self.last_status = Some(status);

@@ -71,7 +71,7 @@ document.querySelectorAll("[data-autopilot]").forEach((b) =>
   b.addEventListener("click", () => command("/api/autopilot", { on: b.dataset.autopilot === "true" })));
 document.addEventListener("keydown", (e) => {
   if (!authorized || e.target.tagName === "INPUT") return;
-  const keys = { ArrowUp: "forward", ArrowDown: "backward", ArrowLeft: "left", ArrowRight: "right", " ": "stop", s: "scan" };
+  const keys = { ArrowUp: "forward", ArrowDown: "backward", ArrowLeft: "left", ArrowRight: "right", " ": "stop", s: "scan", "+": "increase", "-": "decrease" };
   const c = keys[e.key];
   if (c) { e.preventDefault(); command("/api/drive", { command: c }); }
 });
@@ -101,6 +101,10 @@ function render(s) {
   $("ap-off").classList.toggle("active", !s.autopilot);
   renderBanner(s);
   const m = s.mission, op = s.operator.last_command, pc = m.last_command, p = s.pose, cov = s.coverage, t = s.truth;
+  // The manual step, once the planner has said it.
+  $("manual-step").textContent = m.manual_step_mm
+    ? "step " + fmt(m.manual_step_mm / 1000, 2) + " m / " + fmt(m.manual_turn_deg, 0) + " deg"
+    : "step -";
   const rows = [
     ["connected", "Connected", s.connected ? "YES" : "NO"],
     ["server", "Server status", s.server_status.toUpperCase()],

@@ -13,7 +13,7 @@
 //! | `PUT`, `GET /api/gardens/{name}[/zones]` | PUT | saved gardens and the zones to mow |
 //! | `GET /api/session`    | no    | `{"authorized": bool}`                  |
 //! | `POST /api/autopilot` | yes   | `{"on": bool}` -> [`CommandAck`]        |
-//! | `POST /api/drive`     | yes   | `{"command": "forward", ...}` -> ack    |
+//! | `POST /api/drive`     | yes   | `{"command": "forward", ...}` (also `increase`, `decrease`, `blade_on`, `blade_off`) -> ack |
 //! | `GET /api/live`       | yes   | WebSocket of state JSON, on change, 5 to 20 Hz |
 //!
 //! The layer, trajectory, history and report endpoints are in
@@ -259,7 +259,7 @@ struct AutopilotBody {
 
 /// A manual drive command.
 #[derive(Debug, Clone, Copy, Deserialize)]
-#[serde(rename_all = "lowercase")]
+#[serde(rename_all = "snake_case")]
 enum DriveCommand {
     Forward,
     Backward,
@@ -267,6 +267,14 @@ enum DriveCommand {
     Right,
     Stop,
     Scan,
+    /// The next larger manual step.
+    Increase,
+    /// The next smaller manual step.
+    Decrease,
+    /// The blade on (manual mode).
+    BladeOn,
+    /// The blade off (manual mode).
+    BladeOff,
 }
 
 impl From<DriveCommand> for OperatorAction {
@@ -278,6 +286,10 @@ impl From<DriveCommand> for OperatorAction {
             DriveCommand::Right => Self::Right,
             DriveCommand::Stop => Self::Stop,
             DriveCommand::Scan => Self::Scan,
+            DriveCommand::Increase => Self::IncreaseStep,
+            DriveCommand::Decrease => Self::DecreaseStep,
+            DriveCommand::BladeOn => Self::BladeOn,
+            DriveCommand::BladeOff => Self::BladeOff,
         }
     }
 }
@@ -314,8 +326,9 @@ async fn autopilot(
 }
 
 /// `POST /api/drive`: manual mode only, but for `stop`, which stops the
-/// robot in either mode. In automatic mode the planner would ignore a
-/// drive command, so it is refused (409) with the reason.
+/// robot in either mode, and `increase` and `decrease`, which change the
+/// manual step in either mode. In automatic mode the planner would ignore
+/// a drive or blade command, so it is refused (409) with the reason.
 async fn drive(
     State(state): State<AppState>,
     body: Result<Json<DriveBody>, JsonRejection>,
@@ -327,7 +340,11 @@ async fn drive(
         .mission
         .as_ref()
         .is_some_and(|m| m.value.autopilot);
-    if automatic && !matches!(body.command, DriveCommand::Stop) {
+    let either_mode = matches!(
+        body.command,
+        DriveCommand::Stop | DriveCommand::Increase | DriveCommand::Decrease
+    );
+    if automatic && !either_mode {
         return Err(ApiError::new(
             StatusCode::CONFLICT,
             "manual drive needs manual mode: switch the autopilot off first",

@@ -169,6 +169,11 @@ pub struct MissionView {
     pub commands_requested: u32,
     /// Planner restarts resumed from.
     pub resumes: u32,
+    /// The manual drive's forward and backward step, mm (0 before the
+    /// planner's first status).
+    pub manual_step_mm: u32,
+    /// The manual drive's turn step, degrees.
+    pub manual_turn_deg: f64,
     /// Age of the status, null before the first.
     pub age_ms: Option<u64>,
 }
@@ -366,6 +371,10 @@ pub fn action_name(action: OperatorAction) -> &'static str {
         OperatorAction::Right => "right",
         OperatorAction::Stop => "stop",
         OperatorAction::Scan => "scan",
+        OperatorAction::IncreaseStep => "increase",
+        OperatorAction::DecreaseStep => "decrease",
+        OperatorAction::BladeOn => "blade_on",
+        OperatorAction::BladeOff => "blade_off",
     }
 }
 
@@ -496,6 +505,8 @@ fn mission_view(snapshot: &Snapshot, now: Instant) -> MissionView {
         }),
         commands_requested: m.commands_requested,
         resumes: m.resumes,
+        manual_step_mm: m.manual_step_mm,
+        manual_turn_deg: f64::from(m.manual_turn_mdeg) / 1000.0,
         age_ms: snapshot.mission.map(|s| age_ms(&s, now)),
     }
 }
@@ -732,6 +743,8 @@ mod tests {
                     last_command_id: 44,
                     last_command_kind: 1,
                     last_command_value: 18408,
+                    manual_step_mm: 500,
+                    manual_turn_mdeg: 30_000,
                     ..MissionStatus::default()
                 },
                 at: now,
@@ -751,6 +764,8 @@ mod tests {
         assert_eq!(v["mission"]["progress_pct"], 25.0);
         assert_eq!(v["mission"]["planner"], "estar");
         assert_eq!(v["mission"]["last_command"]["kind"], "forward");
+        assert_eq!(v["mission"]["manual_step_mm"], 500);
+        assert_eq!(v["mission"]["manual_turn_deg"], 30.0);
         assert_eq!(v["services"].as_array().unwrap().len(), 8);
         assert_eq!(v["services"][0]["name"], "mapper");
         assert_eq!(v["services"][0]["uptime_s"], 1.5);

@@ -642,6 +642,95 @@ async fn manual_drive_in_automatic_mode_is_refused_but_stop_is_not() {
 }
 
 #[tokio::test]
+async fn step_and_blade_commands_reach_the_operator_topic_in_manual_mode() {
+    let h = Harness::start().await;
+    let node = h.node();
+    let ports = Ports::new(&node);
+    let mission_pub = ports.mission_status().unwrap().sender().unwrap();
+    let commands = ports.operator_commands().unwrap().receiver().unwrap();
+    let cases = [
+        ("increase", OperatorAction::IncreaseStep),
+        ("decrease", OperatorAction::DecreaseStep),
+        ("blade_on", OperatorAction::BladeOn),
+        ("blade_off", OperatorAction::BladeOff),
+    ];
+    for (name, action) in cases {
+        let r = h
+            .post("/api/drive", json!({"command": name}), Some(&h.token))
+            .await;
+        assert_eq!(r.status(), StatusCode::OK, "{name}");
+        let ack: Value = r.json().await.unwrap();
+        assert_eq!(ack["action"], name);
+        let sent: OperatorCommand = eventually(Duration::from_secs(3), || async {
+            commands.receive().unwrap().map(|s| *s)
+        })
+        .await
+        .unwrap_or_else(|| panic!("{name} reaches a subscriber"));
+        assert_eq!(sent.action, action as u8, "{name}");
+        assert_eq!(ack["seq"], sent.seq);
+    }
+    // Neither a misspelt nor a differently spelt command is one.
+    for bad in ["blade", "blade-on", "BladeOn", "increase_step"] {
+        let r = h
+            .post("/api/drive", json!({"command": bad}), Some(&h.token))
+            .await;
+        assert_eq!(r.status(), StatusCode::UNPROCESSABLE_ENTITY, "{bad}");
+    }
+    // The planner's step shows in the state.
+    mission_pub
+        .send_copy(MissionStatus {
+            manual_step_mm: 500,
+            manual_turn_mdeg: 30_000,
+            ..MissionStatus::default()
+        })
+        .unwrap();
+    let mission = eventually(Duration::from_secs(5), || async {
+        let s = h.state().await;
+        (s["mission"]["manual_step_mm"] == 500).then(|| s["mission"].clone())
+    })
+    .await
+    .expect("the state shows the manual step");
+    assert_eq!(mission["manual_turn_deg"], 30.0);
+    // In automatic mode the mission decides the blade: refused; the step
+    // may still change.
+    mission_pub
+        .send_copy(MissionStatus {
+            state: 1,
+            autopilot: true,
+            ..MissionStatus::default()
+        })
+        .unwrap();
+    eventually(Duration::from_secs(5), || async {
+        (h.state().await["mode"] == "automatic").then_some(())
+    })
+    .await
+    .expect("the gateway sees the automatic mode");
+    for name in ["blade_on", "blade_off"] {
+        let r = h
+            .post("/api/drive", json!({"command": name}), Some(&h.token))
+            .await;
+        assert_eq!(r.status(), StatusCode::CONFLICT, "{name}");
+    }
+    let r = h
+        .post("/api/drive", json!({"command": "increase"}), Some(&h.token))
+        .await;
+    assert_eq!(r.status(), StatusCode::OK);
+    let sent: OperatorCommand = eventually(Duration::from_secs(3), || async {
+        commands.receive().unwrap().map(|s| *s)
+    })
+    .await
+    .expect("increase is published in automatic mode");
+    assert_eq!(sent.action, OperatorAction::IncreaseStep as u8);
+    assert!(
+        commands.receive().unwrap().is_none(),
+        "nothing but the increase was published"
+    );
+    drop((mission_pub, commands));
+    drop(node);
+    h.finish().await;
+}
+
+#[tokio::test]
 async fn a_request_naming_another_host_is_refused_with_the_security_headers() {
     let h = Harness::start().await;
     // What a page of a rebound name sends: its own name, the gateway's port.
