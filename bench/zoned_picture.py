@@ -6,7 +6,7 @@
 Zones green, passages tan, no-go areas orange, obstacles, walls and the dock dark
 grey; the path blue where the blade turns and red where it does not (the
 transits); the start a black dot. PATH.csv is `tankerino plan --path-out`'s
-`x,y,blade`. Needs Pillow (bench/requirements.txt).
+`x,y,blade`, or a mission's `state/truth-path.csv`. Needs Pillow (bench/requirements.txt).
 """
 import argparse, csv, json, math
 
@@ -55,8 +55,13 @@ def main():
                 corners = [(-0.2, -0.15), (0.2, -0.15), (0.2, 0.15), (-0.2, 0.15)]
                 d.polygon([px((cx + u * math.cos(t) - v * math.sin(t), cy + u * math.sin(t) + v * math.cos(t)))
                            for u, v in corners], fill=colour)
-    rows = list(csv.reader(open(a.path)))[1:]
-    pts = [(float(r[0]), float(r[1]), int(float(r[2])) if len(r) > 2 else 1) for r in rows if len(r) >= 2]
+    # Columns by name: a plan's x,y,blade or a mission's true path
+    # (state/truth-path.csv: sim_ms,x,y,theta,blade).
+    head, *rows = list(csv.reader(open(a.path)))
+    col = {name: i for i, name in enumerate(head)}
+    xi, yi, bi = col.get("x", 0), col.get("y", 1), col.get("blade")
+    pts = [(float(r[xi]), float(r[yi]), int(float(r[bi])) if bi is not None and bi < len(r) else 1)
+           for r in rows if len(r) > max(xi, yi)]
     for (ax, ay, blade), (bx, by, _) in zip(pts, pts[1:]):
         d.line([px((ax, ay)), px((bx, by))], fill=(40, 90, 200) if blade else (220, 40, 40),
                width=2 if blade else 3)

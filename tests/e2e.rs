@@ -108,6 +108,49 @@ fn mission_on_an_owners_garden_cuts_inside_its_zones_only() {
     s.assert_nothing_left();
 }
 
+/// The planner and the localizer killed while the garden is mowed: the
+/// mission goes on in the zone and at the waypoint it had reached, and
+/// still cuts nothing outside the lawns.
+#[test]
+fn a_garden_mission_resumes_where_it_was_after_kills() {
+    let s = Scratch::new("k");
+    let garden =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/gardens/two_lawns.geojson");
+    let out = s.sim(&[
+        "--map",
+        garden.to_str().unwrap(),
+        "--noise",
+        "ideal",
+        "--localizer",
+        "odometry",
+        "--speed",
+        "20",
+        "--max-sim-minutes",
+        "60",
+        "--kill",
+        "planner@8s,localizer@16s,planner@24s",
+    ]);
+    ok(&out);
+    let r = s.report();
+    assert_eq!(r["completed"], true, "{r}");
+    assert_eq!(r["supervisor"]["kills_injected"], 3, "{r}");
+    for field in ["no_go_violation_m", "outside_m", "blade_on_outside_zone_m"] {
+        assert_eq!(r["safety"][field].as_f64(), Some(0.0), "{field}: {r}");
+    }
+    for z in r["zones"].as_array().expect("zones in the report") {
+        assert!(z["coverage_pct"].as_f64().unwrap() >= 99.0, "{z}: {r}");
+    }
+    assert_eq!(r["link"]["executed_twice"], 0, "{r}");
+    // The saved plan, its blade with it, ran to its end.
+    let plan: Value =
+        serde_json::from_str(&std::fs::read_to_string(s.dir.join("state/plan.json")).unwrap())
+            .unwrap();
+    let waypoints = plan["waypoints"].as_array().unwrap().len();
+    assert_eq!(plan["next"].as_u64(), Some(waypoints as u64), "{plan}");
+    assert_eq!(plan["blade"].as_array().unwrap().len(), waypoints);
+    s.assert_nothing_left();
+}
+
 #[test]
 fn bad_maps_are_refused_with_exit_code_2_and_nothing_written() {
     let s = Scratch::new("b");

@@ -48,7 +48,8 @@ fn truth_changed(last: &GroundTruth, now: &GroundTruth) -> bool {
 }
 /// The ground truth's mowed map, written in the state directory at the end.
 pub const MOWED_FILE: &str = "mowed.png";
-/// The true path, one `sim_ms,x,y,theta` line per ground-truth period, in
+/// The true path, one `sim_ms,x,y,theta,blade` line per ground-truth
+/// period (blade 1 while the cutting disk turns), in
 /// the state directory.
 pub const TRUTH_PATH_FILE: &str = "truth-path.csv";
 
@@ -364,7 +365,7 @@ impl<'w> Simulator<'w> {
             std::fs::File::create(cfg.state_file(TRUTH_PATH_FILE))
                 .context("creating the true path file")?,
         );
-        writeln!(truth_path, "sim_ms,x,y,theta").context("writing the true path")?;
+        writeln!(truth_path, "sim_ms,x,y,theta,blade").context("writing the true path")?;
         let sim = Self {
             robot,
             truth_pub,
@@ -499,8 +500,11 @@ impl<'w> Simulator<'w> {
             let state = &self.robot.board.state;
             writeln!(
                 self.truth_path,
-                "{sim_ms},{:.4},{:.4},{:.4}",
-                state.x, state.y, state.theta
+                "{sim_ms},{:.4},{:.4},{:.4},{}",
+                state.x,
+                state.y,
+                state.theta,
+                u8::from(state.blade_on)
             )
             .context("writing the true path")?;
         }
