@@ -77,6 +77,9 @@ pub struct ZonedPlan {
     pub path: Vec<PathPoint>,
     /// The zones in the order they are mowed.
     pub zones: Vec<ZoneFigures>,
+    /// For each point of `path`, the zone (its index in the garden) the
+    /// mower is cutting or on its way to; `None` for the start.
+    pub zone_of: Vec<Option<usize>>,
 }
 
 impl ZonedPlan {
@@ -298,6 +301,7 @@ pub fn plan_zoned(
     }
     let mut search = Search::new();
     let mut figures = Vec::new();
+    let mut zone_of = vec![None; path.len()];
     let explicit = !order.is_empty();
     while !jobs.is_empty() {
         // The next zone: the owner's next, or the nearest by driving.
@@ -346,10 +350,13 @@ pub fn plan_zoned(
             zone_path.extend(planned);
         }
         figures.push(score_zone(&job, &zone_path, cut)?);
+        let index = garden.zones.iter().position(|z| z.name == job.name);
+        zone_of.resize(path.len(), index);
     }
     Ok(ZonedPlan {
         path,
         zones: figures,
+        zone_of,
     })
 }
 

@@ -86,6 +86,27 @@ fn every_zone_is_mowed_with_the_blade_on_only_inside_zones() {
                 }
             }
         }
+        // Each point says the zone it is cut in or on the way to: the
+        // blade turns in that zone only, the zones in the plan's order.
+        assert_eq!(plan.zone_of.len(), plan.path.len(), "{name}");
+        for (p, z) in plan.path.iter().zip(&plan.zone_of) {
+            if p.blade {
+                let zone = &garden.zones[z.expect("a cutting point has its zone")];
+                assert!(
+                    zone.polygon.intersects(&Point::new(p.x, p.y)),
+                    "{name}: {p:?} cut in {} is not in it",
+                    zone.name
+                );
+            }
+        }
+        let mut order: Vec<usize> = plan.zone_of.iter().flatten().copied().collect();
+        order.dedup();
+        let names: Vec<&str> = order
+            .iter()
+            .map(|&i| garden.zones[i].name.as_str())
+            .collect();
+        let planned: Vec<&str> = plan.zones.iter().map(|z| z.name.as_str()).collect();
+        assert_eq!(names, planned, "{name}");
     }
 }
 

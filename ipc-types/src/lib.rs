@@ -440,6 +440,13 @@ pub struct MissionStatus {
     pub manual_step_mm: u32,
     /// Manual drive: the angle of one turn step, millidegrees.
     pub manual_turn_mdeg: u32,
+    /// On a garden: the zone being mowed or driven to, its index in the
+    /// garden plus one; 0 on a raster map or before the first zone.
+    pub zone: u32,
+    /// Of that zone's waypoints, those reached.
+    pub zone_waypoints_done: u32,
+    /// That zone's waypoints.
+    pub zone_waypoints_total: u32,
 }
 
 /// An operator command from the browser.

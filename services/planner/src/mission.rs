@@ -169,13 +169,21 @@ pub struct Plan {
     pub points: Vec<(f64, f64)>,
     /// `blade[i]`: the blade turns on the way to `points[i]`.
     pub blade: Vec<bool>,
+    /// `zone[i]`: the garden's zone `points[i]` is cut in or on the way
+    /// to, its index plus one; 0 for none (a raster map).
+    pub zone: Vec<u8>,
 }
 
 impl Plan {
     /// A plan cut all along (a raster map is all lawn).
     pub fn cut_all_along(points: Vec<(f64, f64)>) -> Self {
         let blade = vec![true; points.len()];
-        Self { points, blade }
+        let zone = vec![0; points.len()];
+        Self {
+            points,
+            blade,
+            zone,
+        }
     }
 }
 
@@ -271,9 +279,15 @@ impl PlanJob {
                     .chain(plan.path.iter().map(|p| p.blade))
                     .take(plan.path.len())
                     .collect();
+                let zone = plan
+                    .zone_of
+                    .iter()
+                    .map(|z| z.map_or(0, |i| u8::try_from(i + 1).unwrap_or(u8::MAX)))
+                    .collect();
                 Ok(Plan {
                     points: plan.points(),
                     blade,
+                    zone,
                 })
             }
             None => self
@@ -314,6 +328,8 @@ pub struct Mission {
     plan: Vec<(f64, f64)>,
     /// `blade[i]`: the blade turns on the way to `plan[i]`.
     blade: Vec<bool>,
+    /// `zone[i]`: the zone of `plan[i]`, its index plus one, 0 for none.
+    zone: Vec<u8>,
     /// What the blade does, as far as the mission knows.
     blade_on: Option<bool>,
     /// The pose count from which reports say what the blade does after
@@ -373,6 +389,7 @@ impl Mission {
             phase: Phase::Manual,
             plan: Vec::new(),
             blade: Vec::new(),
+            zone: Vec::new(),
             blade_on: None,
             blade_settle: 0,
             next: 0,
@@ -434,6 +451,7 @@ impl Mission {
         self.next = next.min(plan.points.len());
         self.plan = plan.points;
         self.blade = plan.blade;
+        self.zone = plan.zone;
         self.phase = if self.next >= self.plan.len() {
             Phase::Completed
         } else {
@@ -452,6 +470,7 @@ impl Mission {
             Ok(plan) => {
                 self.plan = plan.points;
                 self.blade = plan.blade;
+                self.zone = plan.zone;
                 self.next = 0;
                 self.leg.clear();
                 self.plan_error = None;
@@ -480,6 +499,23 @@ impl Mission {
     /// Whether the blade turns on the way to each waypoint.
     pub fn blade_plan(&self) -> &[bool] {
         &self.blade
+    }
+
+    /// The zone of each waypoint, its index in the garden plus one (0 for
+    /// none).
+    pub fn zone_plan(&self) -> &[u8] {
+        &self.zone
+    }
+
+    /// The zone being mowed or driven to (its index in the garden plus
+    /// one), its waypoints reached and its waypoints; `None` on a raster
+    /// map or once the plan is done.
+    pub fn zone_progress(&self) -> Option<(u8, usize, usize)> {
+        let zone = *self.zone.get(self.next).filter(|&&z| z != 0)?;
+        let of_zone = |z: &&u8| **z == zone;
+        let total = self.zone.iter().filter(of_zone).count();
+        let done = self.zone[..self.next].iter().filter(of_zone).count();
+        Some((zone, done, total))
     }
 
     /// What the blade does, as far as the mission knows.
@@ -665,9 +701,15 @@ impl Mission {
         if let Some(o) = self.outstanding.as_mut().filter(|o| o.request.id == s.id) {
             if state.is_final() {
                 let blade = o.request.kind == CommandKind::Blade as u8;
-                if state != CommandState::Done {
-                    // Refused, lost or of a board that reset: what the
-                    // blade does now is not known.
+                let outcome = CommandOutcome::from_u8(s.reason);
+                let stopped_all = matches!(
+                    outcome,
+                    Some(CommandOutcome::DeadMan | CommandOutcome::Stopped)
+                );
+                if state != CommandState::Done || stopped_all {
+                    // Refused, lost, of a board that reset, or ended by
+                    // the dead-man switch or a stop, which stop the blade
+                    // with the wheels: what the blade does is not known.
                     self.blade_on = None;
                 } else if blade {
                     self.blade_on = Some(o.request.value == 1);
@@ -1217,6 +1259,13 @@ mod tests {
         assert_eq!(switches.iter().filter(|&&v| v == 1).count(), 4);
         let (plan, next) = m.plan();
         assert_eq!(next, plan.len());
+        assert_eq!(m.zone_progress(), None, "done");
+        // West (1) first, from the start, then east (2).
+        let zones = m.zone_plan();
+        assert_eq!(zones.len(), plan.len());
+        let mut order = zones.to_vec();
+        order.dedup();
+        assert_eq!(order, [0, 1, 2], "{zones:?}");
     }
 
     /// A report that says the blade stopped (a dead-man trip) while the
@@ -1260,6 +1309,23 @@ mod tests {
         m.set_pose(pose.x, pose.y, pose.theta);
         m.blade_reported(false);
         assert_eq!(m.blade_on(), Some(false));
+        let r = next_request_any(&mut m, &mut t, &mut ids);
+        assert_eq!((r.kind, r.value), (CommandKind::Blade as u8, 1), "{r:?}");
+        answer(&mut m, &mut pose, r, true);
+        // A move the dead-man switch ended: the blade stopped with the
+        // wheels, whatever the next reports say.
+        let r = next_request_any(&mut m, &mut t, &mut ids);
+        assert_ne!(r.kind, CommandKind::Blade as u8, "{r:?}");
+        m.status(&CommandStatus {
+            id: r.id,
+            state: CommandState::Done as u8,
+            reason: CommandOutcome::DeadMan as u8,
+            ..Default::default()
+        });
+        assert_eq!(m.blade_on(), None);
+        for _ in 0..SETTLE_POSES {
+            m.set_pose(pose.x, pose.y, pose.theta);
+        }
         let r = next_request_any(&mut m, &mut t, &mut ids);
         assert_eq!((r.kind, r.value), (CommandKind::Blade as u8, 1), "{r:?}");
     }

@@ -86,6 +86,9 @@ struct SavedPlan {
     /// without it was cut all along).
     #[serde(default)]
     blade: Vec<bool>,
+    /// The zone of each waypoint, its index in the garden plus one.
+    #[serde(default)]
+    zone: Vec<u8>,
     next: usize,
 }
 
@@ -235,9 +238,15 @@ fn load(cfg: &MissionConfig) -> anyhow::Result<Loaded> {
                 } else {
                     vec![true; saved.waypoints.len()]
                 };
+                let zone = if saved.zone.len() == saved.waypoints.len() {
+                    saved.zone
+                } else {
+                    vec![0; saved.waypoints.len()]
+                };
                 let plan = Plan {
                     points: saved.waypoints,
                     blade,
+                    zone,
                 };
                 mission.resume(plan, saved.next);
                 resumes = 1;
@@ -692,6 +701,7 @@ impl Planner {
                 planner: self.planner_name.clone(),
                 waypoints: plan.to_vec(),
                 blade: self.mission.blade_plan().to_vec(),
+                zone: self.mission.zone_plan().to_vec(),
                 next,
             };
             let bytes = serde_json::to_vec(&saved).expect("plan serialises");
@@ -746,11 +756,25 @@ impl Planner {
             resumes: self.resumes,
             manual_step_mm: mission.manual_step().step_mm,
             manual_turn_mdeg: mission.manual_step().turn_mdeg,
+            ..zone_status(mission.zone_progress())
         };
         if due || self.last_status != Some(status) {
             self.last_status = Some(status);
             self.mission_pub.send_copy(status)?;
         }
         Ok(())
+    }
+}
+
+/// The zone part of the mission status (nothing on a raster map).
+fn zone_status(progress: Option<(u8, usize, usize)>) -> MissionStatus {
+    let Some((zone, done, total)) = progress else {
+        return MissionStatus::default();
+    };
+    MissionStatus {
+        zone: u32::from(zone),
+        zone_waypoints_done: done as u32,
+        zone_waypoints_total: total as u32,
+        ..MissionStatus::default()
     }
 }

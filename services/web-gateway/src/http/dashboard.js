@@ -144,7 +144,7 @@ function render(s) {
   msg.push(["blade-commands", "Blade on / off", c.blade_on + " / " + c.blade_off]);
   fillTable($("messages"), msg);
   renderServices(s.services);
-  renderZones(s.zones || []);
+  renderZones(s.zones || [], s.mission);
   if (s.path.revision !== path.revision) loadPath(); else path.next = s.path.next;
   if (s.record) {
     if (s.record.track_generation !== track.generation || s.record.track_points > track.points.length) later.track();
@@ -188,21 +188,22 @@ function renderServices(services) {
   $("services").replaceChildren(head, ...rows);
 }
 
-// The zones' progress, one row per zone, updated in place.
-function renderZones(zones) {
+// The zones' progress, one row per zone, updated in place; the zone the
+// mission is in shows its waypoints reached.
+function renderZones(zones, mission) {
   $("zones-section").style.display = zones.length ? "block" : "none";
   const table = $("zones");
   const keys = zones.map((z) => z.name).join("\u0000");
   if (table.dataset.keys !== keys) {
     const head = document.createElement("tr");
-    [["Zone", ""], ["Coverage", "num"], ["Edge", "num"], ["Blade on", "num"]].forEach(([h, cls]) => {
+    [["Zone", ""], ["Coverage", "num"], ["Edge", "num"], ["Blade on", "num"], ["Waypoints", "num"]].forEach(([h, cls]) => {
       const th = document.createElement("th"); th.textContent = h; th.className = cls; head.append(th);
     });
     table.replaceChildren(head, ...zones.map((z, i) => {
       const tr = document.createElement("tr"); tr.id = "zone-" + i;
       const name = document.createElement("td"); name.textContent = z.name;
       tr.append(name);
-      ["coverage", "edge", "length"].forEach((k) => {
+      ["coverage", "edge", "length", "waypoints"].forEach((k) => {
         const td = document.createElement("td"); td.className = "num"; td.dataset.k = k; tr.append(td);
       });
       return tr;
@@ -211,7 +212,10 @@ function renderZones(zones) {
   }
   zones.forEach((z, i) => {
     const cells = $("zone-" + i).querySelectorAll("td[data-k]");
-    const text = [fmt(z.coverage_pct, 1) + " %", fmt(z.edge_coverage_pct, 1) + " %", fmt(z.length_m, 1) + " m"];
+    const here = mission && mission.zone === i;
+    const text = [fmt(z.coverage_pct, 1) + " %", fmt(z.edge_coverage_pct, 1) + " %", fmt(z.length_m, 1) + " m",
+      here ? mission.zone_waypoints_done + " / " + mission.zone_waypoints_total : ""];
+    $("zone-" + i).classList.toggle("current", here);
     cells.forEach((td, k) => { if (td.textContent !== text[k]) td.textContent = text[k]; });
   });
 }

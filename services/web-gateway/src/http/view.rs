@@ -174,6 +174,13 @@ pub struct MissionView {
     pub manual_step_mm: u32,
     /// The manual drive's turn step, degrees.
     pub manual_turn_deg: f64,
+    /// On a garden: the zone being mowed or driven to, its index in the
+    /// garden (as in `zones`); null on a raster map.
+    pub zone: Option<u32>,
+    /// Of that zone's waypoints, those reached.
+    pub zone_waypoints_done: u32,
+    /// That zone's waypoints.
+    pub zone_waypoints_total: u32,
     /// Age of the status, null before the first.
     pub age_ms: Option<u64>,
 }
@@ -507,6 +514,9 @@ fn mission_view(snapshot: &Snapshot, now: Instant) -> MissionView {
         resumes: m.resumes,
         manual_step_mm: m.manual_step_mm,
         manual_turn_deg: f64::from(m.manual_turn_mdeg) / 1000.0,
+        zone: m.zone.checked_sub(1),
+        zone_waypoints_done: m.zone_waypoints_done,
+        zone_waypoints_total: m.zone_waypoints_total,
         age_ms: snapshot.mission.map(|s| age_ms(&s, now)),
     }
 }
@@ -745,6 +755,9 @@ mod tests {
                     last_command_value: 18408,
                     manual_step_mm: 500,
                     manual_turn_mdeg: 30_000,
+                    zone: 2,
+                    zone_waypoints_done: 3,
+                    zone_waypoints_total: 9,
                     ..MissionStatus::default()
                 },
                 at: now,
@@ -766,6 +779,10 @@ mod tests {
         assert_eq!(v["mission"]["last_command"]["kind"], "forward");
         assert_eq!(v["mission"]["manual_step_mm"], 500);
         assert_eq!(v["mission"]["manual_turn_deg"], 30.0);
+        // The second zone of the garden, 3 of its 9 waypoints reached.
+        assert_eq!(v["mission"]["zone"], 1);
+        assert_eq!(v["mission"]["zone_waypoints_done"], 3);
+        assert_eq!(v["mission"]["zone_waypoints_total"], 9);
         assert_eq!(v["services"].as_array().unwrap().len(), 8);
         assert_eq!(v["services"][0]["name"], "mapper");
         assert_eq!(v["services"][0]["uptime_s"], 1.5);
