@@ -58,16 +58,16 @@ fn mission_on_a_shared_garden_completes_and_cleans_up() {
     s.assert_nothing_left();
 }
 
-/// An owner's garden: two lawns, a bed, a tree, a fence and a dock. The
-/// mower cuts both lawns and their edges, never over the bed or off the
-/// lawns and the path, the blade off on the path; the report says so from
-/// the simulator's ground truth.
-#[test]
-fn mission_on_an_owners_garden_cuts_inside_its_zones_only() {
-    let s = Scratch::new("z");
+/// Mows `tests/gardens/two_lawns.geojson` (two lawns, a bed, a tree, a
+/// fence and a dock) under ideal noise with the exact odometry, `extra`
+/// added, and checks what every such mission must hold: it completes,
+/// nothing is cut or driven over the bed or off the lawns and the path,
+/// no collision, nothing executed twice or lost, each zone cut to 99 %.
+/// Returns the report.
+fn mow_two_lawns(s: &Scratch, extra: &[&str]) -> Value {
     let garden =
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/gardens/two_lawns.geojson");
-    let out = s.sim(&[
+    let mut args = vec![
         "--map",
         garden.to_str().unwrap(),
         "--noise",
@@ -75,28 +75,40 @@ fn mission_on_an_owners_garden_cuts_inside_its_zones_only() {
         "--localizer",
         "odometry",
         "--speed",
-        "30",
+        "20",
         "--max-sim-minutes",
         "60",
-    ]);
-    ok(&out);
+    ];
+    args.extend_from_slice(extra);
+    ok(&s.sim(&args));
     let r = s.report();
     assert_eq!(r["completed"], true, "{r}");
-    let safety = &r["safety"];
     for field in ["no_go_violation_m", "outside_m", "blade_on_outside_zone_m"] {
-        assert_eq!(safety[field].as_f64(), Some(0.0), "{field}: {r}");
+        assert_eq!(r["safety"][field].as_f64(), Some(0.0), "{field}: {r}");
     }
-    assert_eq!(safety["collisions"], 0, "{r}");
+    assert_eq!(r["safety"]["collisions"], 0, "{r}");
     let zones = r["zones"].as_array().expect("zones in the report");
     let names: Vec<&str> = zones.iter().map(|z| z["name"].as_str().unwrap()).collect();
-    assert_eq!(names, ["west", "east"]);
+    assert_eq!(names, ["west", "east"], "{r}");
     for z in zones {
         assert!(z["coverage_pct"].as_f64().unwrap() >= 99.0, "{z}: {r}");
-        assert!(z["edge_coverage_pct"].as_f64().unwrap() >= 99.0, "{z}: {r}");
         assert!(z["length_m"].as_f64().unwrap() > 10.0, "{z}");
     }
     assert_eq!(r["link"]["executed_twice"], 0, "{r}");
     assert_eq!(r["link"]["lost"], 0, "{r}");
+    r
+}
+
+/// An owner's garden: the mower cuts both lawns and their edges, the
+/// blade switched by its own commands, off on the path; the report says
+/// so from the simulator's ground truth.
+#[test]
+fn mission_on_an_owners_garden_cuts_inside_its_zones_only() {
+    let s = Scratch::new("z");
+    let r = mow_two_lawns(&s, &[]);
+    for z in r["zones"].as_array().unwrap() {
+        assert!(z["edge_coverage_pct"].as_f64().unwrap() >= 99.0, "{z}: {r}");
+    }
     // The blade was switched by commands of its own, both ways.
     let log = std::fs::read_to_string(s.dir.join("state/commands.log")).unwrap();
     let blade = |v: &str| {
@@ -114,40 +126,16 @@ fn mission_on_an_owners_garden_cuts_inside_its_zones_only() {
 #[test]
 fn a_garden_mission_resumes_where_it_was_after_kills() {
     let s = Scratch::new("k");
-    let garden =
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/gardens/two_lawns.geojson");
-    let out = s.sim(&[
-        "--map",
-        garden.to_str().unwrap(),
-        "--noise",
-        "ideal",
-        "--localizer",
-        "odometry",
-        "--speed",
-        "20",
-        "--max-sim-minutes",
-        "60",
-        "--kill",
-        "planner@8s,localizer@16s,planner@24s",
-    ]);
-    ok(&out);
-    let r = s.report();
-    assert_eq!(r["completed"], true, "{r}");
+    let r = mow_two_lawns(&s, &["--kill", "planner@8s,localizer@16s,planner@24s"]);
     assert_eq!(r["supervisor"]["kills_injected"], 3, "{r}");
-    for field in ["no_go_violation_m", "outside_m", "blade_on_outside_zone_m"] {
-        assert_eq!(r["safety"][field].as_f64(), Some(0.0), "{field}: {r}");
-    }
-    for z in r["zones"].as_array().expect("zones in the report") {
-        assert!(z["coverage_pct"].as_f64().unwrap() >= 99.0, "{z}: {r}");
-    }
-    assert_eq!(r["link"]["executed_twice"], 0, "{r}");
-    // The saved plan, its blade with it, ran to its end.
+    // The saved plan, its blade and zones with it, ran to its end.
     let plan: Value =
         serde_json::from_str(&std::fs::read_to_string(s.dir.join("state/plan.json")).unwrap())
             .unwrap();
     let waypoints = plan["waypoints"].as_array().unwrap().len();
     assert_eq!(plan["next"].as_u64(), Some(waypoints as u64), "{plan}");
     assert_eq!(plan["blade"].as_array().unwrap().len(), waypoints);
+    assert_eq!(plan["zone"].as_array().unwrap().len(), waypoints);
     s.assert_nothing_left();
 }
 

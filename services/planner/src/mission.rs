@@ -1190,20 +1190,27 @@ mod tests {
        "geometry": {"type": "Point", "coordinates": [0.5, 0.75]}}
     ]}"#;
 
-    /// Drives a garden with an ideal robot: the blade is switched before
-    /// the legs that need it, on over the lawns and off on the path, and
-    /// a stop leaves it to be set again.
-    #[test]
-    fn on_a_garden_the_blade_turns_on_the_lawns_only() {
+    /// A mission on [`TWO_LAWNS`] with the autopilot on, its IDs and the
+    /// robot at the garden's start.
+    fn on_two_lawns() -> (Mission, Counter, Pose) {
         let garden = Garden::from_geojson(TWO_LAWNS.as_bytes()).unwrap();
         let mut m = Mission::new(planner_by_name("swath").unwrap(), 0.25);
         m.set_garden(Arc::new(garden.clone()), Vec::new());
         m.set_map(tankerino_coverage::zoned::drive_map(&garden, 0.03).unwrap());
         let mut ids = Counter(0);
         let (sx, sy, sth) = garden.start_pose();
-        let mut pose = Pose::new(sx, sy, sth);
+        let pose = Pose::new(sx, sy, sth);
         m.set_pose(pose.x, pose.y, pose.theta);
         m.operator(OperatorAction::AutopilotOn, 0, &mut ids);
+        (m, ids, pose)
+    }
+
+    /// Drives a garden with an ideal robot: the blade is switched before
+    /// the legs that need it, on over the lawns and off on the path, and
+    /// a stop leaves it to be set again.
+    #[test]
+    fn on_a_garden_the_blade_turns_on_the_lawns_only() {
+        let (mut m, mut ids, mut pose) = on_two_lawns();
         let mut t = 0;
         let (mut switches, mut on_path_cutting, mut lawn_cutting) = (Vec::new(), 0, 0);
         let mut stopped_once = false;
@@ -1273,15 +1280,7 @@ mod tests {
     /// and reports of before the blade command are not believed.
     #[test]
     fn a_blade_the_board_stopped_is_turned_on_again() {
-        let garden = Garden::from_geojson(TWO_LAWNS.as_bytes()).unwrap();
-        let mut m = Mission::new(planner_by_name("swath").unwrap(), 0.25);
-        m.set_garden(Arc::new(garden.clone()), Vec::new());
-        m.set_map(tankerino_coverage::zoned::drive_map(&garden, 0.03).unwrap());
-        let mut ids = Counter(0);
-        let (sx, sy, sth) = garden.start_pose();
-        let mut pose = Pose::new(sx, sy, sth);
-        m.set_pose(pose.x, pose.y, pose.theta);
-        m.operator(OperatorAction::AutopilotOn, 0, &mut ids);
+        let (mut m, mut ids, mut pose) = on_two_lawns();
         let mut t = 0;
         let answer = |m: &mut Mission, pose: &mut Pose, r: CommandRequest, blade: bool| {
             *pose = ideal_after(*pose, r);
