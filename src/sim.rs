@@ -559,6 +559,7 @@ fn build_report(
             bad_frames: link.bad_frames,
             undelivered: link.undelivered,
             faults_injected: truth.faults_injected,
+            keep_alives: link.keep_alives,
             board_resets: u64::from(truth.resets),
             deadman_trips: u64::from(truth.deadman_trips),
             deadman_latency_max_ms: truth.deadman_latency_max_ms,

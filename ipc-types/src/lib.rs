@@ -552,6 +552,9 @@ pub struct LinkStats {
     pub undelivered: u64,
     /// Commands made indeterminate by a robot reset.
     pub indeterminate: u64,
+    /// Keep-alive frames sent (heartbeats and re-arms of the dead-man
+    /// switch), counted within `sent` too.
+    pub keep_alives: u64,
 }
 
 /// The simulator's ground truth, for the report and the dashboard.

@@ -34,6 +34,8 @@ pub struct LinkCounters {
     pub undelivered: u64,
     /// Commands made indeterminate by a robot reset.
     pub indeterminate: u64,
+    /// Keep-alive frames sent (heartbeats and re-arms), within `sent`.
+    pub keep_alives: u64,
 }
 
 impl LinkCounters {
@@ -55,6 +57,7 @@ impl LinkCounters {
             bad_frames: self.bad_frames,
             undelivered: self.undelivered,
             indeterminate: self.indeterminate,
+            keep_alives: self.keep_alives,
         }
     }
 }
@@ -77,6 +80,7 @@ impl core::ops::Add for LinkCounters {
             bad_frames: self.bad_frames + o.bad_frames,
             undelivered: self.undelivered + o.undelivered,
             indeterminate: self.indeterminate + o.indeterminate,
+            keep_alives: self.keep_alives + o.keep_alives,
         }
     }
 }
@@ -96,6 +100,7 @@ impl From<&LinkStats> for LinkCounters {
             bad_frames: s.bad_frames,
             undelivered: s.undelivered,
             indeterminate: s.indeterminate,
+            keep_alives: s.keep_alives,
         }
     }
 }
@@ -117,6 +122,7 @@ mod tests {
             bad_frames: 9,
             undelivered: 10,
             indeterminate: 11,
+            keep_alives: 12,
         }
     }
 
@@ -136,9 +142,10 @@ mod tests {
                 s.retransmits,
                 s.bad_frames,
                 s.undelivered,
-                s.indeterminate
+                s.indeterminate,
+                s.keep_alives
             ),
-            (7, 8, 9, 10, 11)
+            (7, 8, 9, 10, 11, 12)
         );
         assert_eq!(LinkCounters::from(&s), c);
     }
@@ -159,10 +166,11 @@ mod tests {
             "bad_frames",
             "undelivered",
             "indeterminate",
+            "keep_alives",
         ] {
             assert!(names.contains(&name), "{name} missing from {names:?}");
         }
-        assert_eq!(names.len(), 11);
+        assert_eq!(names.len(), 12);
         let old: LinkCounters = serde_json::from_str(r#"{"sent": 5, "acks": 2}"#).unwrap();
         assert_eq!(
             old,

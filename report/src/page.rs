@@ -54,11 +54,7 @@ pub struct NotPublished {
 }
 
 /// Counters of the thesis' messages overview that no service publishes.
-pub const NOT_PUBLISHED: [NotPublished; 3] = [
-    NotPublished {
-        name: "Count alive",
-        why: "the serial gateway counts keep-alive frames within \"sent\", not on their own",
-    },
+pub const NOT_PUBLISHED: [NotPublished; 2] = [
     NotPublished {
         name: "Angular correction",
         why: "the firmware's balance loop does not report its corrections",

@@ -90,6 +90,7 @@ function messages(m) {
     ["Count backwards", c.backward], ["metres", f1(c.backward_m)], ["Retransmits", l.retransmits],
     ["Count stop", c.stops], ["Count scan", c.scans], ["Bad frames", l.bad_frames],
     ["Blade on", c.blade_on, "msg-blade-on"], ["Blade off", c.blade_off, "msg-blade-off"], ["Unknown", c.unknown],
+    ["Count alive", l.keep_alives, "msg-alive"],
   ], 3));
   if (!m.link) sec.append(el("p", { class: "empty" }, "No link counters were published."));
   sec.append(el("p", { class: "sub" }, "Link counters from the serial gateway; moves, turns, stops, scans and blade commands counted from the planner's command requests (metres as requested)."));

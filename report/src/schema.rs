@@ -172,6 +172,10 @@ pub struct Link {
     /// duplicated, reordered or split.
     #[serde(default)]
     pub faults_injected: u64,
+    /// Keep-alive frames the serial gateway sent (heartbeats and re-arms),
+    /// within `sent`.
+    #[serde(default)]
+    pub keep_alives: u64,
     /// Board resets injected.
     #[serde(default)]
     pub board_resets: u64,
@@ -292,6 +296,7 @@ mod tests {
                 bad_frames: 5,
                 undelivered: 0,
                 faults_injected: 30,
+                keep_alives: 2900,
                 board_resets: 1,
                 deadman_trips: 2,
                 deadman_latency_max_ms: 510,

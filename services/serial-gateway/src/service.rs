@@ -140,6 +140,7 @@ fn has_news(last: &LinkStats, now: &LinkStats) -> bool {
         sent: 0,
         received: 0,
         reports: 0,
+        keep_alives: 0,
         ..*s
     };
     without_traffic(last) != without_traffic(now)

@@ -547,6 +547,7 @@ impl HostLink {
                     seq: self.heartbeat_seq,
                 });
             }
+            self.stats.keep_alives += 1;
         }
         if let Some(mut p) = self.inflight {
             match p.phase {

@@ -210,11 +210,14 @@ fn the_poll_timeout_names_the_next_heartbeat_and_the_next_retransmission() {
     while r.host.poll_transmit().is_some() {}
     r.host.poll(beat_at - 1);
     assert_eq!(r.host.poll_transmit(), None);
+    let alive = r.host.stats().keep_alives;
+    assert!(alive > 0, "the first 200 ms had their keep-alives");
     r.host.poll(beat_at);
     assert!(matches!(
         r.host.poll_transmit(),
         Some(HostFrame::Heartbeat { .. } | HostFrame::Arm)
     ));
+    assert_eq!(r.host.stats().keep_alives, alive + 1, "counted once");
     // A command sent and lost is due for its retransmission after the
     // first timeout, before the next heartbeat if that comes later.
     r.now = beat_at;
