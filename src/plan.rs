@@ -57,8 +57,7 @@ fn plan_owner_garden(
     cut: f64,
     start: Option<(f64, f64)>,
 ) -> anyhow::Result<ExitCode> {
-    let garden = read_within(path, tankerino_garden::MAX_FILE_BYTES as u64, "garden")
-        .and_then(|bytes| Ok(tankerino_garden::Garden::from_geojson(&bytes)?))
+    let (_, garden) = tankerino_config::read_garden_file(path)
         .map_err(|e| UsageError(format!("{shown}: {e}")))?;
     let (report, plan) =
         plan_zoned_report(&garden, shown, cut, &args.zones, start).map_err(|e| match e {

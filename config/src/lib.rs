@@ -226,34 +226,56 @@ pub fn is_garden_file(path: &Path) -> bool {
     path.extension().is_some_and(|e| e == "geojson")
 }
 
-/// Reads and checks the garden at `path`, refusing a file over
-/// [`tankerino_garden::MAX_FILE_BYTES`] before reading it.
-pub fn read_garden(path: &Path) -> Result<Garden, WorldError> {
+/// Why a garden file could not be used (its path not named: a caller
+/// that may name it adds it, as [`read_garden`] does).
+#[derive(Debug, thiserror::Error)]
+pub enum GardenFileError {
+    /// The file could not be opened or read.
+    #[error("cannot read the garden: {0}")]
+    Io(#[from] std::io::Error),
+    /// The garden is refused (over the size limit, not GeoJSON, a feature
+    /// that is wrong); the message names the feature.
+    #[error(transparent)]
+    Garden(#[from] GardenError),
+}
+
+/// Reads the garden file at `path` and checks it: a file over
+/// [`tankerino_garden::MAX_FILE_BYTES`] is refused before it is read, and
+/// no more than the limit and one byte is read should it grow meanwhile.
+/// Gives the bytes as read and the garden they hold.
+pub fn read_garden_file(path: &Path) -> Result<(Vec<u8>, Garden), GardenFileError> {
     use std::io::Read;
-    let io = |source| WorldError::Io {
-        path: path.to_path_buf(),
-        source,
-    };
-    let refused = |source| WorldError::Garden {
-        path: path.to_path_buf(),
-        source,
-    };
     let limit = tankerino_garden::MAX_FILE_BYTES;
-    let file = std::fs::File::open(path).map_err(io)?;
-    let size = file.metadata().map_err(io)?.len();
+    let file = std::fs::File::open(path)?;
+    let size = file.metadata()?.len();
     if size > limit as u64 {
-        return Err(refused(GardenError::TooLarge {
+        return Err(GardenError::TooLarge {
             bytes: usize::try_from(size).unwrap_or(usize::MAX),
             limit,
-        }));
+        }
+        .into());
     }
-    // Read no more than the limit and one byte, should the file grow
-    // meanwhile: the reader refuses what is over.
     let mut bytes = Vec::new();
-    file.take(limit as u64 + 1)
-        .read_to_end(&mut bytes)
-        .map_err(io)?;
-    Garden::from_geojson(&bytes).map_err(refused)
+    file.take(limit as u64 + 1).read_to_end(&mut bytes)?;
+    let garden = Garden::from_geojson(&bytes)?;
+    Ok((bytes, garden))
+}
+
+/// Reads and checks the garden at `path` ([`read_garden_file`]); the
+/// error names the file.
+pub fn read_garden(path: &Path) -> Result<Garden, WorldError> {
+    let path_buf = || path.to_path_buf();
+    match read_garden_file(path) {
+        Ok((_, garden)) => Ok(garden),
+        Err(GardenFileError::Io(source)) => Err(WorldError::Io {
+            path: path_buf(),
+            source,
+        }),
+        Err(GardenFileError::Garden(source)) => Err(WorldError::Garden {
+            path: path_buf(),
+            source,
+        }),
+    }
 }
 
 /// Where the mower starts on `map`: the centre of the cell nearest the

@@ -8,23 +8,13 @@
 //! file's as it was read and checked, byte for byte. No message here
 //! names a folder of the machine.
 
-use std::io::Read;
 use std::path::Path;
 
 use axum::body::Bytes;
-use tankerino_garden::{Garden, GardenError, MAX_FILE_BYTES};
 
-/// Why a garden file could not be used.
-#[derive(Debug, thiserror::Error)]
-pub enum GardenFileError {
-    /// The file could not be opened or read.
-    #[error("cannot read the garden: {0}")]
-    Io(#[from] std::io::Error),
-    /// The garden is refused (over the size limit, not GeoJSON, a feature
-    /// that is wrong); the message names the feature.
-    #[error(transparent)]
-    Garden(#[from] GardenError),
-}
+/// Why a garden file could not be used, and reading one within its limit:
+/// the mission's own reader.
+pub use tankerino_config::{read_garden_file, GardenFileError};
 
 /// Whether the map at `path` is an owner's garden (`NAME.geojson`), as the
 /// mission configuration tells them apart.
@@ -32,27 +22,6 @@ pub fn is_garden_path(path: &str) -> bool {
     Path::new(path)
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("geojson"))
-}
-
-/// Reads the garden file at `path` and checks it: a file over
-/// [`MAX_FILE_BYTES`] is refused before it is read, and no more than the
-/// limit and one byte is read should it grow meanwhile. Gives the bytes as
-/// read and the garden they hold.
-pub fn read_garden_file(path: &Path) -> Result<(Vec<u8>, Garden), GardenFileError> {
-    let file = std::fs::File::open(path)?;
-    let size = file.metadata()?.len();
-    if size > MAX_FILE_BYTES as u64 {
-        return Err(GardenError::TooLarge {
-            bytes: usize::try_from(size).unwrap_or(usize::MAX),
-            limit: MAX_FILE_BYTES,
-        }
-        .into());
-    }
-    let mut bytes = Vec::new();
-    file.take(MAX_FILE_BYTES as u64 + 1)
-        .read_to_end(&mut bytes)?;
-    let garden = Garden::from_geojson(&bytes)?;
-    Ok((bytes, garden))
 }
 
 /// The garden the mission runs on, as the gateway read it when it started.
@@ -103,6 +72,7 @@ impl MissionGarden {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use tankerino_garden::{GardenError, MAX_FILE_BYTES};
 
     fn allotment() -> std::path::PathBuf {
         Path::new(env!("CARGO_MANIFEST_DIR"))
