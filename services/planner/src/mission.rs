@@ -1381,24 +1381,13 @@ mod tests {
     /// Polls until the executor asks for a new command other than the
     /// blade's (which it answers done).
     fn next_request(m: &mut Mission, t: &mut u64, ids: &mut Counter) -> CommandRequest {
-        for _ in 0..100 {
-            *t += 100;
-            let polled = m.poll(*t, ids);
-            if let Some(r) = run_plans(m, polled).iter().find_map(|o| match o {
-                Output::Request {
-                    request,
-                    first: true,
-                } => Some(*request),
-                _ => None,
-            }) {
-                if r.kind == CommandKind::Blade as u8 {
-                    m.status(&done(r.id));
-                    continue;
-                }
+        loop {
+            let r = next_request_any(m, t, ids);
+            if r.kind != CommandKind::Blade as u8 {
                 return r;
             }
+            m.status(&done(r.id));
         }
-        panic!("no command asked for");
     }
 
     /// Answers `request` as stopped by an obstacle ahead, the robot at `pose`.
