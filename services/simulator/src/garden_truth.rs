@@ -62,11 +62,12 @@ impl GardenTruth {
     /// The mower's centre is at `(x, y)` after it moved `moved` metres,
     /// the blade turning or not.
     pub fn observe(&mut self, x: f64, y: f64, moved: f64, blade_on: bool) {
-        if blade_on {
+        // A disk standing still cuts nothing more than it did.
+        if blade_on && (moved > 0.0 || !self.blade_was_on) {
             for z in &mut self.zones {
                 z.tally.sweep_to(x, y);
             }
-        } else if self.blade_was_on {
+        } else if !blade_on && self.blade_was_on {
             for z in &mut self.zones {
                 z.tally.lift();
             }
