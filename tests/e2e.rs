@@ -56,7 +56,10 @@ fn mission_on_a_shared_garden_completes_and_cleans_up() {
     assert!(r["link"]["commands"].as_u64().unwrap() > 100, "{r}");
     // The keep-alives the gateway sent, counted within what it sent.
     let alive = r["link"]["keep_alives"].as_u64().unwrap();
-    assert!(alive > 10 && alive < r["link"]["sent"].as_u64().unwrap(), "{r}");
+    assert!(
+        alive > 10 && alive < r["link"]["sent"].as_u64().unwrap(),
+        "{r}"
+    );
     assert!(r["sim_time_s"].as_f64().unwrap() > 60.0, "{r}");
     s.assert_nothing_left();
 }
