@@ -17,7 +17,7 @@ pub struct Cli {
 #[derive(Subcommand, Debug)]
 pub enum Command {
     /// Run a whole mission in simulation.
-    Sim(SimArgs),
+    Sim(Box<SimArgs>),
     /// Plan coverage of a known map offline.
     Plan(PlanArgs),
     /// Run one service (the supervisor starts these).
@@ -123,6 +123,19 @@ pub struct SimArgs {
     /// Mower cutting width in metres.
     #[arg(long)]
     pub cut_width: Option<f64>,
+    /// Connect the MQTT gateway to this broker,
+    /// `mqtt://USER:PASSWORD@HOST:PORT` (`mqtts://` for TLS): Home
+    /// Assistant discovery, the mower's state and its commands.
+    #[arg(long)]
+    pub mqtt: Option<String>,
+    /// The mower's ID on the broker: names its topics and its Home
+    /// Assistant device.
+    #[arg(long, default_value = "tankerino")]
+    pub mower_id: String,
+    /// With `--mqtt mqtts://`, a PEM file of the certificate authorities
+    /// to trust (the system's when absent).
+    #[arg(long)]
+    pub mqtt_ca: Option<PathBuf>,
 }
 
 /// `tankerino plan`.
@@ -163,7 +176,8 @@ pub struct PlanArgs {
 /// `tankerino service NAME`.
 #[derive(Args, Debug, Clone)]
 pub struct ServiceArgs {
-    /// One of: simulator, serial-gateway, localizer, mapper, planner, web-gateway.
+    /// One of: simulator, serial-gateway, localizer, mapper, planner,
+    /// web-gateway, mqtt-gateway.
     pub name: String,
     /// The mission's data directory (holds mission.json).
     #[arg(long)]

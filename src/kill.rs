@@ -12,13 +12,24 @@ use rand::rngs::SmallRng;
 use rand::{Rng, SeedableRng};
 use tankerino_config::parse_duration_ms;
 
-/// Services `--kill` may target.
+/// Services `--kill every=` chooses from: those of every mission.
 pub const KILLABLE: [&str; 5] = [
     "serial-gateway",
     "localizer",
     "mapper",
     "planner",
     "web-gateway",
+];
+
+/// Services `--kill NAME@TIME` may name: those of [`KILLABLE`], and the
+/// MQTT gateway of a mission that runs one.
+pub const KILLABLE_BY_NAME: [&str; 6] = [
+    "serial-gateway",
+    "localizer",
+    "mapper",
+    "planner",
+    "web-gateway",
+    "mqtt-gateway",
 ];
 
 /// A parsed kill schedule.
@@ -46,10 +57,10 @@ impl KillSpec {
                 .split_once('@')
                 .ok_or_else(|| format!("`{part}`: expected SERVICE@TIME or every=PERIOD"))?;
             let name = name.trim();
-            if !KILLABLE.contains(&name) {
+            if !KILLABLE_BY_NAME.contains(&name) {
                 return Err(format!(
                     "`{name}` cannot be killed; one of: {}",
-                    KILLABLE.join(", ")
+                    KILLABLE_BY_NAME.join(", ")
                 ));
             }
             at.push((name.to_string(), parse_duration_ms(t)?));

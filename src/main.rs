@@ -93,7 +93,7 @@ fn main() -> ExitCode {
     };
     init_logging(&role);
     let result = match cli.command {
-        Command::Sim(args) => sim::run(args),
+        Command::Sim(args) => sim::run(*args),
         Command::Plan(args) => plan::run(args),
         Command::Service(args) => service::run(args).map(|()| ExitCode::SUCCESS),
         Command::Status(args) => status::run(args),

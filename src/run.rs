@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use serde::Deserialize;
-use tankerino_config::{MissionConfig, NoiseLevel, CUT_WIDTH_M};
+use tankerino_config::{MissionConfig, MqttConfig, NoiseLevel, CUT_WIDTH_M};
 use tankerino_ipc_types::open::{create_node, Ports, HEARTBEAT_PERIOD};
 use tankerino_ipc_types::wake::{wait, waitset};
 use tankerino_supervisor::{Deadlines, RestartPolicy, Strategy, Supervisor};
@@ -34,6 +34,16 @@ pub const ROBOT_SERVICES: [&str; 5] = [
     "web-gateway",
 ];
 
+/// The services on the robot: [`ROBOT_SERVICES`], and the MQTT gateway
+/// when the configuration names a broker.
+fn robot_services(mqtt: bool) -> Vec<&'static str> {
+    let mut names = ROBOT_SERVICES.to_vec();
+    if mqtt {
+        names.push(tankerino_mqtt_gateway::NODE_NAME);
+    }
+    names
+}
+
 /// `tankerino.toml`, the robot's configuration (see `deploy/tankerino.toml`).
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -45,6 +55,27 @@ pub struct RobotConfig {
     /// The supervisor's policy.
     #[serde(default)]
     pub supervisor: SupervisorSection,
+    /// The MQTT broker, for Home Assistant; no MQTT gateway runs without it.
+    #[serde(default)]
+    pub mqtt: Option<MqttSection>,
+}
+
+/// `[mqtt]`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MqttSection {
+    /// `mqtt://USER:PASSWORD@HOST:PORT`, or `mqtts://` for TLS.
+    pub url: String,
+    /// Names the mower's topics and its Home Assistant device.
+    #[serde(default = "default_mower_id")]
+    pub mower_id: String,
+    /// With TLS, a PEM file of the certificate authorities to trust.
+    #[serde(default)]
+    pub ca_file: Option<PathBuf>,
+}
+
+fn default_mower_id() -> String {
+    "tankerino".into()
 }
 
 /// `[robot]`.
@@ -138,6 +169,10 @@ pub fn load(path: &Path) -> Result<RobotConfig, UsageError> {
             cfg.mission.listen
         )));
     }
+    if let Some(m) = &cfg.mqtt {
+        tankerino_mqtt_gateway::Settings::parse(&m.url, &m.mower_id, m.ca_file.clone())
+            .map_err(|e| UsageError(format!("{}: [mqtt] {e}", path.display())))?;
+    }
     Ok(cfg)
 }
 
@@ -178,6 +213,11 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         mode: "arduino".into(),
         safety_guard: false,
         zones: Vec::new(),
+        mqtt: robot.mqtt.as_ref().map(|m| MqttConfig {
+            url: m.url.clone(),
+            mower_id: m.mower_id.clone(),
+            ca_file: m.ca_file.clone(),
+        }),
     };
     std::fs::create_dir_all(cfg.state_dir())
         .with_context(|| format!("creating {}", cfg.state_dir().display()))?;
@@ -200,7 +240,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
     let ports = Ports::new(&node);
     let mut supervision = Supervision::new(&ports)?;
     let mut supervisor = Supervisor::new(
-        child_specs(&exe, data_dir, &ROBOT_SERVICES, policy),
+        child_specs(&exe, data_dir, &robot_services(cfg.mqtt.is_some()), policy),
         Strategy::OneForOne,
         deadlines,
         iox.clone(),

@@ -28,6 +28,7 @@ pub fn run(args: ServiceArgs) -> anyhow::Result<()> {
                 map_name: cfg.map.clone(),
             })
         }
+        "mqtt-gateway" => tankerino_mqtt_gateway::run(&cfg),
         other => Err(UsageError(format!(
             "unknown service `{other}`; one of: {}",
             tankerino_ipc_types::SERVICE_NAMES.join(", ")

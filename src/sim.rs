@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use nix::sys::signal::Signal;
-use tankerino_config::{MissionConfig, NoiseLevel, BUILTIN_MAP, CUT_WIDTH_M};
+use tankerino_config::{MissionConfig, MqttConfig, NoiseLevel, BUILTIN_MAP, CUT_WIDTH_M};
 use tankerino_ipc_types::open::{create_node, Ports};
 use tankerino_ipc_types::wake::{wait, waitset};
 use tankerino_ipc_types::{
@@ -74,6 +74,12 @@ fn validate(args: &SimArgs) -> Result<(), UsageError> {
             args.listen
         )));
     }
+    if let Some(url) = &args.mqtt {
+        tankerino_mqtt_gateway::Settings::parse(url, &args.mower_id, args.mqtt_ca.clone())
+            .map_err(|e| UsageError(format!("--mqtt: {e}")))?;
+    } else if args.mqtt_ca.is_some() {
+        return Err(UsageError("--mqtt-ca needs --mqtt".into()));
+    }
     if let Some(p) = &args.planner {
         if tankerino_planner::planner_by_name(p).is_none() {
             return Err(UsageError(format!(
@@ -98,6 +104,17 @@ fn validate(args: &SimArgs) -> Result<(), UsageError> {
 
 /// The children of a mission: `tankerino service NAME --data-dir DATA` for
 /// each of `names`, in start order, under `policy`.
+/// The services of a simulated mission, in start order: every one of
+/// [`SERVICE_NAMES`], but the MQTT gateway only with a broker to talk to.
+pub fn mission_services(mqtt: bool) -> Vec<&'static str> {
+    SERVICE_NAMES
+        .iter()
+        .copied()
+        .filter(|n| mqtt || *n != tankerino_mqtt_gateway::NODE_NAME)
+        .collect()
+}
+
+/// The supervisor's specification of each service in `names`.
 pub fn child_specs(
     exe: &Path,
     data_dir: &Path,
@@ -220,6 +237,11 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
         mode: "simulation".into(),
         safety_guard: args.safety_guard,
         zones: args.zones.clone(),
+        mqtt: args.mqtt.as_ref().map(|url| MqttConfig {
+            url: url.clone(),
+            mower_id: args.mower_id.clone(),
+            ca_file: args.mqtt_ca.clone(),
+        }),
     };
     let kill = args
         .kill
@@ -227,6 +249,14 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
         .map(KillSpec::parse)
         .transpose()
         .map_err(|e| UsageError(format!("--kill: {e}")))?;
+    let services = mission_services(cfg.mqtt.is_some());
+    if let Some(KillSpec::At(at)) = &kill {
+        if let Some((name, _)) = at.iter().find(|(n, _)| !services.contains(&n.as_str())) {
+            return Err(
+                UsageError(format!("--kill: `{name}` does not run in this mission")).into(),
+            );
+        }
+    }
     // A new mission starts from a clean state.
     let state_dir = cfg.state_dir();
     match std::fs::remove_dir_all(&state_dir) {
@@ -249,7 +279,7 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
 
     let report_dir = args.report_dir.clone().unwrap_or_else(|| data_dir.clone());
     let mut supervisor = Supervisor::new(
-        child_specs(&exe, &data_dir, &SERVICE_NAMES, RestartPolicy::default()),
+        child_specs(&exe, &data_dir, &services, RestartPolicy::default()),
         Strategy::RestForOne,
         Deadlines::default(),
         iox.clone(),

@@ -92,6 +92,23 @@ pub struct MissionConfig {
     /// Of a garden, the zones to mow, in this order; empty mows them all.
     #[serde(default)]
     pub zones: Vec<String>,
+    /// The MQTT gateway's broker and mower ID; no MQTT gateway runs
+    /// without it.
+    #[serde(default)]
+    pub mqtt: Option<MqttConfig>,
+}
+
+/// Where the MQTT gateway connects and what it calls the mower (checked by
+/// the gateway's `Settings`).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct MqttConfig {
+    /// `mqtt://USER:PASSWORD@HOST:PORT`, or `mqtts://` for TLS.
+    pub url: String,
+    /// Names the mower's topics and its Home Assistant device.
+    pub mower_id: String,
+    /// With TLS, a PEM file of the certificate authorities to trust.
+    #[serde(default)]
+    pub ca_file: Option<PathBuf>,
 }
 
 /// Why the configuration could not be read.
@@ -360,6 +377,7 @@ mod tests {
             mode: "simulation".into(),
             safety_guard: true,
             zones: Vec::new(),
+            mqtt: None,
         };
         c.save().unwrap();
         assert_eq!(MissionConfig::load(&dir).unwrap(), c);

@@ -45,14 +45,16 @@ pub mod names {
     pub const GROUND_TRUTH: &str = "tankerino/sim/ground_truth";
 }
 
-/// The services a mission runs, in start order.
-pub const SERVICE_NAMES: [&str; 6] = [
+/// The services a mission runs, in start order; the last, the MQTT
+/// gateway, only when the mission names a broker.
+pub const SERVICE_NAMES: [&str; 7] = [
     "simulator",
     "serial-gateway",
     "localizer",
     "mapper",
     "planner",
     "web-gateway",
+    "mqtt-gateway",
 ];
 
 /// The index of the service `name` in [`SERVICE_NAMES`], the number its
@@ -507,6 +509,41 @@ impl OperatorAction {
             12 => Self::BladeOff,
             _ => return None,
         })
+    }
+
+    /// A manual drive command by the name the operator's interfaces give
+    /// it (the web API's `POST /api/drive`, the MQTT gateway's drive
+    /// topic): `forward`, `backward`, `left`, `right`, `stop`, `scan`,
+    /// `increase`, `decrease`, `blade_on`, `blade_off`.
+    pub fn drive_command(name: &str) -> Option<Self> {
+        Some(match name {
+            "forward" => Self::Forward,
+            "backward" => Self::Backward,
+            "left" => Self::Left,
+            "right" => Self::Right,
+            "stop" => Self::Stop,
+            "scan" => Self::Scan,
+            "increase" => Self::IncreaseStep,
+            "decrease" => Self::DecreaseStep,
+            "blade_on" => Self::BladeOn,
+            "blade_off" => Self::BladeOff,
+            _ => return None,
+        })
+    }
+
+    /// Whether the planner acts on this command in automatic mode: the
+    /// autopilot switch, a stop, and the manual step's size. It ignores a
+    /// drive, a scan or a blade command there, so an operator's interface
+    /// refuses those in automatic mode instead of sending them.
+    pub fn works_in_automatic(self) -> bool {
+        matches!(
+            self,
+            Self::AutopilotOn
+                | Self::AutopilotOff
+                | Self::Stop
+                | Self::IncreaseStep
+                | Self::DecreaseStep
+        )
     }
 }
 

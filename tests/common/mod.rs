@@ -1,5 +1,6 @@
 //! What the end-to-end tests share: a mission's own instance and data
-//! directory, running the binary, and checking that nothing is left behind.
+//! directory, running the binary, and checking that nothing is left behind;
+//! `broker`: a real mosquitto for the MQTT tests and benchmark.
 
 #![allow(dead_code)]
 
@@ -8,6 +9,8 @@ use std::process::{Command, Output};
 use std::sync::atomic::{AtomicU32, Ordering};
 
 use serde_json::Value;
+
+pub mod broker;
 
 pub fn bin() -> &'static str {
     env!("CARGO_BIN_EXE_tankerino")
@@ -94,6 +97,7 @@ impl Scratch {
             "mapper",
             "planner",
             "web-gateway",
+            "mqtt-gateway",
         ]
         .iter()
         .any(|n| self.service_pid(n).is_some())

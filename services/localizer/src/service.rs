@@ -523,6 +523,7 @@ mod tests {
             mode: "simulation".into(),
             safety_guard: false,
             zones: Vec::new(),
+            mqtt: None,
         };
         std::fs::create_dir_all(cfg.state_dir()).unwrap();
         let compass = CompassCalibration::default();

@@ -340,17 +340,14 @@ async fn drive(
         .mission
         .as_ref()
         .is_some_and(|m| m.value.autopilot);
-    let either_mode = matches!(
-        body.command,
-        DriveCommand::Stop | DriveCommand::Increase | DriveCommand::Decrease
-    );
-    if automatic && !either_mode {
+    let action = OperatorAction::from(body.command);
+    if automatic && !action.works_in_automatic() {
         return Err(ApiError::new(
             StatusCode::CONFLICT,
             "manual drive needs manual mode: switch the autopilot off first",
         ));
     }
-    publish(&state.commander, body.command.into()).await
+    publish(&state.commander, action).await
 }
 
 async fn publish(
