@@ -37,8 +37,10 @@ use crate::link::{
 
 /// Number of executed commands whose answers are kept for duplicates.
 pub const ANSWER_CACHE: usize = 16;
-/// Messages waiting to be sent; reports are dropped first when full.
-const OUTBOX: usize = 32;
+/// Messages waiting to be sent; reports are dropped first when full. The
+/// Mega (8 KB of RAM) keeps 8: its main loop moves them to the UART's
+/// ring after every few received bytes and every control period.
+const OUTBOX: usize = if cfg!(target_arch = "avr") { 8 } else { 32 };
 /// Executions waiting to be logged.
 const EXEC_LOG: usize = 16;
 
@@ -125,6 +127,38 @@ impl<T: Copy, const N: usize> Ring<T, N> {
     }
 }
 
+/// A cached answer to an executed command: its ACK, or its DONE once it
+/// finished. Kept apart from [`DeviceMsg`], whose reports would make each
+/// entry four times larger.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Answer {
+    Ack,
+    Done {
+        outcome: Outcome,
+        ticks_left: i32,
+        ticks_right: i32,
+    },
+}
+
+impl Answer {
+    /// The message that answers command `id`.
+    fn msg(self, id: u64) -> DeviceMsg {
+        match self {
+            Answer::Ack => DeviceMsg::Ack { id },
+            Answer::Done {
+                outcome,
+                ticks_left,
+                ticks_right,
+            } => DeviceMsg::Done {
+                id,
+                outcome,
+                ticks_left,
+                ticks_right,
+            },
+        }
+    }
+}
+
 /// The device protocol state machine with its command executor.
 pub struct Device {
     config: DeviceConfig,
@@ -135,7 +169,7 @@ pub struct Device {
     /// When the robot last moved or was given a command.
     last_active_ms: u64,
     newest_id: u64,
-    cache: [(u64, DeviceMsg); ANSWER_CACHE],
+    cache: [(u64, Answer); ANSWER_CACHE],
     cache_next: usize,
     outbox: Ring<DeviceMsg, OUTBOX>,
     executed: Ring<u64, EXEC_LOG>,
@@ -162,7 +196,7 @@ impl Device {
             last_host_ms: 0,
             last_active_ms: 0,
             newest_id: 0,
-            cache: [(0, DeviceMsg::Ack { id: 0 }); ANSWER_CACHE],
+            cache: [(0, Answer::Ack); ANSWER_CACHE],
             cache_next: 0,
             outbox: Ring::new(),
             executed: Ring::new(),
@@ -348,21 +382,19 @@ impl Device {
     fn accept(&mut self, id: u64) {
         self.newest_id = id;
         self.stats.executed += 1;
-        let ack = DeviceMsg::Ack { id };
-        self.cache[self.cache_next] = (id, ack);
+        self.cache[self.cache_next] = (id, Answer::Ack);
         self.cache_next = (self.cache_next + 1) % ANSWER_CACHE;
         // The log holds at most a few entries between polls; a full log
         // means the shell stopped draining it, and the entry is dropped.
         let _ = self.executed.push(id);
-        self.send(ack);
+        self.send(DeviceMsg::Ack { id });
     }
 
     fn finish(&mut self, f: Finished) {
         if f.outcome == Outcome::Obstructed {
             self.obstacle_stop = true;
         }
-        let done = DeviceMsg::Done {
-            id: f.id,
+        let done = Answer::Done {
             outcome: f.outcome,
             ticks_left: f.ticks_left,
             ticks_right: f.ticks_right,
@@ -370,14 +402,14 @@ impl Device {
         if let Some(slot) = self.cache.iter_mut().find(|(i, _)| *i == f.id) {
             slot.1 = done;
         }
-        self.send(done);
+        self.send(done.msg(f.id));
     }
 
     fn cached(&self, id: u64) -> Option<DeviceMsg> {
         self.cache
             .iter()
             .find(|(i, _)| *i == id && id != 0)
-            .map(|(_, m)| *m)
+            .map(|(_, a)| a.msg(id))
     }
 
     fn send(&mut self, msg: DeviceMsg) {

@@ -13,7 +13,7 @@ mod messages;
 
 pub use cobs::{cobs_decode_in_place, cobs_encode, cobs_max_encoded_len};
 pub use codec::{decode_frame, encode_frame, FrameDecoder, FrameError};
-pub use crc::crc32;
+pub use crc::{crc32, crc32_by_nibbles};
 pub use messages::*;
 
 /// Largest payload (before CRC and COBS) of any frame.
