@@ -33,8 +33,12 @@ use crate::discovery;
 use crate::topics::{Topics, OFFLINE, ONLINE};
 use crate::Publication;
 
-/// The pose is published at most this often.
+/// The pose is published at most this often: the first pose to arrive
+/// once this long has passed goes out at once.
 pub const POSE_EVERY: Duration = Duration::from_millis(200);
+/// A pose that arrived too soon goes out this long after its turn came if
+/// no newer one has arrived by then (the robot stopped reporting fast).
+pub const POSE_GRACE: Duration = Duration::from_millis(100);
 /// The mission's state is published at most this often.
 pub const STATE_EVERY: Duration = Duration::from_millis(200);
 /// The map image is published at most this often.
@@ -184,6 +188,8 @@ pub struct Relay {
     services: Option<ServiceTable>,
     link: Option<LinkStats>,
     pose: Option<(Pose, u64)>,
+    /// When the latest pose arrived.
+    pose_at: Option<Instant>,
     map: Option<std::sync::Arc<MapGrid>>,
     map_version: Option<u64>,
     last_state: Option<String>,
@@ -210,6 +216,7 @@ impl Relay {
             services: None,
             link: None,
             pose: None,
+            pose_at: None,
             map: None,
             map_version: None,
             last_state: None,
@@ -298,11 +305,12 @@ impl Relay {
         self.state.dirty = true;
     }
 
-    /// The localizer's pose, with the wall-clock time it arrived
-    /// (milliseconds since the Unix epoch), which the pose message carries
-    /// for a subscriber that measures how late it comes.
-    pub fn pose(&mut self, pose: Pose, unix_ms: u64) {
-        self.pose = Some((pose, unix_ms));
+    /// The localizer's pose, arrived at `now`, and the wall-clock time of
+    /// its arrival (microseconds since the Unix epoch), which the pose
+    /// message carries for a subscriber that measures how late it comes.
+    pub fn pose(&mut self, pose: Pose, now: Instant, unix_us: u64) {
+        self.pose = Some((pose, unix_us));
+        self.pose_at = Some(now);
         self.pose_pace.dirty = true;
         self.state.dirty = true;
     }
@@ -453,14 +461,14 @@ impl Relay {
                 }
             }
         }
-        if self.pose.is_some() && self.pose_pace.take(now, POSE_EVERY) {
-            if let Some((pose, unix_ms)) = self.pose {
+        if self.pose_due(now) && self.pose_pace.take(now, Duration::ZERO) {
+            if let Some((pose, unix_us)) = self.pose {
                 let payload = json!({
                     "x": round(pose.x, 3),
                     "y": round(pose.y, 3),
                     "theta": round(pose.theta, 4),
                     "seq": pose.seq,
-                    "t_ms": unix_ms,
+                    "t_us": unix_us,
                 });
                 out.push(Publication {
                     topic: self.topics.pose.clone(),
@@ -490,6 +498,19 @@ impl Relay {
         out
     }
 
+    /// Whether the pose waiting is to go out now: the first to arrive after
+    /// its turn came goes out on arrival; one that came too soon, once
+    /// [`POSE_GRACE`] has passed since its turn without a newer one.
+    fn pose_due(&self, now: Instant) -> bool {
+        let Some(arrived) = self.pose_at else {
+            return false;
+        };
+        match self.pose_pace.sent_at {
+            None => true,
+            Some(sent) => arrived >= sent + POSE_EVERY || now >= sent + POSE_EVERY + POSE_GRACE,
+        }
+    }
+
     /// How long until something waiting is due, if anything waits.
     pub fn next_deadline(&self, now: Instant) -> Option<Duration> {
         if !self.connected {
@@ -497,7 +518,8 @@ impl Relay {
         }
         [
             self.mission.and(self.state.due_at(STATE_EVERY)),
-            self.pose.and(self.pose_pace.due_at(POSE_EVERY)),
+            self.pose
+                .and(self.pose_pace.due_at(POSE_EVERY + POSE_GRACE)),
             self.map.as_ref().and(self.map_pace.due_at(MAP_EVERY)),
             self.counters_pace.due_at(COUNTERS_EVERY),
         ]
@@ -766,6 +788,39 @@ mod tests {
     }
 
     #[test]
+    fn the_first_pose_after_its_turn_goes_out_on_arrival() {
+        let (mut r, t0) = relay();
+        let pose = |seq| Pose {
+            seq,
+            ..Pose::default()
+        };
+        let is_pose = |out: &[Publication]| out.iter().any(|p| p.topic == "tankerino/m/pose");
+        r.pose(pose(1), t0, 0);
+        assert!(is_pose(&r.due(t0)), "the first goes out at once");
+        // Too soon: held, and the timer waits past its turn for a newer one.
+        let t1 = t0 + Duration::from_millis(150);
+        r.pose(pose(2), t1, 0);
+        assert!(!is_pose(&r.due(t1)));
+        assert_eq!(
+            r.next_deadline(t1),
+            Some(POSE_EVERY + POSE_GRACE - Duration::from_millis(150))
+        );
+        // Its turn came: the next arrival goes out at once, the newest.
+        let t2 = t0 + Duration::from_millis(210);
+        assert!(!is_pose(&r.due(t2)));
+        r.pose(pose(3), t2, 0);
+        let out = r.due(t2);
+        let p = out.iter().find(|p| p.topic == "tankerino/m/pose").unwrap();
+        let v: serde_json::Value = serde_json::from_slice(&p.payload).unwrap();
+        assert_eq!(v["seq"], 3);
+        // A held pose with no newer one goes out after the grace.
+        let t3 = t2 + Duration::from_millis(50);
+        r.pose(pose(4), t3, 0);
+        assert!(!is_pose(&r.due(t3)));
+        assert!(is_pose(&r.due(t2 + POSE_EVERY + POSE_GRACE)));
+    }
+
+    #[test]
     fn the_pose_carries_its_arrival_time_and_sigma() {
         let (mut r, t0) = relay();
         let mut pose = Pose {
@@ -776,11 +831,11 @@ mod tests {
         pose.covariance[0] = 0.04;
         pose.covariance[4] = 0.01;
         assert!((position_sigma(&pose) - 0.2).abs() < 1e-12);
-        r.pose(pose, 1_700_000_000_123);
+        r.pose(pose, t0, 1_700_000_000_123_456);
         let out = r.due(t0);
         let p = out.iter().find(|p| p.topic == "tankerino/m/pose").unwrap();
         let v: serde_json::Value = serde_json::from_slice(&p.payload).unwrap();
         assert_eq!(v["x"], 1.235);
-        assert_eq!(v["t_ms"], 1_700_000_000_123u64);
+        assert_eq!(v["t_us"], 1_700_000_000_123_456u64);
     }
 }

@@ -52,11 +52,12 @@ impl Inputs {
     /// Feeds the relay what is waiting; true when a subscription still
     /// holds samples after [`MAX_DRAIN`].
     fn take(&self, relay: &mut Relay) -> bool {
-        let unix_ms = SystemTime::now()
+        let now = Instant::now();
+        let unix_us = SystemTime::now()
             .duration_since(UNIX_EPOCH)
-            .map_or(0, |d| d.as_millis() as u64);
+            .map_or(0, |d| d.as_micros() as u64);
         let mut more = false;
-        more |= drain(&self.pose, |p| relay.pose(p, unix_ms));
+        more |= drain(&self.pose, |p| relay.pose(p, now, unix_us));
         more |= drain(&self.mission, |m| relay.mission(m));
         more |= drain(&self.link, |l| relay.link(l));
         more |= drain(&self.services, |s| relay.services(s));

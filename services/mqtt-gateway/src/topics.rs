@@ -4,7 +4,7 @@
 //! tankerino/ID/availability     online | offline (retained; the last will)
 //! tankerino/ID/activity         mowing | paused | error (retained)
 //! tankerino/ID/state            the mission as JSON (retained)
-//! tankerino/ID/pose             x, y, theta as JSON (retained)
+//! tankerino/ID/pose             x, y, theta, seq, t_us as JSON (retained)
 //! tankerino/ID/map              the live map, PNG (retained)
 //! tankerino/ID/gateway          the gateway's command counters, JSON (retained)
 //! tankerino/ID/command          in: start_mowing | pause | dock
