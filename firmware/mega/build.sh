@@ -1,0 +1,44 @@
+#!/usr/bin/env bash
+# Builds the ATmega2560 firmware (tankerino-mega) with Debian's rustc-web
+# toolchain (Rust 1.96 with the avr-none target; core built from
+# rust-web-src under RUSTC_BOOTSTRAP=1) and avr-gcc as the linker.
+# Installs what it needs with apt-get when missing (as root), prints the
+# flash size and static RAM (avr-size), and prints the ELF's path as its
+# last line.
+set -euo pipefail
+here="$(cd "$(dirname "$0")" && pwd)"
+
+packages=(rustc-web cargo-web rust-web-src gcc-avr avr-libc binutils-avr)
+missing=()
+for p in "${packages[@]}"; do
+    dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q 'install ok installed' || missing+=("$p")
+done
+if ((${#missing[@]})); then
+    echo "installing ${missing[*]}" >&2
+    if [ "$(id -u)" != 0 ]; then
+        echo "build.sh: ${missing[*]} missing; run as root or install them with apt-get" >&2
+        exit 1
+    fi
+    export DEBIAN_FRONTEND=noninteractive
+    apt-get update -qq >&2
+    apt-get install -y -qq "${missing[@]}" >/dev/null
+fi
+
+# Debian's toolchain, not rustup's proxies (the host's 1.95 has no AVR
+# target): rustc-web and cargo-web install /usr/bin/rustc and /usr/bin/cargo.
+export RUSTC=/usr/bin/rustc
+export RUSTDOC=/usr/bin/rustdoc
+export RUSTC_BOOTSTRAP=1
+export PATH="/usr/bin:$PATH"
+unset RUSTUP_TOOLCHAIN
+cd "$here"
+nice -n 10 /usr/bin/cargo build --release --locked --target avr-none -Zbuild-std=core >&2
+
+elf="$here/target/avr-none/release/tankerino-mega.elf"
+read -r text data bss _ < <(avr-size "$elf" | tail -n 1)
+flash=$((text + data))
+ram=$((data + bss))
+echo "flash: $flash bytes of 262144 (text $text + data $data)" >&2
+echo "static RAM: $ram bytes of 8192 (data $data + bss $bss)" >&2
+avr-size "$elf" >&2
+echo "$elf"

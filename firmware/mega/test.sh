@@ -1,0 +1,46 @@
+#!/usr/bin/env bash
+# Runs the tests of the ATmega2560 firmware binary in the emulated Mega
+# (simavr through the avr-tester crate, firmware/mega/emulator-tests):
+# builds the binary with build.sh, installs what the simavr crates need
+# when missing (as root), runs the tests on the host's toolchain and
+# prints the figures they measured. Exits 0 when they all pass.
+set -euo pipefail
+here="$(cd "$(dirname "$0")" && pwd)"
+
+elf="$("$here/build.sh" | tail -n 1)"
+[ -f "$elf" ] || { echo "test.sh: build.sh gave no ELF ($elf)" >&2; exit 1; }
+
+packages=(simavr libelf-dev libzstd-dev zlib1g-dev libclang-dev pkg-config)
+missing=()
+for p in "${packages[@]}"; do
+    dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q 'install ok installed' || missing+=("$p")
+done
+if ((${#missing[@]})); then
+    echo "installing ${missing[*]}" >&2
+    if [ "$(id -u)" != 0 ]; then
+        echo "test.sh: ${missing[*]} missing; run as root or install them with apt-get" >&2
+        exit 1
+    fi
+    export DEBIAN_FRONTEND=noninteractive
+    apt-get update -qq >&2
+    apt-get install -y -qq "${missing[@]}" >/dev/null
+fi
+
+# The host's toolchain (rustup's), not the AVR build's.
+unset RUSTC RUSTDOC RUSTC_BOOTSTRAP
+export TANKERINO_MEGA_ELF="$elf"
+cd "$here/emulator-tests"
+log="$(mktemp)"
+trap 'rm -f "$log"' EXIT
+status=0
+nice -n 10 cargo test --release --locked -- --test-threads=2 --nocapture 2>&1 | tee "$log" >&2 || status=$?
+
+echo "== the Mega in the emulator: $elf" >&2
+grep -E '^(ack round trip|deadman|ultrasonic|faults|epoch heard)' "$log" >&2 || true
+peak="$(grep -oE 'stack peak [0-9]+' "$log" | awk '{print $3}' | sort -n | tail -n 1)"
+statics="$(grep -oE 'static [0-9]+ B' "$log" | head -n 1 | awk '{print $2}')"
+if [ -n "$peak" ] && [ -n "$statics" ]; then
+    echo "RAM: static $statics B + measured stack peak $peak B = $((statics + peak)) B of 8192 B (budget 6144 B)" >&2
+fi
+grep -E '^test result:' "$log" >&2 || true
+exit "$status"
