@@ -22,7 +22,7 @@ use avr_tester::AvrTester;
 use tankerino_firmware::link::{
     encode_frame, Command, DeviceFrame, FrameDecoder, HostFrame, MAX_FRAME,
 };
-use tankerino_model::line_faults::{FaultyLine, LineFaults};
+use tankerino_model::line_faults::{FaultyLine, LineFaults, LineStats};
 use tankerino_serial_gateway::host::{HostConfig, HostEvent, HostLink};
 
 /// The Mega's clock, Hz.
@@ -446,6 +446,11 @@ impl Gateway {
             out.push(ev);
         }
         out
+    }
+
+    /// What the faulty line did each way: to the board, to the host.
+    pub fn line_stats(&self) -> (LineStats, LineStats) {
+        (self.to_board.stats(), self.to_host.stats())
     }
 
     /// Steps until `done` says so for an event, at most `max_ms`; the time
