@@ -285,3 +285,28 @@ fn bad_mqtt_settings_are_refused_before_the_mission_starts() {
         );
     }
 }
+
+#[test]
+fn the_gateway_connects_over_tls_trusting_the_owners_ca() {
+    let broker = Broker::start_with_tls(&["tls"]);
+    let s = Scratch::new("mqtttls");
+    let ca = broker.ca_file();
+    let url = broker.tls_url("tls");
+    let sim = s.spawn_sim(&[
+        "--manual",
+        "--max-sim-minutes",
+        "120",
+        "--mqtt",
+        &url,
+        "--mqtt-ca",
+        ca.to_str().unwrap(),
+        "--mower-id",
+        "tls",
+    ]);
+    // Home Assistant listens on the plain listener of the same broker.
+    let ha = broker.client(HA_USER, HA_PASSWORD, &["homeassistant/#", "tankerino/#"]);
+    discovery(&ha, "tls");
+    ha.wait_payload("tankerino/tls/availability", "online", SOON);
+    ha.wait_payload("tankerino/tls/activity", "paused", SOON);
+    stop(&s, sim);
+}

@@ -23,6 +23,9 @@ pub const HA_PASSWORD: &str = "ha-secret";
 pub struct Broker {
     /// The loopback port it listens on.
     pub port: u16,
+    /// With TLS, the port of its TLS listener (a certificate for
+    /// `localhost` signed by the CA in [`Broker::ca_file`]).
+    pub tls_port: Option<u16>,
     dir: tempfile::TempDir,
     child: Option<Child>,
 }
@@ -31,6 +34,16 @@ impl Broker {
     /// Starts mosquitto with a user for each of `mowers` (the password is
     /// the user's name followed by `-pw`) and [`HA_USER`].
     pub fn start(mowers: &[&str]) -> Self {
+        Self::start_with(mowers, false)
+    }
+
+    /// As [`Broker::start`], with a second listener, TLS, whose
+    /// certificate a CA of the test's own signs (made by `openssl`).
+    pub fn start_with_tls(mowers: &[&str]) -> Self {
+        Self::start_with(mowers, true)
+    }
+
+    fn start_with(mowers: &[&str], tls: bool) -> Self {
         let dir = tempfile::Builder::new()
             .prefix("tankerino-mosquitto")
             .tempdir()
@@ -67,18 +80,27 @@ impl Broker {
         )
         .unwrap();
         let port = free_port();
-        std::fs::write(
-            path("mosquitto.conf"),
-            format!(
-                "listener {port} 127.0.0.1\nallow_anonymous false\npassword_file {}\nacl_file {}\npersistence false\n",
-                passwd.display(),
-                path("acl").display()
-            ),
-        )
-        .unwrap();
+        let mut conf = format!(
+            "per_listener_settings false\nallow_anonymous false\npassword_file {}\nacl_file {}\npersistence false\nlistener {port} 127.0.0.1\n",
+            passwd.display(),
+            path("acl").display()
+        );
+        let tls_port = tls.then(|| {
+            make_certificates(dir.path());
+            let tls_port = free_port();
+            conf.push_str(&format!(
+                "listener {tls_port} 127.0.0.1\ncafile {}\ncertfile {}\nkeyfile {}\n",
+                path("ca.pem").display(),
+                path("server.pem").display(),
+                path("server.key").display()
+            ));
+            tls_port
+        });
+        std::fs::write(path("mosquitto.conf"), conf).unwrap();
         readable_by_mosquitto(dir.path());
         let mut broker = Self {
             port,
+            tls_port,
             dir,
             child: None,
         };
@@ -89,6 +111,17 @@ impl Broker {
     /// The URL a mower connects with.
     pub fn url(&self, mower: &str) -> String {
         format!("mqtt://{mower}:{}@127.0.0.1:{}", password(mower), self.port)
+    }
+
+    /// The TLS URL a mower connects with (the broker started with TLS).
+    pub fn tls_url(&self, mower: &str) -> String {
+        let port = self.tls_port.expect("the broker was started with TLS");
+        format!("mqtts://{mower}:{}@localhost:{port}", password(mower))
+    }
+
+    /// The CA that signed the TLS listener's certificate.
+    pub fn ca_file(&self) -> PathBuf {
+        self.dir.path().join("ca.pem")
     }
 
     /// Kills the broker (SIGKILL) and starts it again on the same port;
@@ -114,13 +147,15 @@ impl Broker {
             .expect("mosquitto starts (Debian package mosquitto)");
         self.child = Some(child);
         let deadline = Instant::now() + Duration::from_secs(20);
-        while TcpStream::connect(("127.0.0.1", self.port)).is_err() {
-            assert!(
-                Instant::now() < deadline,
-                "mosquitto did not listen: {}",
-                self.log()
-            );
-            std::thread::sleep(Duration::from_millis(20));
+        for port in [Some(self.port), self.tls_port].into_iter().flatten() {
+            while TcpStream::connect(("127.0.0.1", port)).is_err() {
+                assert!(
+                    Instant::now() < deadline,
+                    "mosquitto did not listen: {}",
+                    self.log()
+                );
+                std::thread::sleep(Duration::from_millis(20));
+            }
         }
     }
 
@@ -161,12 +196,85 @@ pub fn free_port() -> u16 {
         .expect("a free port")
 }
 
+/// A CA and a server certificate for `localhost` and 127.0.0.1 that it
+/// signs, in `dir` (`ca.pem`, `server.pem`, `server.key`), by `openssl`.
+fn make_certificates(dir: &Path) {
+    let run = |args: &[&str]| {
+        let out = Command::new("openssl")
+            .args(args)
+            .current_dir(dir)
+            .output()
+            .expect("openssl runs (Debian package openssl)");
+        assert!(out.status.success(), "openssl {args:?}: {out:?}");
+    };
+    let ec = [
+        "-newkey",
+        "ec",
+        "-pkeyopt",
+        "ec_paramgen_curve:prime256v1",
+        "-nodes",
+    ];
+    let ca = [
+        "-keyout",
+        "ca.key",
+        "-out",
+        "ca.pem",
+        "-days",
+        "2",
+        "-subj",
+        "/CN=Tankerino test CA",
+        "-addext",
+        "basicConstraints=critical,CA:TRUE",
+        "-addext",
+        "keyUsage=critical,keyCertSign,cRLSign",
+    ];
+    run(&[&["req", "-x509"][..], &ec, &ca].concat());
+    let csr = [
+        "-keyout",
+        "server.key",
+        "-out",
+        "server.csr",
+        "-subj",
+        "/CN=localhost",
+    ];
+    run(&[&["req"][..], &ec, &csr].concat());
+    std::fs::write(
+        dir.join("server.ext"),
+        "subjectAltName=DNS:localhost,IP:127.0.0.1\nbasicConstraints=CA:FALSE\nkeyUsage=digitalSignature,keyEncipherment\nextendedKeyUsage=serverAuth\n",
+    )
+    .unwrap();
+    run(&[
+        "x509",
+        "-req",
+        "-in",
+        "server.csr",
+        "-CA",
+        "ca.pem",
+        "-CAkey",
+        "ca.key",
+        "-CAcreateserial",
+        "-out",
+        "server.pem",
+        "-days",
+        "2",
+        "-extfile",
+        "server.ext",
+    ]);
+}
+
 /// Started as root, mosquitto drops to its own user, which must reach the
-/// folder and read the password file and the ACL.
+/// folder and read the password file, the ACL and the TLS files.
 fn readable_by_mosquitto(dir: &Path) {
     use std::os::unix::fs::PermissionsExt;
     let _ = std::fs::set_permissions(dir, std::fs::Permissions::from_mode(0o755));
-    for f in ["passwd", "acl", "mosquitto.conf"] {
+    for f in [
+        "passwd",
+        "acl",
+        "mosquitto.conf",
+        "ca.pem",
+        "server.pem",
+        "server.key",
+    ] {
         let _ = std::fs::set_permissions(dir.join(f), std::fs::Permissions::from_mode(0o644));
     }
 }
