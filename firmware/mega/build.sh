@@ -35,6 +35,8 @@ cd "$here"
 nice -n 10 /usr/bin/cargo build --release --locked --target avr-none -Zbuild-std=core >&2
 
 elf="$here/target/avr-none/release/tankerino-mega.elf"
+# The Intel HEX image avrdude flashes (deploy/README.md), beside the ELF.
+avr-objcopy -O ihex -R .eeprom "$elf" "${elf%.elf}.hex"
 read -r text data bss _ < <(avr-size "$elf" | tail -n 1)
 flash=$((text + data))
 ram=$((data + bss))
