@@ -70,15 +70,16 @@ fn main() -> ! {
     let mut rx = [0u8; 16];
     let mut next_tick: u64 = 0;
     let mut next_diag: u64 = DIAG_PERIOD_MS;
-    let mut fed: u64 = 0;
+    let mut fed: u32 = 0;
     loop {
         let now = clock.now();
         let n = uart::read(&mut rx);
         if n > 0 {
             device.handle_bytes(&rx[..n], now, &mut board);
-            let last = device.last_host_frame_ms();
-            if last != fed {
-                fed = last;
+            // A valid frame among them feeds the motors' guard.
+            let frames = device.stats().frames;
+            if frames != fed {
+                fed = frames;
                 clock::feed_guard();
             }
             out.flush(&mut device);
@@ -96,6 +97,10 @@ fn main() -> ! {
         if now >= next_diag {
             next_diag = now + DIAG_PERIOD_MS;
             diag::report_stack(stack::high_water());
+            let dropped = uart::rx_dropped();
+            if dropped != 0 {
+                diag::report_rx_dropped(dropped);
+            }
         }
     }
 }

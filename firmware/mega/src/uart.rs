@@ -129,8 +129,7 @@ pub fn write_all(bytes: &[u8]) -> bool {
     true
 }
 
-/// Bytes dropped because the receive ring was full.
-#[allow(dead_code)]
+/// Bytes dropped because the receive ring was full, since boot (wraps).
 pub fn rx_dropped() -> u16 {
     interrupt::free(|cs| RX_DROPPED.borrow(cs).get())
 }

@@ -307,9 +307,21 @@ impl Mega {
             .find_map(|n| n.trim().parse().ok())
     }
 
+    /// Bytes the board's receive ring dropped since boot (its last
+    /// `rxdrop N`, 0 when it said none).
+    pub fn rx_dropped(&mut self) -> u32 {
+        self.collect_diag();
+        self.diag
+            .lines()
+            .rev()
+            .filter_map(|l| l.strip_prefix("rxdrop "))
+            .find_map(|n| n.trim().parse().ok())
+            .unwrap_or(0)
+    }
+
     /// Runs a second more for a fresh high-water mark, checks static RAM
-    /// plus the stack's peak against [`RAM_BUDGET`], prints the figures
-    /// and returns the peak.
+    /// plus the stack's peak against [`RAM_BUDGET`] and that the receive
+    /// ring dropped nothing, prints the figures and returns the peak.
     pub fn check_ram(&mut self, test: &str) -> u32 {
         self.run_ms(1_100);
         let peak = self.stack_peak().expect("the board reports its stack");
@@ -322,6 +334,8 @@ impl Mega {
             statics + peak < RAM_BUDGET,
             "static RAM {statics} B + stack peak {peak} B is not under {RAM_BUDGET} B"
         );
+        // The main loop kept up with the line: no byte was lost on the way in.
+        assert_eq!(self.rx_dropped(), 0, "the receive ring overflowed");
         peak
     }
 }
