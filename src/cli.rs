@@ -59,6 +59,15 @@ pub enum Noise {
     Realistic,
 }
 
+/// How the serial link times its retransmissions and heartbeats.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum LinkTiming {
+    /// From the round trips and the loss the link measures.
+    Measured,
+    /// Fixed: the first retransmission after 150 ms, a heartbeat every 100 ms.
+    Fixed,
+}
+
 /// `tankerino sim`.
 #[derive(Args, Debug, Clone)]
 pub struct SimArgs {
@@ -123,6 +132,11 @@ pub struct SimArgs {
     /// Mower cutting width in metres.
     #[arg(long)]
     pub cut_width: Option<f64>,
+    /// The serial link's retransmission timeout and heartbeat period:
+    /// `measured` (from the round trips and the loss the link measures) or
+    /// `fixed` (150 ms and 100 ms, the baseline for benchmarks).
+    #[arg(long, value_enum, default_value_t = LinkTiming::Measured)]
+    pub link_timing: LinkTiming,
     /// Connect the MQTT gateway to this broker,
     /// `mqtt://USER:PASSWORD@HOST:PORT` (`mqtts://` for TLS): Home
     /// Assistant discovery, the mower's state and its commands.

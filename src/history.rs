@@ -11,8 +11,13 @@ pub struct History {
     pub requested: u64,
     /// Requested commands the planner heard a final state for.
     pub resolved: u64,
-    /// Requested commands with no final state heard: lost.
+    /// Requested commands with no final state heard while the mission
+    /// went on (a command requested after it has a final state): lost.
     pub lost: u64,
+    /// Requested commands with no final state when the mission was cut
+    /// off: no command requested after them ended either, so they were
+    /// still in flight, not lost.
+    pub in_flight_at_end: u64,
     /// Commands reported done.
     pub done: u64,
     /// Commands reported done that the firmware never executed.
@@ -35,13 +40,17 @@ pub fn check(
     indeterminate_code: u8,
 ) -> History {
     let mut requested = HashSet::new();
+    // Each ID's place in the order of first requests.
+    let mut order: HashMap<u64, usize> = HashMap::new();
     let mut finals: HashMap<u64, u8> = HashMap::new();
     for line in commands_log.lines() {
         let f: Vec<&str> = line.split_whitespace().collect();
         match f.as_slice() {
             ["req", id, _, _] => {
                 if let Ok(id) = id.parse::<u64>() {
-                    requested.insert(id);
+                    if requested.insert(id) {
+                        order.insert(id, order.len());
+                    }
                 }
             }
             ["fin", id, state] => {
@@ -69,6 +78,12 @@ pub fn check(
         executed_twice: executed.values().filter(|&&n| n > 1).count() as u64,
         ..Default::default()
     };
+    // The latest request, in request order, that has a final state.
+    let last_resolved = requested
+        .iter()
+        .filter(|id| finals.contains_key(id))
+        .filter_map(|id| order.get(id).copied())
+        .max();
     for id in &requested {
         match finals.get(id) {
             Some(&s) => {
@@ -82,7 +97,8 @@ pub fn check(
                     h.indeterminate += 1;
                 }
             }
-            None => h.lost += 1,
+            None if last_resolved.is_some_and(|last| order[id] < last) => h.lost += 1,
+            None => h.in_flight_at_end += 1,
         }
     }
     h
@@ -99,11 +115,24 @@ mod tests {
         let h = check(cmds, execs, 3, 4);
         assert_eq!(h.requested, 4);
         assert_eq!(h.resolved, 2);
-        assert_eq!(h.lost, 2);
+        // 2 went unanswered while 3 ended; 4 was still in flight.
+        assert_eq!(h.lost, 1);
+        assert_eq!(h.in_flight_at_end, 1);
         assert_eq!(h.done, 1);
         assert_eq!(h.indeterminate, 1);
         assert_eq!(h.executed_twice, 1);
         assert_eq!(h.executions, 4);
         assert_eq!(h.done_not_executed, 0);
+    }
+
+    #[test]
+    fn requests_after_the_last_answer_were_in_flight_not_lost() {
+        // 5 and 6 were asked for again (the same ID twice) and never ended.
+        let cmds = "req 5 1 400\nfin 5 3\nreq 6 1 100\nreq 7 7 1\nreq 6 1 100\n";
+        let h = check(cmds, "", 3, 4);
+        assert_eq!((h.requested, h.lost, h.in_flight_at_end), (3, 0, 2));
+        // Nothing ended at all: nothing can be called lost.
+        let h = check("req 1 1 1\nreq 2 1 1\n", "", 3, 4);
+        assert_eq!((h.lost, h.in_flight_at_end), (0, 2));
     }
 }

@@ -10,7 +10,8 @@ pub fn summary(report: &Report) -> String {
          coverage {:.1}% ({} of {} cells), explored {:.1}%\n  \
          path {:.1} m, {} turns; collisions {}, outside-area cells {}\n  \
          localization rms {:.3} m, max {:.3} m\n  \
-         link: {} commands, {} sent, {} received, {} acks, {} naks, {} retransmits, {} lost, {} executed twice\n  \
+         pace: {:.3} m/s cruise, time {:.2} x path / cruise, {:.1} m2 mowed an hour\n  \
+         link: {} commands, {} sent, {} received, {} acks, {} naks, {} retransmits, {} lost, {} in flight at the end, {} executed twice, {} dead-man trips\n  \
          supervisor: {} kills injected, {} restarts",
         if report.completed { "completed" } else { "NOT completed" },
         report.map,
@@ -29,6 +30,9 @@ pub fn summary(report: &Report) -> String {
         report.safety.outside_area_cells,
         report.localization.rms_error_m,
         report.localization.max_error_m,
+        report.throughput.cruise_mps,
+        report.throughput.time_ratio,
+        report.throughput.area_m2_per_h,
         report.link.commands,
         report.link.sent,
         report.link.received,
@@ -36,7 +40,9 @@ pub fn summary(report: &Report) -> String {
         report.link.naks,
         report.link.retransmits,
         report.link.lost,
+        report.link.in_flight_at_end,
         report.link.executed_twice,
+        report.link.deadman_trips,
         report.supervisor.kills_injected,
         report.supervisor.restarts.values().sum::<u64>(),
     )

@@ -213,6 +213,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         mode: "arduino".into(),
         safety_guard: false,
         zones: Vec::new(),
+        fixed_link_timing: false,
         mqtt: robot.mqtt.as_ref().map(|m| MqttConfig {
             url: m.url.clone(),
             mower_id: m.mower_id.clone(),

@@ -22,13 +22,13 @@ use tankerino_ipc_types::{
 use tankerino_map::{load_map, LoadLimits};
 use tankerino_report::{
     Coverage, Link, Localization, PathStats, Report, ReportData, Safety, SupervisorStats,
-    ZoneSummary, REPORT_FILE,
+    Throughput, ZoneSummary, REPORT_FILE,
 };
 use tankerino_supervisor::{
     ChildSpec, Deadlines, RestartPolicy, RestartType, Strategy, Supervisor,
 };
 
-use crate::cli::{Noise, SimArgs};
+use crate::cli::{LinkTiming, Noise, SimArgs};
 use crate::history;
 use crate::kill::{KillSchedule, KillSpec};
 use crate::report::summary;
@@ -237,6 +237,7 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
         mode: "simulation".into(),
         safety_guard: args.safety_guard,
         zones: args.zones.clone(),
+        fixed_link_timing: args.link_timing == LinkTiming::Fixed,
         mqtt: args.mqtt.as_ref().map(|url| MqttConfig {
             url: url.clone(),
             mower_id: args.mower_id.clone(),
@@ -545,6 +546,7 @@ fn build_report(
             })
             .collect()
     });
+    let sim_time_s = truth.sim_time_ms as f64 / 1000.0;
     Report {
         map: cfg.map.clone(),
         planner: cfg.planner.clone(),
@@ -583,6 +585,7 @@ fn build_report(
             retransmits: link.retransmits,
             duplicates_suppressed: u64::from(truth.duplicates_suppressed),
             lost: h.lost,
+            in_flight_at_end: h.in_flight_at_end,
             indeterminate: h.indeterminate,
             executed_twice: h.executed_twice,
             done_not_executed: h.done_not_executed,
@@ -595,7 +598,31 @@ fn build_report(
             deadman_latency_max_ms: truth.deadman_latency_max_ms,
         },
         supervisor: supervisor.clone(),
+        throughput: throughput(sim_time_s, truth.path_length_m, truth.mowed_m2),
         zones,
+    }
+}
+
+/// The mission's pace against the simulated robot's cruise speed (a
+/// straight at the firmware's cruise duty), and the area it mowed an hour.
+fn throughput(sim_time_s: f64, path_length_m: f64, mowed_m2: f64) -> Throughput {
+    let cruise_mps = tankerino_simulator::robot::Chassis::thesis(0.0)
+        .cruise_mps(&tankerino_firmware::hal::RobotParams::THESIS);
+    let round = |v: f64, f: f64| (v * f).round() / f;
+    let time_ratio = if path_length_m > 0.0 {
+        sim_time_s / (path_length_m / cruise_mps)
+    } else {
+        0.0
+    };
+    let area_m2_per_h = if sim_time_s > 0.0 {
+        mowed_m2 / (sim_time_s / 3600.0)
+    } else {
+        0.0
+    };
+    Throughput {
+        cruise_mps: round(cruise_mps, 1e4),
+        time_ratio: round(time_ratio, 1e3),
+        area_m2_per_h: round(area_m2_per_h, 10.0),
     }
 }
 

@@ -92,6 +92,11 @@ pub struct MissionConfig {
     /// Of a garden, the zones to mow, in this order; empty mows them all.
     #[serde(default)]
     pub zones: Vec<String>,
+    /// Whether the serial gateway keeps the fixed retransmission timeout
+    /// and heartbeat period instead of pacing them by what it measures
+    /// (the baseline of the throughput benchmark).
+    #[serde(default)]
+    pub fixed_link_timing: bool,
     /// The MQTT gateway's broker and mower ID; no MQTT gateway runs
     /// without it.
     #[serde(default)]
@@ -377,6 +382,7 @@ mod tests {
             mode: "simulation".into(),
             safety_guard: true,
             zones: Vec::new(),
+            fixed_link_timing: false,
             mqtt: None,
         };
         c.save().unwrap();

@@ -637,6 +637,8 @@ pub struct GroundTruth {
     pub deadman_latency_max_ms: u64,
     /// Frames the fault injector dropped, corrupted, duplicated, reordered or split.
     pub faults_injected: u64,
+    /// The mowed cells' area, square metres.
+    pub mowed_m2: f64,
     /// On a garden: path length driven with part of the disk over a no-go
     /// area, metres.
     pub no_go_violation_m: f64,

@@ -28,5 +28,5 @@ pub mod schema;
 pub use page::{report_html, ReportData};
 pub use schema::{
     Coverage, Link, Localization, PathStats, ReadError, Report, Safety, SupervisorStats,
-    ZoneSummary, REPORT_FILE,
+    Throughput, ZoneSummary, REPORT_FILE,
 };

@@ -66,10 +66,28 @@ pub struct Report {
     pub link: Link,
     /// Supervision.
     pub supervisor: SupervisorStats,
+    /// How fast the mission went against how fast the robot drives.
+    #[serde(default)]
+    pub throughput: Throughput,
     /// On a garden: each zone's figures from the mowed ground truth, in
     /// the garden's order.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub zones: Vec<ZoneSummary>,
+}
+
+/// How fast the mission went (CONTRACT.md's `throughput`).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Throughput {
+    /// The robot's ground speed on a straight at cruise duty, m/s.
+    #[serde(default)]
+    pub cruise_mps: f64,
+    /// `sim_time_s` over (`path.length_m` / `cruise_mps`): 1 would be a
+    /// mission that never slowed, stopped or turned on the spot.
+    #[serde(default)]
+    pub time_ratio: f64,
+    /// Lawn mowed per simulated hour, square metres.
+    #[serde(default)]
+    pub area_m2_per_h: f64,
 }
 
 /// One zone of a garden mission, as CONTRACT.md's `zones` list has it.
@@ -153,8 +171,13 @@ pub struct Link {
     pub retransmits: u64,
     /// Duplicates the firmware answered from its cache without running them.
     pub duplicates_suppressed: u64,
-    /// Requested commands whose end the planner never heard.
+    /// Requested commands whose end the planner never heard while the
+    /// mission went on.
     pub lost: u64,
+    /// Requested commands still without an end when the mission was cut
+    /// off (none requested after them ended either).
+    #[serde(default)]
+    pub in_flight_at_end: u64,
     /// Commands made indeterminate by a board reset.
     pub indeterminate: u64,
     /// Command IDs the firmware executed more than once.
@@ -290,6 +313,7 @@ mod tests {
                 retransmits: 12,
                 duplicates_suppressed: 4,
                 lost: 0,
+                in_flight_at_end: 1,
                 indeterminate: 1,
                 executed_twice: 0,
                 done_not_executed: 0,
@@ -313,6 +337,11 @@ mod tests {
                 replayed: 2,
                 hung_killed: 0,
                 safe_stopped: false,
+            },
+            throughput: Throughput {
+                cruise_mps: 0.235,
+                time_ratio: 1.42,
+                area_m2_per_h: 96.5,
             },
             zones: vec![ZoneSummary {
                 name: "front".into(),
@@ -372,10 +401,15 @@ mod tests {
                     "lost",
                     "indeterminate",
                     "executed_twice",
+                    "in_flight_at_end",
                     "deadman_trips",
                 ][..],
             ),
             ("supervisor", &["kills_injected", "restarts"][..]),
+            (
+                "throughput",
+                &["cruise_mps", "time_ratio", "area_m2_per_h"][..],
+            ),
         ] {
             for field in fields {
                 assert!(value[section].get(field).is_some(), "{section}.{field}");

@@ -523,6 +523,7 @@ mod tests {
             mode: "simulation".into(),
             safety_guard: false,
             zones: Vec::new(),
+            fixed_link_timing: false,
             mqtt: None,
         };
         std::fs::create_dir_all(cfg.state_dir()).unwrap();

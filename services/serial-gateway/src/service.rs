@@ -292,7 +292,10 @@ impl Gateway {
     /// its record opened.
     fn open(cfg: &MissionConfig, port: serialport::TTYPort, out: Outputs) -> anyhow::Result<Self> {
         let params = RobotParams::THESIS;
-        let mut link = HostLink::new(HostConfig::default());
+        let mut link = HostLink::new(HostConfig {
+            measured: !cfg.fixed_link_timing,
+            ..HostConfig::default()
+        });
         // What an earlier gateway sent, and where: it is never sent to a board
         // that has reset since (see `HostLink::remember`).
         let sent_path = cfg.state_file(SENT_FILE);

@@ -29,6 +29,12 @@ impl Chassis {
             body_radius,
         }
     }
+
+    /// The ground speed on a straight at the firmware's cruise duty, m/s:
+    /// the speed a mission would keep if it never slowed or stopped.
+    pub fn cruise_mps(&self, params: &tankerino_firmware::hal::RobotParams) -> f64 {
+        f64::from(params.cruise_duty) / 255.0 * self.max_wheel_speed
+    }
 }
 
 /// Contact tolerance: the body touches an obstacle when its centre is this

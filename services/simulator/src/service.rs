@@ -267,6 +267,7 @@ impl<'w> Robot<'w> {
             theta: self.board.state.theta,
             reachable_cells: truth.reachable_count(),
             mowed_cells: truth.mowed_count(),
+            mowed_m2: truth.mowed_m2(),
             collisions: truth.collisions,
             outside_area_cells: truth.outside_count(),
             path_length_m: truth.path_length_m,

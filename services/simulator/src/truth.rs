@@ -277,6 +277,11 @@ impl Truth {
         self.mowed_count
     }
 
+    /// The mowed cells' area, square metres.
+    pub fn mowed_m2(&self) -> f64 {
+        f64::from(self.mowed_count) * self.map.resolution() * self.map.resolution()
+    }
+
     /// What was mowed, as a map on the mission's grid: reachable cells the
     /// cutting disk went over are free, reachable cells it missed unknown,
     /// cells the disk cannot reach occupied (written as a PNG in

@@ -10,7 +10,11 @@
 //! scan at a time; a blade command waits its turn too, so it keeps its
 //! place between the moves); a stop is sent at once. An unanswered command is sent again with
 //! the same ID after a timeout that doubles up to a cap, a bounded number
-//! of times. After the ACK the gateway waits for DONE; when a report shows
+//! of times. The first timeout comes from the round trips measured
+//! ([`pace`]: RFC 6298's smoothed round trip and its variation, no sample
+//! from a retransmitted command), and the heartbeats come faster when the
+//! board's reports show a lossy line, so that the dead-man switch does not
+//! trip while the line still carries frames. After the ACK the gateway waits for DONE; when a report shows
 //! the firmware idle with no DONE seen, or after a long timeout, it asks
 //! again with the same ID and the firmware answers from its cache. When the
 //! boot epoch changes, every command that was sent becomes indeterminate:
@@ -25,6 +29,8 @@
 //! of them: they are indeterminate. So motions wait until the board has
 //! been heard and its epoch is known.
 
+pub mod pace;
+
 use std::collections::VecDeque;
 
 use tankerino_firmware::link::{
@@ -35,14 +41,27 @@ use tankerino_model::link::LinkCounters;
 /// Timing and retry settings.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct HostConfig {
-    /// First retransmission timeout, ms.
+    /// First retransmission timeout, ms: before any round trip was
+    /// measured, or always when `measured` is off.
     pub retransmit_ms: u64,
+    /// The smallest first retransmission timeout from measured round trips, ms.
+    pub min_rto_ms: u64,
+    /// Whether the timeout and the heartbeat period follow what the link
+    /// measures ([`pace`]); off, they are the fixed `retransmit_ms` and
+    /// `heartbeat_ms` (the baseline the throughput benchmark compares with).
+    pub measured: bool,
     /// Largest retransmission timeout, ms.
     pub max_backoff_ms: u64,
     /// Sends of one command before it is given up.
     pub max_tries: u32,
-    /// Heartbeat period, ms.
+    /// Heartbeat period on a clean line (the longest), ms.
     pub heartbeat_ms: u64,
+    /// Heartbeat period on the lossiest line (the shortest), ms.
+    pub min_heartbeat_ms: u64,
+    /// The window within which the heartbeats keep the dead-man switch
+    /// armed on a lossy line: its 500 ms less a margin for the scheduling
+    /// of both sides, ms.
+    pub deadman_window_ms: u64,
     /// After an ACK, ask again when no DONE came for this long, ms.
     pub done_timeout_ms: u64,
     /// The link counts as disconnected after this long without a frame, ms.
@@ -53,9 +72,13 @@ impl Default for HostConfig {
     fn default() -> Self {
         Self {
             retransmit_ms: 150,
+            min_rto_ms: 20,
+            measured: true,
             max_backoff_ms: 1_000,
             max_tries: 20,
             heartbeat_ms: 100,
+            min_heartbeat_ms: 25,
+            deadman_window_ms: 350,
             done_timeout_ms: 15_000,
             silence_ms: 1_000,
         }
@@ -175,6 +198,10 @@ pub struct HostLink {
     before: Option<SentRecord>,
     /// What this one has sent.
     sent: Option<SentRecord>,
+    /// The measured round trip and timeout.
+    rtt: pace::RttEstimator,
+    /// The measured loss of the board's reports.
+    loss: pace::LossEstimator,
 }
 
 impl HostLink {
@@ -198,7 +225,46 @@ impl HostLink {
             stats: LinkCounters::default(),
             before: None,
             sent: None,
+            rtt: pace::RttEstimator::new(
+                config.retransmit_ms,
+                config.min_rto_ms,
+                config.max_backoff_ms,
+            ),
+            loss: pace::LossEstimator::default(),
         }
+    }
+
+    /// The first retransmission timeout now, ms.
+    pub fn rto_ms(&self) -> u64 {
+        if self.config.measured {
+            self.rtt.rto_ms()
+        } else {
+            self.config.retransmit_ms
+        }
+    }
+
+    /// The heartbeat period now, ms.
+    pub fn heartbeat_ms(&self) -> u64 {
+        if self.config.measured {
+            pace::heartbeat_period_ms(
+                self.loss.loss(),
+                self.config.deadman_window_ms,
+                self.config.min_heartbeat_ms,
+                self.config.heartbeat_ms,
+            )
+        } else {
+            self.config.heartbeat_ms
+        }
+    }
+
+    /// The smoothed round trip of ACKed commands, ms, once measured.
+    pub fn srtt_ms(&self) -> Option<f64> {
+        self.rtt.srtt_ms()
+    }
+
+    /// The estimated share of the board's frames lost on the way.
+    pub fn loss(&self) -> f64 {
+        self.loss.loss()
     }
 
     /// Tells the link what an earlier gateway sent (its persisted
@@ -297,8 +363,7 @@ impl HostLink {
                 last_id: last_id.max(p.id),
             });
         }
-        let timeout =
-            (self.config.retransmit_ms << (tries - 1).min(10)).min(self.config.max_backoff_ms);
+        let timeout = (self.rto_ms() << (tries - 1).min(10)).min(self.config.max_backoff_ms);
         p.phase = Phase::Sent {
             at: now,
             tries,
@@ -367,12 +432,13 @@ impl HostLink {
         match frame.msg {
             DeviceMsg::Report(report) => {
                 self.stats.reports += 1;
+                self.loss.report(report.seq);
                 self.last_ticks = Some((report.ticks_left, report.ticks_right));
                 self.armed = report.flags & report_flags::ARMED != 0;
                 if !self.armed
                     && self
                         .arm_sent_at
-                        .is_none_or(|t| now.saturating_sub(t) >= self.config.retransmit_ms)
+                        .is_none_or(|t| now.saturating_sub(t) >= self.rto_ms())
                 {
                     self.arm_sent_at = Some(now);
                     self.send(HostFrame::Arm);
@@ -388,7 +454,7 @@ impl HostLink {
                         if report.active_id != p.id
                             && report.time_ms > 0
                             && now > at
-                            && now.saturating_sub(asked) >= self.config.retransmit_ms
+                            && now.saturating_sub(asked) >= self.rto_ms()
                         {
                             self.reask(now);
                         }
@@ -398,8 +464,13 @@ impl HostLink {
             DeviceMsg::Ack { id } => {
                 self.stats.acks += 1;
                 let ticks = self.last_ticks;
+                let mut sample = None;
                 if let Some(p) = self.inflight.as_mut().filter(|p| p.id == id) {
-                    if matches!(p.phase, Phase::Sent { .. }) {
+                    if let Phase::Sent { at, tries, .. } = p.phase {
+                        // Karn's rule: only a command sent once times the trip.
+                        if tries == 1 {
+                            sample = Some(now.saturating_sub(at));
+                        }
                         p.phase = Phase::Acked {
                             at: now,
                             asked: now,
@@ -407,6 +478,9 @@ impl HostLink {
                         p.ticks_at_ack = ticks;
                         self.resolve(id, Resolution::Accepted);
                     }
+                }
+                if let Some(rtt) = sample {
+                    self.rtt.sample(rtt);
                 }
             }
             DeviceMsg::Nak { id: 0, .. } => {
@@ -496,6 +570,7 @@ impl HostLink {
     fn new_epoch(&mut self, new: u32, now: u64) {
         let old = self.epoch.replace(new);
         self.events.push_back(HostEvent::Epoch { old, new });
+        self.loss.new_board();
         self.armed = false;
         if old.is_none() {
             // The first board heard: what waited for it goes out now.
@@ -532,13 +607,13 @@ impl HostLink {
     /// Lets time pass: retransmissions, give-ups, heartbeats.
     pub fn poll(&mut self, now: u64) {
         if now >= self.next_heartbeat {
-            self.next_heartbeat = now + self.config.heartbeat_ms;
+            self.next_heartbeat = now + self.heartbeat_ms();
             self.heartbeat_seq = self.heartbeat_seq.wrapping_add(1);
             if self.epoch.is_some()
                 && !self.armed
                 && self
                     .arm_sent_at
-                    .is_none_or(|t| now.saturating_sub(t) >= self.config.retransmit_ms)
+                    .is_none_or(|t| now.saturating_sub(t) >= self.rto_ms())
             {
                 self.arm_sent_at = Some(now);
                 self.send(HostFrame::Arm);

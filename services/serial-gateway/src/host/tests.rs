@@ -284,3 +284,92 @@ fn ids_an_earlier_gateway_sent_go_only_to_the_same_board() {
         "a board that never saw it runs it once"
     );
 }
+
+#[test]
+fn the_first_timeout_follows_the_measured_round_trip_and_not_a_retransmission() {
+    let config = HostConfig::default();
+    let mut r = Rig::new();
+    r.run(200);
+    assert_eq!(
+        r.host.rto_ms(),
+        config.retransmit_ms,
+        "nothing measured yet"
+    );
+    // In the rig an answer comes back within the step its command went out.
+    for id in 1..=5 {
+        r.host.submit(id, Command::Scan, r.now);
+        r.run(2_000);
+    }
+    let srtt = r.host.srtt_ms().expect("the ACKs timed the round trip");
+    assert!(srtt <= 10.0, "{srtt}");
+    assert_eq!(r.host.rto_ms(), config.min_rto_ms, "the floor");
+    // The first copy of a command is lost: its ACK answers the second
+    // copy, which says nothing of the round trip (Karn's rule).
+    let retransmits = r.host.stats().retransmits;
+    r.drop_to_device = vec![true];
+    r.host.submit(6, Command::Scan, r.now);
+    r.run(2_000);
+    assert!(matches!(r.finals(6)[..], [Resolution::Done { .. }]));
+    assert_eq!(r.host.stats().retransmits, retransmits + 1);
+    assert_eq!(
+        r.host.srtt_ms(),
+        Some(srtt),
+        "no sample from the retransmission"
+    );
+    assert_eq!(r.executed, [1, 2, 3, 4, 5, 6]);
+}
+
+/// Reports at 20 Hz for `ms`, losing every `nth` (0: none); returns the
+/// keep-alive frames the host sent in the last two seconds.
+fn keep_alives_with_report_loss(config: HostConfig, nth: u32, ms: u64) -> u64 {
+    let mut host = HostLink::new(config);
+    let mut seq = 0;
+    let mut counted_from = None;
+    for now in (10..=ms).step_by(10) {
+        if now % 50 == 0 {
+            seq += 1;
+            if nth == 0 || seq % nth != 0 {
+                let report = Report {
+                    seq,
+                    time_ms: now,
+                    flags: report_flags::ARMED,
+                    ..Report::default()
+                };
+                host.handle_frame(
+                    DeviceFrame {
+                        epoch: 3,
+                        msg: DeviceMsg::Report(report),
+                    },
+                    now,
+                );
+            }
+        }
+        if now + 2_000 == ms {
+            counted_from = Some(host.stats().keep_alives);
+        }
+        host.poll(now);
+        while host.poll_transmit().is_some() {}
+    }
+    host.stats().keep_alives - counted_from.unwrap_or(0)
+}
+
+#[test]
+fn heartbeats_come_faster_when_the_boards_reports_go_missing() {
+    let calm = keep_alives_with_report_loss(HostConfig::default(), 0, 60_000);
+    assert!(
+        (19..=21).contains(&calm),
+        "every 100 ms on a clean line: {calm}"
+    );
+    let lossy = keep_alives_with_report_loss(HostConfig::default(), 4, 60_000);
+    // A quarter lost: at least 10 keep-alives in the 350 ms window.
+    assert!(lossy >= 50, "{lossy}");
+    let fixed = HostConfig {
+        measured: false,
+        ..HostConfig::default()
+    };
+    let baseline = keep_alives_with_report_loss(fixed, 4, 60_000);
+    assert!(
+        (19..=21).contains(&baseline),
+        "the fixed timing: {baseline}"
+    );
+}
