@@ -33,7 +33,7 @@ cd "$here/emulator-tests"
 log="$(mktemp)"
 trap 'rm -f "$log"' EXIT
 status=0
-nice -n 10 cargo test --release --locked -- --test-threads=2 --nocapture 2>&1 | tee "$log" >&2 || status=$?
+nice -n 10 cargo test --locked -- --test-threads=2 --nocapture 2>&1 | tee "$log" >&2 || status=$?
 
 echo "== the Mega in the emulator: $elf" >&2
 grep -E '^(ack round trip|deadman|ultrasonic|faults|epoch heard)' "$log" >&2 || true
@@ -42,5 +42,5 @@ statics="$(grep -oE 'static [0-9]+ B' "$log" | head -n 1 | awk '{print $2}')"
 if [ -n "$peak" ] && [ -n "$statics" ]; then
     echo "RAM: static $statics B + measured stack peak $peak B = $((statics + peak)) B of 8192 B (budget 6144 B)" >&2
 fi
-grep -E '^test result:' "$log" >&2 || true
+echo "tests passed: $(grep -oE '^test result: [a-z]+\. [0-9]+ passed' "$log" | awk '{s += $4} END {print s + 0}')" >&2
 exit "$status"
