@@ -171,6 +171,30 @@ fn garbled_frames_are_refused_and_the_reader_resynchronizes() {
     mega.check_ram("garbled");
 }
 
+/// Sends `frame` (a command with `id`) and returns the emulated time from
+/// its first byte on the line to the last byte of its ACK, ms.
+fn ack_round_trip(mega: &mut Mega, reader: &mut Reader, frame: &[u8], id: u64) -> f64 {
+    let start = mega.cycles();
+    mega.write(frame);
+    // In 10 us slices of emulated time.
+    for _ in 0..2_000 {
+        mega.run_us(10);
+        let bytes = mega.read();
+        if reader.frames(&bytes).iter().any(
+            |f| matches!(f, Ok(DeviceFrame { msg: DeviceMsg::Ack { id: got }, .. }) if *got == id),
+        ) {
+            return (mega.cycles() - start) as f64 / 16_000.0;
+        }
+    }
+    panic!("no ACK for {id} within 20 ms");
+}
+
+/// Min, median and max of `v`.
+fn spread(v: &mut [f64]) -> (f64, f64, f64) {
+    v.sort_by(f64::total_cmp);
+    (v[0], v[v.len() / 2], v[v.len() - 1])
+}
+
 #[test]
 fn a_commands_ack_comes_back_within_a_few_milliseconds() {
     let mut mega = Mega::boot();
@@ -178,42 +202,43 @@ fn a_commands_ack_comes_back_within_a_few_milliseconds() {
     let epoch = epoch_of(&mut mega, &mut reader);
     mega.write(&frames::host(&HostFrame::Arm));
     collect(&mut mega, &mut reader, 20);
-    let mut rtts = Vec::new();
-    for i in 0..50u64 {
-        let id = 100 + i;
-        let frame = frames::command(id, epoch, Command::Blade { on: i % 2 == 0 });
-        // From the command's first byte on the line to the ACK's last
-        // byte off it, in 10 us slices of emulated time.
-        let start = mega.cycles();
-        mega.write(&frame);
-        let mut acked = None;
-        for _ in 0..2_000 {
-            mega.run_us(10);
-            let bytes = mega.read();
-            if reader
-                .frames(&bytes)
-                .iter()
-                .any(|f| matches!(f, Ok(DeviceFrame { msg: DeviceMsg::Ack { id: got }, .. }) if *got == id))
-            {
-                acked = Some(mega.cycles() - start);
-                break;
-            }
-        }
-        let cycles = acked.expect("an ACK within 20 ms");
-        rtts.push(cycles as f64 / 16_000.0);
-        // Whatever else comes (the DONE, a report) before the next one.
+    // A 40 cm move (as the host-side link benchmark sends), then the stop
+    // that ends it; the wheels stand, the move would stall in 500 ms.
+    let forward = Command::Forward { ticks: 27_200 };
+    let (mut moves, mut stops) = (Vec::new(), Vec::new());
+    for i in 0..25u64 {
+        let id = 100 + 2 * i;
+        moves.push(ack_round_trip(
+            &mut mega,
+            &mut reader,
+            &frames::command(id, epoch, forward),
+            id,
+        ));
+        collect(&mut mega, &mut reader, 7);
+        let stop = frames::command(id + 1, epoch, Command::Stop);
+        stops.push(ack_round_trip(&mut mega, &mut reader, &stop, id + 1));
         collect(&mut mega, &mut reader, 7);
     }
     assert_eq!(mega.executed(), (100..150).collect::<Vec<u64>>());
-    rtts.sort_by(f64::total_cmp);
-    println!(
-        "ack round trip (emulated, {} commands, {}-byte command frame): min {:.2} ms, p50 {:.2} ms, max {:.2} ms",
-        rtts.len(),
-        frames::command(100, epoch, Command::Blade { on: true }).len(),
-        rtts[0],
-        rtts[rtts.len() / 2],
-        rtts[rtts.len() - 1]
-    );
-    assert!(rtts[rtts.len() - 1] < 20.0, "{rtts:?}");
+    for (name, v, frame) in [
+        (
+            "forward 40 cm",
+            &mut moves,
+            frames::command(100, epoch, forward),
+        ),
+        (
+            "stop",
+            &mut stops,
+            frames::command(101, epoch, Command::Stop),
+        ),
+    ] {
+        let (min, p50, max) = spread(v);
+        println!(
+            "ack round trip (emulated, {name}, {}-byte command frame, 25 commands): \
+             min {min:.2} ms, p50 {p50:.2} ms, max {max:.2} ms",
+            frame.len()
+        );
+        assert!(max < 20.0, "{v:?}");
+    }
     mega.check_ram("ack");
 }
