@@ -32,7 +32,10 @@ export RUSTC_BOOTSTRAP=1
 export PATH="/usr/bin:$PATH"
 unset RUSTUP_TOOLCHAIN
 cd "$here"
-nice -n 10 /usr/bin/cargo build --release --locked --target avr-none -Zbuild-std=core >&2
+# Not --locked: the firmware core and the crates it shares with the host
+# are path dependencies that may gain a dependency; Cargo.lock keeps the
+# rest as it was.
+nice -n 10 /usr/bin/cargo build --release --target avr-none -Zbuild-std=core >&2
 
 elf="$here/target/avr-none/release/tankerino-mega.elf"
 # The Intel HEX image avrdude flashes (deploy/README.md), beside the ELF.

@@ -30,10 +30,12 @@ fi
 unset RUSTC RUSTDOC RUSTC_BOOTSTRAP
 export TANKERINO_MEGA_ELF="$elf"
 cd "$here/emulator-tests"
+# Not --locked, as in build.sh: the gateway's and the model's crates are
+# path dependencies.
 log="$(mktemp)"
 trap 'rm -f "$log"' EXIT
 status=0
-nice -n 10 cargo test --locked -- --test-threads=2 --nocapture 2>&1 | tee "$log" >&2 || status=$?
+nice -n 10 cargo test -- --test-threads=2 --nocapture 2>&1 | tee "$log" >&2 || status=$?
 
 echo "== the Mega in the emulator: $elf" >&2
 grep -E '^(ack round trip|deadman|ultrasonic|faults|epoch heard)' "$log" >&2 || true

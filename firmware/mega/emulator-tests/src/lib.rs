@@ -16,9 +16,11 @@
 //!
 //! Nothing here waits on the wall clock: time is the emulator's cycles.
 
+use std::cell::RefCell;
 use std::path::PathBuf;
+use std::rc::Rc;
 
-use avr_tester::AvrTester;
+use avr_tester::{AvrTester, TwiPacket, TwiSlave};
 use tankerino_firmware::link::{
     encode_frame, Command, DeviceFrame, FrameDecoder, HostFrame, MAX_FRAME,
 };
@@ -268,6 +270,17 @@ impl Mega {
         }
     }
 
+    /// Whether the lidar stepper's STEP (PA6) and DIR (PA7) pins are high.
+    pub fn stepper_pins(&mut self) -> (bool, bool) {
+        let mut pins = self.avr.pins();
+        (pins.pa6().is_high(), pins.pa7().is_high())
+    }
+
+    /// Puts a device on the I2C bus.
+    pub fn attach_i2c(&mut self, device: impl TwiSlave + 'static) {
+        self.avr.twi0().attach_slave(device);
+    }
+
     /// Queues bytes on the Pi's line to the board (UART0); the emulated
     /// UART takes them at its baud rate.
     pub fn write(&mut self, bytes: &[u8]) {
@@ -337,6 +350,65 @@ impl Mega {
         // The main loop kept up with the line: no byte was lost on the way in.
         assert_eq!(self.rx_dropped(), 0, "the receive ring overflowed");
         peak
+    }
+}
+
+/// An I2C device of 7-bit address `addr` that is a file of 16 byte
+/// registers (as the TF-Luna lidar and the HMC5883L compass are): a write
+/// sets the register pointer with its first byte and stores the others
+/// from there, a read returns the registers from the pointer on. The
+/// registers are shared with the test ([`I2cRegisters::registers`]).
+pub struct I2cRegisters {
+    addr: u8,
+    regs: Rc<RefCell<[u8; 16]>>,
+    pointer: usize,
+    pointer_set: bool,
+}
+
+impl I2cRegisters {
+    /// A device at `addr` with its registers zero.
+    pub fn new(addr: u8) -> Self {
+        Self {
+            addr,
+            regs: Rc::new(RefCell::new([0; 16])),
+            pointer: 0,
+            pointer_set: false,
+        }
+    }
+
+    /// The device's registers, for the test to set and read.
+    pub fn registers(&self) -> Rc<RefCell<[u8; 16]>> {
+        Rc::clone(&self.regs)
+    }
+}
+
+impl TwiSlave for I2cRegisters {
+    fn recv(&mut self, packet: TwiPacket) -> Option<TwiPacket> {
+        if packet.addr >> 1 != self.addr {
+            return None;
+        }
+        if packet.is_start() || packet.is_stop() {
+            if packet.is_start() && packet.addr & 1 == 0 {
+                self.pointer_set = false;
+            }
+            return Some(packet.respond_ack());
+        }
+        if packet.is_write() {
+            if self.pointer_set {
+                self.regs.borrow_mut()[self.pointer % 16] = packet.data;
+                self.pointer += 1;
+            } else {
+                self.pointer = usize::from(packet.data);
+                self.pointer_set = true;
+            }
+            return Some(packet.respond_ack());
+        }
+        if packet.is_read() {
+            let data = self.regs.borrow()[self.pointer % 16];
+            self.pointer += 1;
+            return Some(packet.respond_data(data));
+        }
+        None
     }
 }
 

@@ -7,7 +7,7 @@ use tankerino_firmware::link::{
     report_flags, Command, DeviceFrame, DeviceMsg, HostFrame, Outcome, Report,
 };
 use tankerino_mega_emulator_tests::frames::{self, Reader};
-use tankerino_mega_emulator_tests::{Mega, Wheels, CYCLES_PER_US};
+use tankerino_mega_emulator_tests::{I2cRegisters, Mega, Wheels, CYCLES_PER_US};
 
 /// Cycles the emulated UART takes for a byte: simavr counts 11 bits
 /// (start, 8 data, parity, stop) of 8 * (UBRR + 1) cycles each.
@@ -246,4 +246,104 @@ fn an_ultrasonic_echo_pulse_becomes_its_range() {
         [0; 5]
     );
     mega.check_ram("ultrasonic");
+}
+
+#[test]
+fn the_lidar_and_the_compass_on_i2c_reach_the_reports_and_a_scan_steps_the_stepper() {
+    let mut mega = Mega::boot();
+    let lidar = I2cRegisters::new(0x10);
+    let compass = I2cRegisters::new(0x1E);
+    let (lidar_regs, compass_regs) = (lidar.registers(), compass.registers());
+    mega.attach_i2c(lidar);
+    mega.attach_i2c(compass);
+    // The lidar sees 123 cm; the field points along the robot's x axis:
+    // it faces north (X, Z, Y big-endian from register 3).
+    lidar_regs.borrow_mut()[..2].copy_from_slice(&123u16.to_le_bytes());
+    compass_regs.borrow_mut()[3..9].copy_from_slice(&[0, 200, 0, 0, 0, 0]);
+    let mut reader = Reader::new();
+    let frames = collect(&mut mega, &mut reader, 120);
+    let epoch = frames[0].epoch;
+    // The compass was set to measure continuously (8 samples, 15 Hz).
+    assert_eq!(compass_regs.borrow()[..3], [0x70, 0x20, 0x00]);
+    let r = *reports(&frames).last().expect("reports");
+    assert_eq!(r.lidar_mm, 1_230);
+    assert!(r.heading_mdeg.abs_diff(90_000) <= 300, "{}", r.heading_mdeg);
+    // Field 135 degrees to the robot's left: north is there, the robot
+    // faces 45 degrees clockwise of east.
+    compass_regs.borrow_mut()[3..9].copy_from_slice(&[0xFF, 0x38, 0, 0, 0, 200]);
+    let r = *reports(&collect(&mut mega, &mut reader, 60))
+        .last()
+        .expect("reports");
+    assert!(
+        r.heading_mdeg.abs_diff(-45_000) <= 300,
+        "{}",
+        r.heading_mdeg
+    );
+    // A scan: the stepper goes to -90 degrees, sweeps to +90 and back to 0
+    // (half steps of 0.9 degrees: 100 + 200 + 100 steps), a reading of the
+    // lidar at every 15 degrees.
+    mega.write(&frames::host(&HostFrame::Arm));
+    mega.write(&frames::command(5, epoch, Command::Scan));
+    let (mut steps, mut last_step, mut dir_changes, mut last_dir) = (0, false, 0, false);
+    let mut got = Vec::new();
+    for us in 0..1_200_000u64 {
+        mega.run_cycles(CYCLES_PER_US);
+        let (step, dir) = mega.stepper_pins();
+        if step && !last_step {
+            steps += 1;
+        }
+        if dir != last_dir {
+            dir_changes += 1;
+        }
+        (last_step, last_dir) = (step, dir);
+        if us % 1000 == 0 {
+            let bytes = mega.read();
+            got.extend(
+                reader
+                    .frames(&bytes)
+                    .into_iter()
+                    .map(|f| f.expect("frames")),
+            );
+        }
+    }
+    let bytes = mega.read();
+    got.extend(
+        reader
+            .frames(&bytes)
+            .into_iter()
+            .map(|f| f.expect("frames")),
+    );
+    assert!(
+        answers(&got).contains(&DeviceMsg::Done {
+            id: 5,
+            outcome: Outcome::Completed,
+            ticks_left: 0,
+            ticks_right: 0
+        }),
+        "{:?}",
+        answers(&got)
+    );
+    // The last reading's report comes as the scan ends (no active ID).
+    let readings: Vec<(i32, u16)> = reports(&got)
+        .iter()
+        .map(|r| (r.lidar_angle_mdeg, r.lidar_mm))
+        .collect();
+    let angles: Vec<i32> = (-6..=6).map(|i| i * 15_000).collect();
+    for a in &angles {
+        assert!(
+            readings.contains(&(*a, 1_230)),
+            "no reading at {a}: {readings:?}"
+        );
+    }
+    println!(
+        "lidar scan: {} stepper steps, direction changed {dir_changes} times",
+        steps
+    );
+    assert_eq!(steps, 400);
+    assert_eq!(dir_changes, 2, "down, up, down");
+    let r = *reports(&collect(&mut mega, &mut reader, 60))
+        .last()
+        .expect("reports");
+    assert_eq!(r.lidar_angle_mdeg, 0);
+    mega.check_ram("i2c");
 }
