@@ -5,7 +5,9 @@
 //! through the faulty line the simulator uses too
 //! (`tankerino_model::line_faults`), in simulated time (the line and the
 //! host polled every millisecond, the firmware's control loop every 10 ms),
-//! so the figures are the protocol's, repeatable run to run.
+//! so the figures are the protocol's, repeatable run to run. Each case runs
+//! with the link's measured timing (the default) and, beside it, the fixed
+//! timing it had before (150 ms first timeout, 100 ms heartbeats).
 //!
 //!     cargo run --release -p tankerino-serial-gateway --example link_bench
 
@@ -36,12 +38,15 @@ struct Run {
 }
 
 /// Runs `n` short moves one after the other; times are simulated ms.
-fn run(n: usize, drop: f64, seed: u64) -> Run {
+fn run(n: usize, drop: f64, seed: u64, measured: bool) -> Run {
     let faults = LineFaults {
         drop,
         ..Default::default()
     };
-    let mut host = HostLink::new(HostConfig::default());
+    let mut host = HostLink::new(HostConfig {
+        measured,
+        ..HostConfig::default()
+    });
     let mut device = Device::new(DeviceConfig::new(7));
     let mut board = IdealBoard::default();
     let mut down = FaultyLine::new(faults, seed).with_baud(BAUD);
@@ -165,12 +170,16 @@ fn main() {
     println!("  reports at 20 Hz use {report_load:.1} % of the line");
     println!();
     println!("Command round trip at {BAUD} baud, 1000 one-centimetre moves (75 ms of motion), simulated ms:");
-    println!("  faults              to ACK p50/p99    to DONE p50/p99    retransmits");
-    for (name, drop) in [("none", 0.0), ("drop=0.2 each way", 0.2)] {
-        let mut r = run(1000, drop, 42);
+    println!("  faults              timing      to ACK p50/p99    to DONE p50/p99    retransmits");
+    for ((name, drop), measured) in [("none", 0.0), ("drop=0.2 each way", 0.2)]
+        .into_iter()
+        .flat_map(|case| [(case, true), (case, false)])
+    {
+        let mut r = run(1000, drop, 42, measured);
         println!(
-            "  {:<18} {:>6} / {:<6}    {:>6} / {:<6}    {}",
+            "  {:<18} {:<10} {:>6} / {:<6}    {:>6} / {:<6}    {}",
             name,
+            if measured { "measured" } else { "fixed" },
             percentile(&mut r.ack_ms, 50),
             percentile(&mut r.ack_ms, 99),
             percentile(&mut r.done_ms, 50),
