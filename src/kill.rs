@@ -21,16 +21,11 @@ pub const KILLABLE: [&str; 5] = [
     "web-gateway",
 ];
 
-/// Services `--kill NAME@TIME` may name: those of [`KILLABLE`], and the
-/// MQTT gateway of a mission that runs one.
-pub const KILLABLE_BY_NAME: [&str; 6] = [
-    "serial-gateway",
-    "localizer",
-    "mapper",
-    "planner",
-    "web-gateway",
-    "mqtt-gateway",
-];
+/// Whether `--kill NAME@TIME` may name the service: any of a mission's
+/// services but the simulator (the MQTT gateway too, where it runs).
+pub fn killable_by_name(name: &str) -> bool {
+    name != "simulator" && tankerino_ipc_types::SERVICE_NAMES.contains(&name)
+}
 
 /// A parsed kill schedule.
 #[derive(Clone, Debug, PartialEq)]
@@ -57,10 +52,15 @@ impl KillSpec {
                 .split_once('@')
                 .ok_or_else(|| format!("`{part}`: expected SERVICE@TIME or every=PERIOD"))?;
             let name = name.trim();
-            if !KILLABLE_BY_NAME.contains(&name) {
+            if !killable_by_name(name) {
                 return Err(format!(
                     "`{name}` cannot be killed; one of: {}",
-                    KILLABLE_BY_NAME.join(", ")
+                    tankerino_ipc_types::SERVICE_NAMES
+                        .iter()
+                        .copied()
+                        .filter(|n| killable_by_name(n))
+                        .collect::<Vec<_>>()
+                        .join(", ")
                 ));
             }
             at.push((name.to_string(), parse_duration_ms(t)?));

@@ -90,17 +90,9 @@ impl Scratch {
 
     /// Whether any service process of this mission is alive.
     pub fn any_service_alive(&self) -> bool {
-        [
-            "simulator",
-            "serial-gateway",
-            "localizer",
-            "mapper",
-            "planner",
-            "web-gateway",
-            "mqtt-gateway",
-        ]
-        .iter()
-        .any(|n| self.service_pid(n).is_some())
+        tankerino_ipc_types::SERVICE_NAMES
+            .iter()
+            .any(|n| self.service_pid(n).is_some())
     }
 
     /// The mission's report.json.
