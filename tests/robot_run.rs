@@ -110,6 +110,17 @@ fn a_bad_configuration_is_refused() {
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("base_backoff_ms"), "{err}");
+    // A broker URL that cannot work is refused before anything starts.
+    let config = write_config(&s, "\n[mqtt]\nurl = \"http://broker:1883\"\n");
+    let out = std::process::Command::new(bin())
+        .arg("run")
+        .arg("--config")
+        .arg(&config)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("[mqtt]") && err.contains("scheme"), "{err}");
     std::fs::write(&config, "[robot]\nserial_device = 3\n").unwrap();
     let out = std::process::Command::new(bin())
         .arg("run")
