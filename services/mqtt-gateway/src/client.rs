@@ -92,6 +92,8 @@ pub struct MqttClient {
     outbox: mpsc::Sender<Outgoing>,
     events: std_mpsc::Receiver<ClientEvent>,
     thread: Option<JoinHandle<()>>,
+    /// Disconnected when the thread has ended: its sender is dropped then.
+    finished: std_mpsc::Receiver<()>,
     dropped: u64,
 }
 
@@ -108,9 +110,12 @@ impl MqttClient {
         let options = options(settings, will)?;
         let (outbox, outbox_rx) = mpsc::channel(OUTBOX);
         let (events_tx, events) = std_mpsc::channel();
+        let (finished_tx, finished) = std_mpsc::channel::<()>();
         let thread = std::thread::Builder::new()
             .name("mqtt-client".into())
             .spawn(move || {
+                // Dropped when the thread ends, however it ends.
+                let _finished = finished_tx;
                 let runtime = match tokio::runtime::Builder::new_current_thread()
                     .enable_all()
                     .build()
@@ -132,6 +137,7 @@ impl MqttClient {
             outbox,
             events,
             thread: Some(thread),
+            finished,
             dropped: 0,
         })
     }
@@ -163,14 +169,14 @@ impl MqttClient {
         let Some(thread) = self.thread.take() else {
             return;
         };
-        let deadline = std::time::Instant::now() + grace;
-        while !thread.is_finished() && std::time::Instant::now() < deadline {
-            std::thread::sleep(Duration::from_millis(10));
-        }
-        if thread.is_finished() {
-            let _ = thread.join();
-        } else {
-            tracing::warn!("the MQTT client did not stop in time");
+        // Sleeps until the thread ends (its sender goes) or the grace is up.
+        match self.finished.recv_timeout(grace) {
+            Err(std_mpsc::RecvTimeoutError::Timeout) => {
+                tracing::warn!("the MQTT client did not stop in time");
+            }
+            Ok(()) | Err(std_mpsc::RecvTimeoutError::Disconnected) => {
+                let _ = thread.join();
+            }
         }
     }
 }
