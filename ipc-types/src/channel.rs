@@ -199,6 +199,22 @@ impl<T: Debug + ZeroCopySend + 'static> Receiver<T> {
     pub fn receive(&self) -> Result<Option<Sample<ipc::Service, T, ()>>, ReceiveError> {
         self.subscriber.receive()
     }
+
+    /// Calls `f` with each waiting sample, at most `max` of them; `Ok(true)`
+    /// when it left some waiting (a loop takes them on its next round),
+    /// `Ok(false)` when none is left.
+    pub fn take_each(&self, max: usize, mut f: impl FnMut(T)) -> Result<bool, ReceiveError>
+    where
+        T: Copy,
+    {
+        for _ in 0..max {
+            match self.subscriber.receive()? {
+                Some(sample) => f(*sample),
+                None => return Ok(false),
+            }
+        }
+        Ok(true)
+    }
 }
 
 impl<T: Debug + ZeroCopySend + 'static> FileDescriptorBased for Receiver<T> {
@@ -233,6 +249,18 @@ impl<T: Debug + ZeroCopySend + 'static, H: Debug + ZeroCopySend + 'static> Slice
     /// The next waiting sample, if any.
     pub fn receive(&self) -> Result<Option<Sample<ipc::Service, [T], H>>, ReceiveError> {
         self.subscriber.receive()
+    }
+
+    /// Calls `f` with the header and the items of each waiting sample, at
+    /// most `max` of them (see [`Receiver::take_each`]).
+    pub fn take_each(&self, max: usize, mut f: impl FnMut(&H, &[T])) -> Result<bool, ReceiveError> {
+        for _ in 0..max {
+            match self.subscriber.receive()? {
+                Some(sample) => f(sample.user_header(), sample.payload()),
+                None => return Ok(false),
+            }
+        }
+        Ok(true)
     }
 }
 

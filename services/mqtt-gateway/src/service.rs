@@ -7,6 +7,7 @@ use std::fmt::Debug;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use anyhow::Context;
+use iceoryx2::port::ReceiveError;
 use iceoryx2::prelude::ZeroCopySend;
 use tankerino_config::MissionConfig;
 use tankerino_ipc_types::channel::{Receiver, Sender, SliceReceiver};
@@ -62,39 +63,28 @@ impl Inputs {
         more |= drain(&self.link, |l| relay.link(l));
         more |= drain(&self.services, |s| relay.services(s));
         self.tiles.clear_wakeups();
-        for _ in 0..MAX_DRAIN {
-            match self.tiles.receive() {
-                Ok(Some(sample)) => {
-                    if let Err(error) = relay.tile(sample.user_header(), sample.payload()) {
-                        tracing::debug!(%error, "dropped a bad map tile");
-                    }
-                }
-                Ok(None) => return more,
-                Err(e) => {
-                    tracing::warn!(error = %e, topic = self.tiles.name(), "cannot receive");
-                    return more;
-                }
+        let tiles = self.tiles.take_each(MAX_DRAIN, |header, cells| {
+            if let Err(error) = relay.tile(header, cells) {
+                tracing::debug!(%error, "dropped a bad map tile");
             }
-        }
-        true
+        });
+        more | left(tiles, self.tiles.name())
     }
 }
 
 /// Takes a subscription's waiting samples, at most [`MAX_DRAIN`]; true when
 /// it left some.
-fn drain<T: Debug + Copy + ZeroCopySend>(sub: &Receiver<T>, mut f: impl FnMut(T)) -> bool {
+fn drain<T: Debug + Copy + ZeroCopySend>(sub: &Receiver<T>, f: impl FnMut(T)) -> bool {
     sub.clear_wakeups();
-    for _ in 0..MAX_DRAIN {
-        match sub.receive() {
-            Ok(Some(sample)) => f(*sample),
-            Ok(None) => return false,
-            Err(e) => {
-                tracing::warn!(error = %e, topic = sub.name(), "cannot receive");
-                return false;
-            }
-        }
-    }
-    true
+    left(sub.take_each(MAX_DRAIN, f), sub.name())
+}
+
+/// Whether a batch left samples; a receive error is logged and ends it.
+fn left(taken: Result<bool, ReceiveError>, topic: &str) -> bool {
+    taken.unwrap_or_else(|e| {
+        tracing::warn!(error = %e, topic, "cannot receive");
+        false
+    })
 }
 
 /// The service's main: connects to the broker the mission configures and

@@ -20,6 +20,7 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use iceoryx2::config::Config;
+use iceoryx2::port::ReceiveError;
 use iceoryx2::prelude::*;
 use tankerino_ipc_types::channel::{Receiver, Sender, SliceReceiver};
 use tankerino_ipc_types::open::{create_node, IpcError, IpcNode, Ports};
@@ -515,22 +516,26 @@ fn drain<T: Debug + Copy + ZeroCopySend>(
     sub: &Sub<T>,
     topic: &str,
     health: &mut Health,
-    mut f: impl FnMut(T),
+    f: impl FnMut(T),
 ) -> bool {
-    for _ in 0..MAX_DRAIN {
-        match sub.receive() {
-            Ok(Some(sample)) => f(*sample),
-            Ok(None) => {
+    judged(sub.take_each(MAX_DRAIN, f), topic, health)
+}
+
+/// A batch's result as the loop uses it, the topic's health updated: true
+/// when samples are left.
+fn judged(taken: Result<bool, ReceiveError>, topic: &str, health: &mut Health) -> bool {
+    match taken {
+        Ok(more) => {
+            if !more {
                 health.ok(topic);
-                return false;
             }
-            Err(e) => {
-                health.failed(topic, &e);
-                return false;
-            }
+            more
+        }
+        Err(e) => {
+            health.failed(topic, &e);
+            false
         }
     }
-    true
 }
 
 /// Takes the waiting samples of a slice topic, at most [`MAX_DRAIN`];
@@ -539,20 +544,7 @@ fn drain_slices<T: Debug + ZeroCopySend, H: Debug + ZeroCopySend>(
     sub: &SliceSub<T, H>,
     topic: &str,
     health: &mut Health,
-    mut f: impl FnMut(&H, &[T]),
+    f: impl FnMut(&H, &[T]),
 ) -> bool {
-    for _ in 0..MAX_DRAIN {
-        match sub.receive() {
-            Ok(Some(sample)) => f(sample.user_header(), sample.payload()),
-            Ok(None) => {
-                health.ok(topic);
-                return false;
-            }
-            Err(e) => {
-                health.failed(topic, &e);
-                return false;
-            }
-        }
-    }
-    true
+    judged(sub.take_each(MAX_DRAIN, f), topic, health)
 }
