@@ -18,13 +18,15 @@
 
 #[path = "../tests/common/broker.rs"]
 mod broker;
+#[path = "common/mission.rs"]
+mod mission;
 
-use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use broker::{Broker, Listener, HA_PASSWORD, HA_USER};
+use mission::Mission;
 use tankerino_ipc_types::wake::wake_pair;
 use tankerino_ipc_types::{MissionState, MissionStatus, Pose};
 use tankerino_model::stats::percentile;
@@ -72,36 +74,8 @@ fn line(label: &str, mut us: Vec<u64>) {
 }
 
 fn real_mission(broker: &Broker, seconds: u64) -> Result<(), Box<dyn std::error::Error>> {
-    let exe = std::env::current_exe()?;
-    let bin = exe
-        .parent()
-        .and_then(|examples| examples.parent())
-        .map(|dir| dir.join("tankerino"))
-        .ok_or("cannot find the tankerino binary beside the example")?;
-    let instance = format!("mqb{}", std::process::id());
-    let data = std::env::temp_dir().join(format!("tankerino-{instance}"));
-    let mut mission = Command::new(&bin)
-        .args([
-            "sim",
-            "--speed",
-            "1",
-            "--until-done",
-            "--listen",
-            "127.0.0.1:0",
-        ])
-        .args([
-            "--instance",
-            &instance,
-            "--mower-id",
-            "real",
-            "--mqtt",
-            &broker.url("real"),
-        ])
-        .arg("--data-dir")
-        .arg(&data)
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()?;
+    let url = broker.url("real");
+    let mission = Mission::start("mqb", &["--mower-id", "real", "--mqtt", &url])?;
     let ha = broker.client(HA_USER, HA_PASSWORD, &["tankerino/real/#"]);
     ha.wait_payload(
         "tankerino/real/activity",
@@ -111,16 +85,8 @@ fn real_mission(broker: &Broker, seconds: u64) -> Result<(), Box<dyn std::error:
     let since = Instant::now();
     std::thread::sleep(Duration::from_secs(seconds));
     line("real mission, 1 mower", latencies(&ha, since));
-    let pid = std::fs::read_dir("/proc")?
-        .flatten()
-        .find_map(|e| {
-            let cmd = std::fs::read(e.path().join("cmdline")).ok()?;
-            let cmd = String::from_utf8_lossy(&cmd).replace('\0', " ");
-            let needle = format!("service mqtt-gateway --data-dir {}", data.display());
-            cmd.contains(&needle)
-                .then(|| e.file_name().to_string_lossy().parse::<i32>().ok())
-                .flatten()
-        })
+    let pid = mission
+        .service_pid("mqtt-gateway")
         .ok_or("the MQTT gateway is not running")?;
     let killed = Instant::now();
     nix::sys::signal::kill(
@@ -143,12 +109,7 @@ fn real_mission(broker: &Broker, seconds: u64) -> Result<(), Box<dyn std::error:
         tankerino_mqtt_gateway::client::KEEP_ALIVE.as_secs(),
         (online - killed).as_millis()
     );
-    let _ = nix::sys::signal::kill(
-        nix::unistd::Pid::from_raw(mission.id() as i32),
-        nix::sys::signal::Signal::SIGTERM,
-    );
-    let _ = mission.wait();
-    let _ = std::fs::remove_dir_all(&data);
+    mission.stop()?;
     Ok(())
 }
 

@@ -6,39 +6,21 @@
 //!
 //!   cargo build --release && cargo run --release --example report_to_pose [SECONDS]
 
+#[path = "common/mission.rs"]
+mod mission;
+
 use std::collections::HashMap;
-use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+use mission::Mission;
 use tankerino_ipc_types::config_for_instance;
 use tankerino_ipc_types::open::{create_node, Ports};
 use tankerino_ipc_types::wake::{wait, waitset};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let seconds: u64 = std::env::args().nth(1).map_or(Ok(30), |s| s.parse())?;
-    let exe = std::env::current_exe()?;
-    let bin = exe
-        .parent()
-        .and_then(|examples| examples.parent())
-        .map(|dir| dir.join("tankerino"))
-        .ok_or("cannot find the tankerino binary beside the example")?;
-    let instance = format!("r2p{}", std::process::id());
-    let data = std::env::temp_dir().join(format!("tankerino-{instance}"));
-    let mut mission = Command::new(&bin)
-        .args([
-            "sim",
-            "--speed",
-            "1",
-            "--until-done",
-            "--listen",
-            "127.0.0.1:0",
-        ])
-        .args(["--instance", &instance, "--data-dir"])
-        .arg(&data)
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()?;
-    let iox = config_for_instance(Some(&instance))?;
+    let mission = Mission::start("r2p", &[])?;
+    let iox = config_for_instance(Some(&mission.instance))?;
     let node = create_node("report-to-pose", &iox)?;
     let ports = Ports::new(&node);
     let reports = ports.sensor_reports()?.receiver()?;
@@ -73,16 +55,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
         seen.retain(|_, t| now.duration_since(*t) < Duration::from_secs(2));
     }
-    let _ = nix::sys::signal::kill(
-        nix::unistd::Pid::from_raw(mission.id() as i32),
-        nix::sys::signal::Signal::SIGTERM,
-    );
-    mission.wait()?;
+    mission.stop()?;
     drop((_a, _b));
     drop((reports, poses, waits, ports));
     drop(node);
     tankerino_supervisor::process::remove_instance_files(&iox);
-    let _ = std::fs::remove_dir_all(&data);
     if lat_us.is_empty() {
         return Err("no report was followed by its pose".into());
     }
