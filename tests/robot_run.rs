@@ -94,6 +94,19 @@ fn runs_under_systemd_notification_and_stops_cleanly() {
     s.assert_nothing_left();
 }
 
+/// `tankerino run --config CONFIG` of a configuration it must refuse: exit
+/// code 2; returns what it said on stderr.
+fn refused(config: &std::path::Path) -> String {
+    let out = std::process::Command::new(bin())
+        .arg("run")
+        .arg("--config")
+        .arg(config)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
 #[test]
 fn a_bad_configuration_is_refused() {
     let s = Scratch::new("rb");
@@ -101,33 +114,13 @@ fn a_bad_configuration_is_refused() {
         &s,
         "\n[supervisor]\nmax_backoff_ms = 1\nbase_backoff_ms = 100\n",
     );
-    let out = std::process::Command::new(bin())
-        .arg("run")
-        .arg("--config")
-        .arg(&config)
-        .output()
-        .unwrap();
-    assert_eq!(out.status.code(), Some(2));
-    let err = String::from_utf8_lossy(&out.stderr);
+    let err = refused(&config);
     assert!(err.contains("base_backoff_ms"), "{err}");
     // A broker URL that cannot work is refused before anything starts.
     let config = write_config(&s, "\n[mqtt]\nurl = \"http://broker:1883\"\n");
-    let out = std::process::Command::new(bin())
-        .arg("run")
-        .arg("--config")
-        .arg(&config)
-        .output()
-        .unwrap();
-    assert_eq!(out.status.code(), Some(2));
-    let err = String::from_utf8_lossy(&out.stderr);
+    let err = refused(&config);
     assert!(err.contains("[mqtt]") && err.contains("scheme"), "{err}");
     std::fs::write(&config, "[robot]\nserial_device = 3\n").unwrap();
-    let out = std::process::Command::new(bin())
-        .arg("run")
-        .arg("--config")
-        .arg(&config)
-        .output()
-        .unwrap();
-    assert_eq!(out.status.code(), Some(2));
+    refused(&config);
     assert!(!s.dir.join("data").exists());
 }
