@@ -144,7 +144,7 @@ pub struct SimArgs {
     pub mqtt: Option<String>,
     /// The mower's ID on the broker: names its topics and its Home
     /// Assistant device.
-    #[arg(long, default_value = "tankerino")]
+    #[arg(long, default_value = tankerino_config::DEFAULT_MOWER_ID)]
     pub mower_id: String,
     /// With `--mqtt mqtts://`, a PEM file of the certificate authorities
     /// to trust (the system's when absent).

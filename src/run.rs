@@ -55,27 +55,10 @@ pub struct RobotConfig {
     /// The supervisor's policy.
     #[serde(default)]
     pub supervisor: SupervisorSection,
-    /// The MQTT broker, for Home Assistant; no MQTT gateway runs without it.
+    /// `[mqtt]`: the MQTT broker, for Home Assistant; no MQTT gateway runs
+    /// without it.
     #[serde(default)]
-    pub mqtt: Option<MqttSection>,
-}
-
-/// `[mqtt]`.
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct MqttSection {
-    /// `mqtt://USER:PASSWORD@HOST:PORT`, or `mqtts://` for TLS.
-    pub url: String,
-    /// Names the mower's topics and its Home Assistant device.
-    #[serde(default = "default_mower_id")]
-    pub mower_id: String,
-    /// With TLS, a PEM file of the certificate authorities to trust.
-    #[serde(default)]
-    pub ca_file: Option<PathBuf>,
-}
-
-fn default_mower_id() -> String {
-    "tankerino".into()
+    pub mqtt: Option<MqttConfig>,
 }
 
 /// `[robot]`.
@@ -170,7 +153,7 @@ pub fn load(path: &Path) -> Result<RobotConfig, UsageError> {
         )));
     }
     if let Some(m) = &cfg.mqtt {
-        tankerino_mqtt_gateway::Settings::parse(&m.url, &m.mower_id, m.ca_file.clone())
+        tankerino_mqtt_gateway::Settings::from_config(m)
             .map_err(|e| UsageError(format!("{}: [mqtt] {e}", path.display())))?;
     }
     Ok(cfg)
@@ -214,11 +197,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         safety_guard: false,
         zones: Vec::new(),
         fixed_link_timing: false,
-        mqtt: robot.mqtt.as_ref().map(|m| MqttConfig {
-            url: m.url.clone(),
-            mower_id: m.mower_id.clone(),
-            ca_file: m.ca_file.clone(),
-        }),
+        mqtt: robot.mqtt.clone(),
     };
     std::fs::create_dir_all(cfg.state_dir())
         .with_context(|| format!("creating {}", cfg.state_dir().display()))?;

@@ -102,8 +102,6 @@ fn validate(args: &SimArgs) -> Result<(), UsageError> {
     Ok(())
 }
 
-/// The children of a mission: `tankerino service NAME --data-dir DATA` for
-/// each of `names`, in start order, under `policy`.
 /// The services of a simulated mission, in start order: every one of
 /// [`SERVICE_NAMES`], but the MQTT gateway only with a broker to talk to.
 pub fn mission_services(mqtt: bool) -> Vec<&'static str> {
@@ -114,7 +112,8 @@ pub fn mission_services(mqtt: bool) -> Vec<&'static str> {
         .collect()
 }
 
-/// The supervisor's specification of each service in `names`.
+/// The children of a mission: `tankerino service NAME --data-dir DATA` for
+/// each of `names`, in start order, under `policy`.
 pub fn child_specs(
     exe: &Path,
     data_dir: &Path,

@@ -103,17 +103,27 @@ pub struct MissionConfig {
     pub mqtt: Option<MqttConfig>,
 }
 
+/// The mower's ID on a broker when none is given.
+pub const DEFAULT_MOWER_ID: &str = "tankerino";
+
 /// Where the MQTT gateway connects and what it calls the mower (checked by
-/// the gateway's `Settings`).
+/// the gateway's `Settings`): the mission's `mqtt`, and the `[mqtt]`
+/// section of the robot's `tankerino.toml`.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct MqttConfig {
     /// `mqtt://USER:PASSWORD@HOST:PORT`, or `mqtts://` for TLS.
     pub url: String,
     /// Names the mower's topics and its Home Assistant device.
+    #[serde(default = "default_mower_id")]
     pub mower_id: String,
     /// With TLS, a PEM file of the certificate authorities to trust.
     #[serde(default)]
     pub ca_file: Option<PathBuf>,
+}
+
+fn default_mower_id() -> String {
+    DEFAULT_MOWER_ID.into()
 }
 
 /// Why the configuration could not be read.
