@@ -473,8 +473,3 @@ pub fn json(latest: &HashMap<String, Vec<u8>>, topic: &str) -> Option<serde_json
         .get(topic)
         .and_then(|p| serde_json::from_slice(p).ok())
 }
-
-/// Where the broker's files are (for a failure message).
-pub fn folder(b: &Broker) -> PathBuf {
-    b.dir.path().to_path_buf()
-}
