@@ -8,21 +8,8 @@
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 
-packages=(rustc-web cargo-web rust-web-src gcc-avr avr-libc binutils-avr)
-missing=()
-for p in "${packages[@]}"; do
-    dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q 'install ok installed' || missing+=("$p")
-done
-if ((${#missing[@]})); then
-    echo "installing ${missing[*]}" >&2
-    if [ "$(id -u)" != 0 ]; then
-        echo "build.sh: ${missing[*]} missing; run as root or install them with apt-get" >&2
-        exit 1
-    fi
-    export DEBIAN_FRONTEND=noninteractive
-    apt-get update -qq >&2
-    apt-get install -y -qq "${missing[@]}" >/dev/null
-fi
+. "$here/packages.sh"
+ensure_packages build.sh rustc-web cargo-web rust-web-src gcc-avr avr-libc binutils-avr
 
 # Debian's toolchain, not rustup's proxies (the host's 1.95 has no AVR
 # target): rustc-web and cargo-web install /usr/bin/rustc and /usr/bin/cargo.

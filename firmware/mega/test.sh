@@ -10,21 +10,8 @@ here="$(cd "$(dirname "$0")" && pwd)"
 elf="$("$here/build.sh" | tail -n 1)"
 [ -f "$elf" ] || { echo "test.sh: build.sh gave no ELF ($elf)" >&2; exit 1; }
 
-packages=(simavr libelf-dev libzstd-dev zlib1g-dev libclang-dev pkg-config)
-missing=()
-for p in "${packages[@]}"; do
-    dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q 'install ok installed' || missing+=("$p")
-done
-if ((${#missing[@]})); then
-    echo "installing ${missing[*]}" >&2
-    if [ "$(id -u)" != 0 ]; then
-        echo "test.sh: ${missing[*]} missing; run as root or install them with apt-get" >&2
-        exit 1
-    fi
-    export DEBIAN_FRONTEND=noninteractive
-    apt-get update -qq >&2
-    apt-get install -y -qq "${missing[@]}" >/dev/null
-fi
+. "$here/packages.sh"
+ensure_packages test.sh simavr libelf-dev libzstd-dev zlib1g-dev libclang-dev pkg-config
 
 # The host's toolchain (rustup's), not the AVR build's.
 unset RUSTC RUSTDOC RUSTC_BOOTSTRAP
