@@ -22,7 +22,7 @@ use std::rc::Rc;
 
 use avr_tester::{AvrTester, TwiPacket, TwiSlave};
 use tankerino_firmware::link::{
-    encode_frame, Command, DeviceFrame, FrameDecoder, HostFrame, MAX_FRAME,
+    encode_frame, Command, DeviceFrame, DeviceMsg, FrameDecoder, HostFrame, MAX_FRAME,
 };
 use tankerino_model::line_faults::{FaultyLine, LineFaults, LineStats};
 use tankerino_serial_gateway::host::{HostConfig, HostEvent, HostLink};
@@ -467,6 +467,29 @@ pub mod frames {
                 .filter_map(|&b| self.decoder.push::<DeviceFrame>(b))
                 .collect()
         }
+    }
+
+    /// Runs the board `ms` milliseconds and returns the device frames it
+    /// sent meanwhile; every block must be a whole frame.
+    pub fn collect(mega: &mut Mega, reader: &mut Reader, ms: u64) -> Vec<DeviceFrame> {
+        let mut out = Vec::new();
+        for _ in 0..ms {
+            mega.run_ms(1);
+            let bytes = mega.read();
+            for f in reader.frames(&bytes) {
+                out.push(f.expect("the board sends only whole frames"));
+            }
+        }
+        out
+    }
+
+    /// The answers (not reports) among `frames`.
+    pub fn answers(frames: &[DeviceFrame]) -> Vec<DeviceMsg> {
+        frames
+            .iter()
+            .map(|f| f.msg)
+            .filter(|m| !matches!(m, DeviceMsg::Report(_)))
+            .collect()
     }
 }
 

@@ -6,37 +6,12 @@
 use tankerino_firmware::link::{
     report_flags, Command, DeviceFrame, DeviceMsg, HostFrame, Outcome, Report,
 };
-use tankerino_mega_emulator_tests::frames::{self, Reader};
+use tankerino_mega_emulator_tests::frames::{self, answers, collect, Reader};
 use tankerino_mega_emulator_tests::{I2cRegisters, Mega, Wheels, CYCLES_PER_US};
 
 /// Cycles the emulated UART takes for a byte: simavr counts 11 bits
 /// (start, 8 data, parity, stop) of 8 * (UBRR + 1) cycles each.
 const CYCLES_PER_BYTE: u64 = 11 * 8 * 17;
-
-/// Runs `ms` and returns the device frames sent meanwhile.
-fn collect(mega: &mut Mega, reader: &mut Reader, ms: u64) -> Vec<DeviceFrame> {
-    let mut out = Vec::new();
-    for _ in 0..ms {
-        mega.run_ms(1);
-        let bytes = mega.read();
-        out.extend(
-            reader
-                .frames(&bytes)
-                .into_iter()
-                .map(|f| f.expect("whole frames")),
-        );
-    }
-    out
-}
-
-/// The messages among `frames` that are not reports.
-fn answers(frames: &[DeviceFrame]) -> Vec<DeviceMsg> {
-    frames
-        .iter()
-        .map(|f| f.msg)
-        .filter(|m| !matches!(m, DeviceMsg::Report(_)))
-        .collect()
-}
 
 /// The reports among `frames`.
 fn reports(frames: &[DeviceFrame]) -> Vec<Report> {

@@ -4,32 +4,9 @@
 //! of a command's ACK.
 
 use tankerino_firmware::link::{Command, DeviceFrame, DeviceMsg, HostFrame, NakReason, Outcome};
-use tankerino_mega_emulator_tests::frames::{self, Reader};
+use tankerino_mega_emulator_tests::frames::{self, answers, collect, Reader};
 use tankerino_mega_emulator_tests::{Gateway, Mega};
 use tankerino_serial_gateway::host::HostEvent;
-
-/// Runs `ms` milliseconds and returns the device frames the board sent,
-/// with `Err` for blocks that were not frames.
-fn collect(mega: &mut Mega, reader: &mut Reader, ms: u64) -> Vec<DeviceFrame> {
-    let mut out = Vec::new();
-    for _ in 0..ms {
-        mega.run_ms(1);
-        let bytes = mega.read();
-        for f in reader.frames(&bytes) {
-            out.push(f.expect("the board sends only whole frames"));
-        }
-    }
-    out
-}
-
-/// The answers (not reports) among `frames`.
-fn answers(frames: &[DeviceFrame]) -> Vec<DeviceMsg> {
-    frames
-        .iter()
-        .map(|f| f.msg)
-        .filter(|m| !matches!(m, DeviceMsg::Report(_)))
-        .collect()
-}
 
 /// The board's epoch from the first frame it sends.
 fn epoch_of(mega: &mut Mega, reader: &mut Reader) -> u32 {
