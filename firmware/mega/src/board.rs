@@ -1,9 +1,11 @@
 //! [`MegaBoard`]: the firmware core's HAL traits over the Mega's
 //! peripherals.
 
-use tankerino_firmware::hal::{Blade, Compass, Encoders, Lidar, Motors, Ultrasonic};
+use tankerino_firmware::hal::{
+    Attitude, Blade, Compass, Encoders, Imu, Lidar, Motors, Power, Rain, Ultrasonic,
+};
 
-use crate::{clock, encoders, motors, sonar, twi};
+use crate::{adc, body, clock, encoders, imu, motors, sonar, twi};
 
 /// Millidegrees of one step of the lidar's stepper: a 200-step motor
 /// half-stepped by its A4988 driver (MS1 high), 400 steps a turn.
@@ -13,15 +15,31 @@ pub const STEP_MDEG: i32 = 900;
 pub struct MegaBoard {
     encoders: encoders::Encoders,
     heading_mdeg: i32,
+    adc: adc::Adc,
+    imu: imu::Imu,
 }
 
 impl MegaBoard {
-    /// The board, its peripherals set up by their modules' `init`.
+    /// The board, its peripherals set up by their modules' `init`; wakes
+    /// the IMU.
     pub fn new() -> Self {
         Self {
             encoders: encoders::Encoders::new(),
             heading_mdeg: 0,
+            adc: adc::Adc::new(),
+            imu: imu::Imu::new(),
         }
+    }
+
+    /// The main loop's share of the ADC: takes a finished conversion and
+    /// starts the next ([`adc::Adc::poll`]).
+    pub fn poll_adc(&mut self, now_ms: u64) {
+        self.adc.poll(now_ms);
+    }
+
+    /// IMU reads that failed since boot.
+    pub fn imu_failures(&self) -> u16 {
+        self.imu.failures()
     }
 }
 
@@ -71,5 +89,36 @@ impl Compass for MegaBoard {
 impl Blade for MegaBoard {
     fn set_blade(&mut self, on: bool) {
         motors::set_blade(on);
+    }
+}
+
+impl Power for MegaBoard {
+    fn pack_mv(&mut self) -> u16 {
+        self.adc.pack_mv()
+    }
+
+    fn charge_ma(&mut self) -> u16 {
+        self.adc.charge_ma()
+    }
+
+    fn on_contacts(&mut self) -> bool {
+        body::on_contacts()
+    }
+}
+
+impl Rain for MegaBoard {
+    fn is_wet(&mut self) -> bool {
+        body::is_wet()
+    }
+}
+
+impl Imu for MegaBoard {
+    fn attitude(&mut self) -> Attitude {
+        let (pitch_mdeg, roll_mdeg) = self.imu.pitch_roll_mdeg();
+        Attitude {
+            pitch_mdeg,
+            roll_mdeg,
+            lifted: body::lifted(),
+        }
     }
 }

@@ -2,8 +2,9 @@
 //! baud 8N1, lines of text. `exec ID` for every command the device core
 //! executed (its execution log, which the simulator writes to
 //! `executions.log`), and once a second `stack N`, the stack's
-//! high-water mark in bytes, and `rxdrop N` when the receive ring has
-//! dropped bytes since boot. Nothing on the Pi reads it; a developer's
+//! high-water mark in bytes, `rxdrop N` when the receive ring has
+//! dropped bytes since boot, and `imufail N` when reads of the IMU
+//! failed since boot. Nothing on the Pi reads it; a developer's
 //! serial adapter or the emulator's tests do. Writes wait for the
 //! transmitter (about 90 us a byte): a line is short and rare.
 
@@ -63,6 +64,11 @@ pub fn report_stack(bytes: u16) {
 /// Writes `rxdrop N`: bytes the receive ring dropped since boot.
 pub fn report_rx_dropped(bytes: u16) {
     line(b"rxdrop ", u64::from(bytes));
+}
+
+/// Writes `imufail N`: IMU reads that failed since boot.
+pub fn report_imu_failures(reads: u16) {
+    line(b"imufail ", u64::from(reads));
 }
 
 /// Writes `exec ID`: the device core executed command `id`.

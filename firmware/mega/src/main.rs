@@ -20,18 +20,26 @@
 //! - [`sonar`]: the five HC-SR04 sensors, triggered in turn, echoes timed
 //!   on Timer1.
 //! - [`twi`]: the I2C master, the ToF lidar and the compass.
+//! - [`imu`]: the MPU-6050 on the same bus: pitch and roll.
+//! - [`adc`]: the pack's voltage and the charging current, one conversion
+//!   at a time as the main loop passes.
+//! - [`body`]: the dock's contacts, the rain and lift sensors.
 //! - [`epoch`]: the boot epoch, counted in EEPROM.
 //! - [`stack`]: the painted stack and its high-water mark.
-//! - [`diag`]: USART1, the diagnostics line (the stack's high-water mark).
+//! - [`diag`]: USART1, the diagnostics line (the stack's high-water mark,
+//!   IMU reads that failed).
 #![no_std]
 #![no_main]
 #![feature(abi_avr_interrupt)]
 
+mod adc;
 mod board;
+mod body;
 mod clock;
 mod diag;
 mod encoders;
 mod epoch;
+mod imu;
 mod motors;
 mod regs;
 mod sonar;
@@ -56,6 +64,8 @@ fn main() -> ! {
     encoders::init();
     sonar::init();
     twi::init();
+    adc::init();
+    body::init();
     uart::init();
     diag::init();
     clock::init();
@@ -94,12 +104,17 @@ fn main() -> ! {
             diag::report_exec(id);
         }
         sonar::poll(now);
+        board.poll_adc(now);
         if now >= next_diag {
             next_diag = now + DIAG_PERIOD_MS;
             diag::report_stack(stack::high_water());
             let dropped = uart::rx_dropped();
             if dropped != 0 {
                 diag::report_rx_dropped(dropped);
+            }
+            let imu_failures = board.imu_failures();
+            if imu_failures != 0 {
+                diag::report_imu_failures(imu_failures);
             }
         }
     }

@@ -1,12 +1,13 @@
 //! The I2C (TWI) master at 400 kHz on PD1 SDA (D20) and PD0 SCL (D21),
 //! and the two sensors on it: the ToF lidar (a Benewake TF-Luna in its
 //! I2C mode, address 0x10: registers 0 and 1 hold the distance in cm) and
-//! the compass (an HMC5883L, address 0x1E, continuous measurement).
+//! the compass (an HMC5883L, address 0x1E, continuous measurement). The
+//! IMU (an MPU-6050, 0x68) shares the bus; [`crate::imu`] reads it.
 //!
 //! Every wait on the bus is bounded: a missing or hung device ends the
 //! transfer with a [`TwiError`], a stop condition, and the bus released.
 //! The lidar then reads 0 (no return, as the HAL says), the compass keeps
-//! its last heading.
+//! its last heading, the IMU its last attitude.
 
 use crate::regs::dp;
 
