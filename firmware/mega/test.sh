@@ -25,7 +25,7 @@ status=0
 nice -n 10 cargo test -- --test-threads=2 --nocapture 2>&1 | tee "$log" >&2 || status=$?
 
 echo "== the Mega in the emulator: $elf" >&2
-grep -E '^(ack round trip|deadman|ultrasonic|faults|epoch heard)' "$log" >&2 || true
+grep -E '^(ack round trip|deadman|ultrasonic|faults|epoch heard|lift|adc|imu)' "$log" >&2 || true
 peak="$(grep -oE 'stack peak [0-9]+' "$log" | awk '{print $3}' | sort -n | tail -n 1)"
 statics="$(grep -oE 'static [0-9]+ B' "$log" | head -n 1 | awk '{print $2}')"
 if [ -n "$peak" ] && [ -n "$statics" ]; then

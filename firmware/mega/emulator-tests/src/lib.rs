@@ -6,7 +6,9 @@
 //!   (`TANKERINO_MEGA_ELF`, or the release build's path), on a clock of
 //!   emulated cycles; its UART0 (the Pi's line), its diagnostics line
 //!   (UART1: the execution log and the stack's high-water mark), the
-//!   wheels' encoder pulses and the motor pins.
+//!   wheels' encoder pulses and the motor pins, the body's switches (dock
+//!   contacts, rain, lift) and the ADC's two inputs (pack, charging
+//!   current).
 //! - [`Gateway`]: the serial gateway's real host side, `HostLink` of
 //!   `tankerino-serial-gateway`, driven on the emulated clock, with a
 //!   faulty line of `tankerino_model::line_faults` each way (clean by
@@ -16,13 +18,13 @@
 //!
 //! Nothing here waits on the wall clock: time is the emulator's cycles.
 
-use std::cell::RefCell;
+use std::cell::{Cell, RefCell};
 use std::path::PathBuf;
 use std::rc::Rc;
 
 use avr_tester::{AvrTester, TwiPacket, TwiSlave};
 use tankerino_firmware::link::{
-    encode_frame, Command, DeviceFrame, DeviceMsg, FrameDecoder, HostFrame, MAX_FRAME,
+    encode_frame, Command, DeviceFrame, DeviceMsg, FrameDecoder, HostFrame, Report, MAX_FRAME,
 };
 use tankerino_model::line_faults::{FaultyLine, LineFaults, LineStats};
 use tankerino_serial_gateway::host::{HostConfig, HostEvent, HostLink};
@@ -35,6 +37,12 @@ pub const CYCLES_PER_US: u64 = CLOCK_HZ / 1_000_000;
 pub const RAM_BYTES: u32 = 8 * 1024;
 /// The budget for static RAM plus the stack's peak, bytes.
 pub const RAM_BUDGET: u32 = 6 * 1024;
+/// The reference the firmware's ADC takes (AVCC on the Mega), mV.
+pub const BOARD_VREF_MV: u32 = 5_000;
+/// The reference simavr's ADC converts against, mV: the firmware selects
+/// AVCC, and simavr, given no AVCC (avr-tester sets none, nor can a test),
+/// takes 3300 mV instead.
+pub const EMULATED_VREF_MV: u32 = 3_300;
 
 /// Where the firmware's ELF is: `TANKERINO_MEGA_ELF`, else the release
 /// build beside this package.
@@ -270,6 +278,37 @@ impl Mega {
         }
     }
 
+    /// Lifts the body off its wheels or sets it down: the lift sensor's
+    /// hall switch (PG2, D39) pulls low when lifted.
+    pub fn set_lifted(&mut self, lifted: bool) {
+        self.avr.pins().pg2().set(!lifted);
+    }
+
+    /// Wets or dries the rain sensor: its DO (PG1, D40) is low when wet.
+    pub fn set_wet(&mut self, wet: bool) {
+        self.avr.pins().pg1().set(!wet);
+    }
+
+    /// Puts the charging contacts on the dock's voltage or off it (PG0,
+    /// D41, high on the dock).
+    pub fn set_on_contacts(&mut self, on: bool) {
+        self.avr.pins().pg0().set(on);
+    }
+
+    /// Puts `mv` on ADC channel `channel` (0: A0, the pack's divider; 1:
+    /// A1, the current sensor) as the Mega's 5 V reference would convert
+    /// it: scaled to the emulator's [`EMULATED_VREF_MV`] so that the
+    /// firmware reads the same counts. The emulator takes it at its next
+    /// conversion.
+    pub fn set_adc_mv(&mut self, channel: u8, mv: u32) {
+        let emulated = mv * EMULATED_VREF_MV / BOARD_VREF_MV;
+        let mut pins = self.avr.pins();
+        match channel {
+            0 => pins.adc0().set_mv(emulated),
+            _ => pins.adc1().set_mv(emulated),
+        }
+    }
+
     /// Whether the lidar stepper's STEP (PA6) and DIR (PA7) pins are high.
     pub fn stepper_pins(&mut self) -> (bool, bool) {
         let mut pins = self.avr.pins();
@@ -332,6 +371,18 @@ impl Mega {
             .unwrap_or(0)
     }
 
+    /// IMU reads that failed since boot (the board's last `imufail N`, 0
+    /// when it said none).
+    pub fn imu_failures(&mut self) -> u32 {
+        self.collect_diag();
+        self.diag
+            .lines()
+            .rev()
+            .filter_map(|l| l.strip_prefix("imufail "))
+            .find_map(|n| n.trim().parse().ok())
+            .unwrap_or(0)
+    }
+
     /// Runs a second more for a fresh high-water mark, checks static RAM
     /// plus the stack's peak against [`RAM_BUDGET`] and that the receive
     /// ring dropped nothing, prints the figures and returns the peak.
@@ -353,14 +404,21 @@ impl Mega {
     }
 }
 
-/// An I2C device of 7-bit address `addr` that is a file of 16 byte
-/// registers (as the TF-Luna lidar and the HMC5883L compass are): a write
-/// sets the register pointer with its first byte and stores the others
-/// from there, a read returns the registers from the pointer on. The
-/// registers are shared with the test ([`I2cRegisters::registers`]).
+/// The registers of an [`I2cRegisters`].
+pub const REGISTERS: usize = 128;
+
+/// An I2C device of 7-bit address `addr` that is a file of 128 byte
+/// registers (as the TF-Luna lidar, the HMC5883L compass and the MPU-6050
+/// IMU are): a write sets the register pointer with its first byte and
+/// stores the others from there, a read returns the registers from the
+/// pointer on. The registers are shared with the test
+/// ([`I2cRegisters::registers`]), and so is whether it answers at all
+/// ([`I2cRegisters::answering`]: a device that does not, NACKs its
+/// address as a missing one).
 pub struct I2cRegisters {
     addr: u8,
-    regs: Rc<RefCell<[u8; 16]>>,
+    regs: Rc<RefCell<[u8; REGISTERS]>>,
+    answering: Rc<Cell<bool>>,
     pointer: usize,
     pointer_set: bool,
 }
@@ -370,21 +428,27 @@ impl I2cRegisters {
     pub fn new(addr: u8) -> Self {
         Self {
             addr,
-            regs: Rc::new(RefCell::new([0; 16])),
+            regs: Rc::new(RefCell::new([0; REGISTERS])),
+            answering: Rc::new(Cell::new(true)),
             pointer: 0,
             pointer_set: false,
         }
     }
 
     /// The device's registers, for the test to set and read.
-    pub fn registers(&self) -> Rc<RefCell<[u8; 16]>> {
+    pub fn registers(&self) -> Rc<RefCell<[u8; REGISTERS]>> {
         Rc::clone(&self.regs)
+    }
+
+    /// Whether the device answers (true at first), for the test to set.
+    pub fn answering(&self) -> Rc<Cell<bool>> {
+        Rc::clone(&self.answering)
     }
 }
 
 impl TwiSlave for I2cRegisters {
     fn recv(&mut self, packet: TwiPacket) -> Option<TwiPacket> {
-        if packet.addr >> 1 != self.addr {
+        if packet.addr >> 1 != self.addr || !self.answering.get() {
             return None;
         }
         if packet.is_start() || packet.is_stop() {
@@ -395,7 +459,7 @@ impl TwiSlave for I2cRegisters {
         }
         if packet.is_write() {
             if self.pointer_set {
-                self.regs.borrow_mut()[self.pointer % 16] = packet.data;
+                self.regs.borrow_mut()[self.pointer % REGISTERS] = packet.data;
                 self.pointer += 1;
             } else {
                 self.pointer = usize::from(packet.data);
@@ -404,7 +468,7 @@ impl TwiSlave for I2cRegisters {
             return Some(packet.respond_ack());
         }
         if packet.is_read() {
-            let data = self.regs.borrow()[self.pointer % 16];
+            let data = self.regs.borrow()[self.pointer % REGISTERS];
             self.pointer += 1;
             return Some(packet.respond_data(data));
         }
@@ -490,6 +554,28 @@ pub mod frames {
             .map(|f| f.msg)
             .filter(|m| !matches!(m, DeviceMsg::Report(_)))
             .collect()
+    }
+
+    /// The reports among `frames`.
+    pub fn reports(frames: &[DeviceFrame]) -> Vec<Report> {
+        frames
+            .iter()
+            .filter_map(|f| match f.msg {
+                DeviceMsg::Report(r) => Some(r),
+                _ => None,
+            })
+            .collect()
+    }
+
+    /// Boots `mega` 100 ms, learns its epoch from its reports, arms it;
+    /// returns the reader at a frame boundary and the epoch.
+    pub fn arm(mega: &mut Mega) -> (Reader, u32) {
+        let mut reader = Reader::new();
+        let frames = collect(mega, &mut reader, 100);
+        let epoch = frames.first().expect("reports from boot").epoch;
+        mega.write(&host(&HostFrame::Arm));
+        collect(mega, &mut reader, 10);
+        (reader, epoch)
     }
 }
 

@@ -3,35 +3,18 @@
 //! interrupt pins counted into a DONE's ticks, an ultrasonic echo pulse
 //! turned into its range.
 
-use tankerino_firmware::link::{
-    report_flags, Command, DeviceFrame, DeviceMsg, HostFrame, Outcome, Report,
-};
-use tankerino_mega_emulator_tests::frames::{self, answers, collect, Reader};
+use tankerino_firmware::link::{report_flags, Command, DeviceMsg, HostFrame, Outcome};
+use tankerino_mega_emulator_tests::frames::{self, answers, collect, reports, Reader};
 use tankerino_mega_emulator_tests::{I2cRegisters, Mega, Wheels, CYCLES_PER_US};
 
 /// Cycles the emulated UART takes for a byte: simavr counts 11 bits
 /// (start, 8 data, parity, stop) of 8 * (UBRR + 1) cycles each.
 const CYCLES_PER_BYTE: u64 = 11 * 8 * 17;
 
-/// The reports among `frames`.
-fn reports(frames: &[DeviceFrame]) -> Vec<Report> {
-    frames
-        .iter()
-        .filter_map(|f| match f.msg {
-            DeviceMsg::Report(r) => Some(r),
-            _ => None,
-        })
-        .collect()
-}
-
 /// Boots, learns the epoch and arms the board.
 fn armed_board() -> (Mega, Reader, u32) {
     let mut mega = Mega::boot();
-    let mut reader = Reader::new();
-    let frames = collect(&mut mega, &mut reader, 100);
-    let epoch = frames.first().expect("reports from boot").epoch;
-    mega.write(&frames::host(&HostFrame::Arm));
-    collect(&mut mega, &mut reader, 10);
+    let (reader, epoch) = frames::arm(&mut mega);
     (mega, reader, epoch)
 }
 
