@@ -97,6 +97,18 @@ impl Controller {
         matches!(self.active, Active::Drive { .. })
     }
 
+    /// Whether a forward move runs.
+    pub fn is_driving_forward(&self) -> bool {
+        matches!(
+            self.active,
+            Active::Drive {
+                sign_left: 1,
+                sign_right: 1,
+                ..
+            }
+        )
+    }
+
     /// Starts `command`. A motion or scan while another runs is refused
     /// with [`NakReason::Busy`]. [`Command::Stop`] is handled by
     /// [`Controller::stop`], and [`Command::Blade`] by the device, not
@@ -273,6 +285,10 @@ pub(crate) mod tests {
         pub front_mm: u16,
         pub angle: i32,
         pub blade: bool,
+        pub pack_mv: u16,
+        pub contacts: bool,
+        pub wet: bool,
+        pub attitude: Attitude,
     }
 
     impl MockBoard {
@@ -284,6 +300,10 @@ pub(crate) mod tests {
                 front_mm: 0,
                 angle: 0,
                 blade: false,
+                pack_mv: 25_000,
+                contacts: false,
+                wet: false,
+                attitude: Attitude::default(),
             }
         }
         pub fn physics(&mut self) {
@@ -326,6 +346,31 @@ pub(crate) mod tests {
     impl Compass for MockBoard {
         fn heading_mdeg(&mut self) -> i32 {
             0
+        }
+    }
+    impl Power for MockBoard {
+        fn pack_mv(&mut self) -> u16 {
+            self.pack_mv
+        }
+        fn charge_ma(&mut self) -> u16 {
+            if self.contacts {
+                1_000
+            } else {
+                0
+            }
+        }
+        fn on_contacts(&mut self) -> bool {
+            self.contacts
+        }
+    }
+    impl Rain for MockBoard {
+        fn is_wet(&mut self) -> bool {
+            self.wet
+        }
+    }
+    impl Imu for MockBoard {
+        fn attitude(&mut self) -> Attitude {
+            self.attitude
         }
     }
 

@@ -23,6 +23,16 @@
 //! The blade is off at boot: the device turns it off the first time it
 //! is given the board, before it runs anything.
 //!
+//! The body's safety rule is the firmware's own, whatever the host says:
+//! the control period in which the lift sensor fires or the IMU's pitch or
+//! roll passes [`DeviceConfig::tilt_limit_mdeg`], the wheels and the blade
+//! stop (the motion ends [`Outcome::Lifted`]), and until the mower stands
+//! on its wheels again every motion and turning the blade on is refused
+//! ([`NakReason::Lifted`]). A forward move that closes the dock's charging
+//! contacts ends there ([`Outcome::Docked`]). Reports carry the pack's
+//! voltage, the charging current, the attitude, and flags for the
+//! contacts, charging, rain, lifted and tilted.
+//!
 //! Shape (sans-IO): feed received bytes to [`Device::handle_bytes`], call
 //! [`Device::tick`] every control period, drain frames to send with
 //! [`Device::poll_transmit`] and the execution log with
@@ -62,6 +72,8 @@ pub struct DeviceConfig {
     pub idle_report_period_ms: u64,
     /// Time without motion or command after which the robot counts as idle.
     pub idle_after_ms: u64,
+    /// A pitch or roll past this stops wheels and blade, millidegrees.
+    pub tilt_limit_mdeg: i32,
 }
 
 impl DeviceConfig {
@@ -75,6 +87,7 @@ impl DeviceConfig {
             report_period_ms: tankerino_model::robot::REPORT_PERIOD_MS,
             idle_report_period_ms: 500,
             idle_after_ms: 2_000,
+            tilt_limit_mdeg: 35_000,
         }
     }
 }
@@ -92,6 +105,8 @@ pub struct DeviceStats {
     pub executed: u32,
     /// Times the dead-man switch tripped.
     pub deadman_trips: u32,
+    /// Times a lift or a tilt stopped the mower.
+    pub lift_stops: u32,
 }
 
 struct Ring<T: Copy, const N: usize> {
@@ -180,6 +195,10 @@ pub struct Device {
     blade_on: bool,
     /// The board has been put in its boot state (blade off).
     booted: bool,
+    /// Lifted or tilted past the limit at the last control period.
+    lifted: bool,
+    /// The charging contacts were closed at the last control period.
+    on_contacts: bool,
     last_scan: Option<(i32, u16)>,
     now_ms: u64,
     stats: DeviceStats,
@@ -205,6 +224,8 @@ impl Device {
             obstacle_stop: false,
             blade_on: false,
             booted: false,
+            lifted: false,
+            on_contacts: false,
             last_scan: None,
             now_ms: 0,
             stats: DeviceStats::default(),
@@ -224,6 +245,12 @@ impl Device {
     /// Whether the cutting motor is on.
     pub fn is_blade_on(&self) -> bool {
         self.blade_on
+    }
+
+    /// Whether the mower is lifted or tilted past its limit (as of the
+    /// last control period).
+    pub fn is_lifted(&self) -> bool {
+        self.lifted
     }
 
     /// Device time of the last valid host frame, ms.
@@ -343,6 +370,12 @@ impl Device {
                 reason: NakReason::NotArmed,
             });
         }
+        if command.needs_arming() && self.lifted {
+            return self.send(DeviceMsg::Nak {
+                id,
+                reason: NakReason::Lifted,
+            });
+        }
         if command == Command::Stop {
             self.stop_all(Outcome::Stopped, board);
             // A stop does not move the newest ID: IDs of other sources
@@ -423,10 +456,12 @@ impl Device {
         }
     }
 
-    /// One control period: the dead-man switch, the executor, reports.
+    /// One control period: the body's safety rule, the dead-man switch,
+    /// the dock's contacts, the executor, reports.
     pub fn tick(&mut self, now_ms: u64, board: &mut impl Board) {
         self.boot(board);
         self.now_ms = now_ms;
+        self.guard_body(board);
         if self.armed && now_ms.saturating_sub(self.last_host_ms) > self.config.deadman_ms {
             self.armed = false;
             self.stats.deadman_trips += 1;
@@ -438,6 +473,13 @@ impl Device {
             // The blade stops with the wheels.
             self.set_blade(false, board);
         }
+        let contacts = board.on_contacts();
+        if contacts && !self.on_contacts && self.controller.is_driving_forward() {
+            if let Some(f) = self.controller.stop(Outcome::Docked, board) {
+                self.finish(f);
+            }
+        }
+        self.on_contacts = contacts;
         let out = self.controller.step(now_ms, board);
         if self.controller.is_moving() || out.finished.is_some() {
             self.last_active_ms = now_ms;
@@ -453,17 +495,41 @@ impl Device {
         }
     }
 
+    /// The safety rule of the body: lifted, or pitched or rolled past the
+    /// limit, stops the wheels and the blade in this control period.
+    fn guard_body(&mut self, board: &mut impl Board) {
+        let a = board.attitude();
+        let limit = self.config.tilt_limit_mdeg;
+        let unsafe_now = a.lifted || a.pitch_mdeg.abs() > limit || a.roll_mdeg.abs() > limit;
+        if unsafe_now && !self.lifted {
+            self.stats.lift_stops += 1;
+        }
+        if unsafe_now && (self.controller.is_moving() || self.blade_on || !self.lifted) {
+            self.stop_all(Outcome::Lifted, board);
+        }
+        self.lifted = unsafe_now;
+    }
+
     fn report(&mut self, now_ms: u64, board: &mut impl Board) {
         let (ticks_left, ticks_right) = board.ticks();
         let (lidar_angle_mdeg, lidar_mm) = match self.last_scan.take() {
             Some(r) => r,
             None => (board.angle_mdeg(), board.range_mm()),
         };
+        let attitude = board.attitude();
+        let charge_ma = board.charge_ma();
+        let limit = self.config.tilt_limit_mdeg;
+        let tilted = attitude.pitch_mdeg.abs() > limit || attitude.roll_mdeg.abs() > limit;
         let flag = |on: bool, bit: u32| if on { bit } else { 0 };
         let flags = flag(self.armed, report_flags::ARMED)
             | flag(self.controller.is_moving(), report_flags::MOVING)
             | flag(self.obstacle_stop, report_flags::OBSTACLE_STOP)
-            | flag(self.blade_on, report_flags::BLADE);
+            | flag(self.blade_on, report_flags::BLADE)
+            | flag(board.on_contacts(), report_flags::DOCKED)
+            | flag(charge_ma > 0, report_flags::CHARGING)
+            | flag(board.is_wet(), report_flags::RAIN)
+            | flag(attitude.lifted, report_flags::LIFTED)
+            | flag(tilted, report_flags::TILTED);
         let report = Report {
             seq: self.report_seq,
             time_ms: now_ms,
@@ -475,6 +541,10 @@ impl Device {
             heading_mdeg: board.heading_mdeg(),
             active_id: self.controller.active_id().unwrap_or(0),
             flags,
+            battery_mv: board.pack_mv(),
+            charge_ma,
+            pitch_mdeg: attitude.pitch_mdeg,
+            roll_mdeg: attitude.roll_mdeg,
         };
         self.report_seq = self.report_seq.wrapping_add(1);
         let idle = now_ms.saturating_sub(self.last_active_ms) >= self.config.idle_after_ms;
@@ -574,6 +644,137 @@ mod tests {
                 .all(|w| w[1] - w[0] == cfg.report_period_ms),
             "{busy:?}"
         );
+    }
+
+    /// The outcome of command `id` among `msgs`.
+    fn outcome_of(msgs: &[DeviceMsg], id: u64) -> Option<Outcome> {
+        msgs.iter().find_map(|m| match *m {
+            DeviceMsg::Done { id: i, outcome, .. } if i == id => Some(outcome),
+            _ => None,
+        })
+    }
+
+    #[test]
+    fn a_lift_or_a_tilt_stops_wheels_and_blade_in_the_same_control_period() {
+        use crate::hal::Attitude;
+        let lifted = Attitude {
+            lifted: true,
+            ..Attitude::default()
+        };
+        let tilted = Attitude {
+            roll_mdeg: -40_000,
+            ..Attitude::default()
+        };
+        for (what, attitude) in [("lifted", lifted), ("tilted", tilted)] {
+            let mut b = MockBoard::new();
+            let mut d = Device::new(DeviceConfig::new(9));
+            d.handle_frame(HostFrame::Arm, 0, &mut b);
+            d.handle_frame(cmd(1, Command::Blade { on: true }), 0, &mut b);
+            d.handle_frame(cmd(2, Command::Forward { ticks: 50_000 }), 0, &mut b);
+            for t in (0..100).step_by(10) {
+                d.handle_frame(HostFrame::Heartbeat { seq: 0 }, t, &mut b);
+                d.tick(t, &mut b);
+                b.physics();
+            }
+            assert!(b.blade && b.duty != (0, 0), "{what}: mowing");
+            drain(&mut d);
+            b.attitude = attitude;
+            d.tick(100, &mut b);
+            assert_eq!(b.duty, (0, 0), "{what}: wheels stopped at once");
+            assert!(!b.blade, "{what}: blade stopped at once");
+            assert!(d.is_lifted());
+            assert_eq!(d.stats().lift_stops, 1);
+            let msgs = drain(&mut d);
+            assert_eq!(outcome_of(&msgs, 2), Some(Outcome::Lifted), "{what}");
+            // Whatever the host asks meanwhile: no wheels, no blade.
+            for (id, c) in [
+                (3, Command::Forward { ticks: 100 }),
+                (4, Command::Blade { on: true }),
+                (
+                    5,
+                    Command::Turn {
+                        left: true,
+                        mdeg: 9_000,
+                    },
+                ),
+            ] {
+                d.handle_frame(cmd(id, c), 110, &mut b);
+                assert_eq!(
+                    drain(&mut d),
+                    [DeviceMsg::Nak {
+                        id,
+                        reason: NakReason::Lifted
+                    }],
+                    "{what}: {c:?}"
+                );
+            }
+            let report = |d: &mut Device, b: &mut MockBoard, t: u64| {
+                d.tick(t, b);
+                drain(d).into_iter().find_map(|m| match m {
+                    DeviceMsg::Report(r) => Some(r),
+                    _ => None,
+                })
+            };
+            let r = report(&mut d, &mut b, 200).expect("a report");
+            let bit = if attitude.lifted {
+                report_flags::LIFTED
+            } else {
+                report_flags::TILTED
+            };
+            assert_ne!(r.flags & bit, 0, "{what}: reported");
+            assert_eq!(r.flags & (report_flags::BLADE | report_flags::MOVING), 0);
+            // Set down again: the host may drive once more.
+            b.attitude = Attitude::default();
+            d.tick(300, &mut b);
+            assert!(!d.is_lifted());
+            d.handle_frame(cmd(6, Command::Blade { on: true }), 300, &mut b);
+            assert!(b.blade, "{what}: the blade runs again when asked");
+            assert_eq!(d.stats().lift_stops, 1);
+        }
+    }
+
+    #[test]
+    fn a_pitch_within_the_limit_does_not_stop_the_mower() {
+        let mut b = MockBoard::new();
+        let mut d = Device::new(DeviceConfig::new(9));
+        d.handle_frame(HostFrame::Arm, 0, &mut b);
+        d.handle_frame(cmd(1, Command::Forward { ticks: 50_000 }), 0, &mut b);
+        b.attitude.pitch_mdeg = 20_000; // a slope
+        d.tick(10, &mut b);
+        assert_ne!(b.duty, (0, 0));
+        assert_eq!(d.stats().lift_stops, 0);
+    }
+
+    #[test]
+    fn a_forward_move_ends_where_the_dock_contacts_close_and_the_report_says_so() {
+        let mut b = MockBoard::new();
+        let mut d = Device::new(DeviceConfig::new(4));
+        d.handle_frame(HostFrame::Arm, 0, &mut b);
+        d.handle_frame(cmd(1, Command::Forward { ticks: 50_000 }), 0, &mut b);
+        d.tick(10, &mut b);
+        b.physics();
+        drain(&mut d);
+        b.contacts = true;
+        d.tick(20, &mut b);
+        assert_eq!(b.duty, (0, 0));
+        let msgs = drain(&mut d);
+        assert_eq!(outcome_of(&msgs, 1), Some(Outcome::Docked));
+        d.handle_frame(HostFrame::Heartbeat { seq: 1 }, 100, &mut b);
+        // Leaving the dock backwards is not stopped by the contacts.
+        d.handle_frame(cmd(2, Command::Backward { ticks: 500 }), 100, &mut b);
+        d.tick(110, &mut b);
+        assert_ne!(b.duty, (0, 0));
+        let r = drain(&mut d)
+            .into_iter()
+            .find_map(|m| match m {
+                DeviceMsg::Report(r) => Some(r),
+                _ => None,
+            })
+            .expect("a report");
+        assert_ne!(r.flags & report_flags::DOCKED, 0);
+        assert_ne!(r.flags & report_flags::CHARGING, 0);
+        assert_eq!(r.charge_ma, 1_000);
+        assert_eq!(r.battery_mv, 25_000);
     }
 
     #[test]

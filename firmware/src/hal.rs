@@ -44,10 +44,48 @@ pub trait Blade {
     fn set_blade(&mut self, on: bool);
 }
 
-/// Everything the firmware drives, as one bundle.
-pub trait Board: Motors + Encoders + Ultrasonic + Lidar + Compass + Blade {}
+/// The battery pack and the dock's charging contacts.
+pub trait Power {
+    /// The pack's voltage, millivolts.
+    fn pack_mv(&mut self) -> u16;
+    /// The current the dock pushes into the pack, milliamperes; 0 off the
+    /// dock or with the pack full.
+    fn charge_ma(&mut self) -> u16;
+    /// The charging contacts touch the dock's and carry its voltage.
+    fn on_contacts(&mut self) -> bool;
+}
 
-impl<T: Motors + Encoders + Ultrasonic + Lidar + Compass + Blade> Board for T {}
+/// The rain sensor.
+pub trait Rain {
+    /// The sensor is wet.
+    fn is_wet(&mut self) -> bool;
+}
+
+/// How the body sits: the IMU's pitch and roll, and the lift sensor.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Attitude {
+    /// Nose up positive, millidegrees.
+    pub pitch_mdeg: i32,
+    /// Left side up positive, millidegrees.
+    pub roll_mdeg: i32,
+    /// The body is lifted off its wheels (the lift sensor between shell
+    /// and chassis).
+    pub lifted: bool,
+}
+
+/// The IMU and the lift sensor.
+pub trait Imu {
+    /// The body's attitude now.
+    fn attitude(&mut self) -> Attitude;
+}
+
+/// Everything the firmware drives, as one bundle.
+pub trait Board:
+    Motors + Encoders + Ultrasonic + Lidar + Compass + Blade + Power + Rain + Imu
+{
+}
+
+impl<T: Motors + Encoders + Ultrasonic + Lidar + Compass + Blade + Power + Rain + Imu> Board for T {}
 
 /// Physical parameters of the robot.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -73,7 +111,7 @@ impl RobotParams {
     pub const THESIS: RobotParams = RobotParams {
         ticks_per_m: tankerino_model::robot::TICKS_PER_M,
         wheel_base_m: tankerino_model::robot::WHEEL_BASE_M,
-        cruise_duty: 200,
+        cruise_duty: tankerino_model::robot::CRUISE_DUTY,
         slow_duty: 90,
         slow_zone_ticks: 3_400,
         balance_gain: 0.05,

@@ -1,9 +1,10 @@
 //! A kinematic board for tests of the protocol: wheels that travel
 //! `duty / 10` ticks per millisecond, silent range sensors, a blade that
-//! is on or off as told. Enabled by the
+//! is on or off as told, a full pack off the dock, a dry rain sensor and a
+//! body on its wheels unless a test says otherwise. Enabled by the
 //! `testing` feature (and in this crate's own tests).
 
-use crate::hal::{Blade, Compass, Encoders, Lidar, Motors, Ultrasonic};
+use crate::hal::{Attitude, Blade, Compass, Encoders, Imu, Lidar, Motors, Power, Rain, Ultrasonic};
 
 /// Wheels that move as they are told and sensors that see nothing.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
@@ -14,6 +15,12 @@ pub struct IdealBoard {
     pub duty: (i16, i16),
     /// The cutting motor runs.
     pub blade: bool,
+    /// The charging contacts touch the dock.
+    pub contacts: bool,
+    /// The rain sensor is wet.
+    pub wet: bool,
+    /// How the body sits.
+    pub attitude: Attitude,
 }
 
 impl IdealBoard {
@@ -61,5 +68,36 @@ impl Compass for IdealBoard {
 impl Blade for IdealBoard {
     fn set_blade(&mut self, on: bool) {
         self.blade = on;
+    }
+}
+
+/// The pack's voltage the ideal board reports, millivolts.
+pub const IDEAL_PACK_MV: u16 = 25_000;
+
+impl Power for IdealBoard {
+    fn pack_mv(&mut self) -> u16 {
+        IDEAL_PACK_MV
+    }
+    fn charge_ma(&mut self) -> u16 {
+        if self.contacts {
+            1_000
+        } else {
+            0
+        }
+    }
+    fn on_contacts(&mut self) -> bool {
+        self.contacts
+    }
+}
+
+impl Rain for IdealBoard {
+    fn is_wet(&mut self) -> bool {
+        self.wet
+    }
+}
+
+impl Imu for IdealBoard {
+    fn attitude(&mut self) -> Attitude {
+        self.attitude
     }
 }

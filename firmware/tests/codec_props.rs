@@ -33,6 +33,7 @@ fn nak_reason() -> impl Strategy<Value = NakReason> {
         Just(NakReason::UnknownCommand),
         Just(NakReason::NotArmed),
         Just(NakReason::OtherBoard),
+        Just(NakReason::Lifted),
     ]
 }
 
@@ -42,6 +43,8 @@ fn outcome() -> impl Strategy<Value = Outcome> {
         Just(Outcome::Obstructed),
         Just(Outcome::Stopped),
         Just(Outcome::DeadMan),
+        Just(Outcome::Lifted),
+        Just(Outcome::Docked),
     ]
 }
 
@@ -57,9 +60,10 @@ fn report() -> impl Strategy<Value = Report> {
         any::<i32>(),
         any::<u64>(),
         any::<u32>(),
+        (any::<u16>(), any::<u16>(), any::<i32>(), any::<i32>()),
     )
         .prop_map(
-            |(seq, time_ms, tl, tr, us, lidar_mm, la, h, active_id, flags)| Report {
+            |(seq, time_ms, tl, tr, us, lidar_mm, la, h, active_id, flags, body)| Report {
                 seq,
                 time_ms,
                 ticks_left: tl,
@@ -70,6 +74,10 @@ fn report() -> impl Strategy<Value = Report> {
                 heading_mdeg: h,
                 active_id,
                 flags,
+                battery_mv: body.0,
+                charge_ma: body.1,
+                pitch_mdeg: body.2,
+                roll_mdeg: body.3,
             },
         )
 }

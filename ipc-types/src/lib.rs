@@ -93,6 +93,14 @@ pub struct SensorReport {
     pub active_command: u64,
     /// Bit flags, see [`report_flags`].
     pub flags: u32,
+    /// The battery pack's voltage, millivolts.
+    pub battery_mv: u16,
+    /// The charging current from the dock, milliamperes.
+    pub charge_ma: u16,
+    /// The IMU's pitch, millidegrees, nose up positive.
+    pub pitch_mdeg: i32,
+    /// The IMU's roll, millidegrees, left side up positive.
+    pub roll_mdeg: i32,
 }
 
 /// Bits of [`SensorReport::flags`].
@@ -105,6 +113,16 @@ pub mod report_flags {
     pub const OBSTACLE_STOP: u32 = 4;
     /// The cutting motor is on.
     pub const BLADE: u32 = 8;
+    /// The charging contacts touch the dock.
+    pub const DOCKED: u32 = 16;
+    /// The dock is charging the pack.
+    pub const CHARGING: u32 = 32;
+    /// The rain sensor is wet.
+    pub const RAIN: u32 = 64;
+    /// The lift sensor says the body is off its wheels.
+    pub const LIFTED: u32 = 128;
+    /// The body is tilted past the firmware's limit.
+    pub const TILTED: u32 = 256;
 }
 
 /// The kind of a robot command.
@@ -236,6 +254,10 @@ pub enum CommandOutcome {
     Stopped = 3,
     /// The dead-man switch tripped.
     DeadMan = 4,
+    /// A lift or a tilt stopped wheels and blade.
+    Lifted = 5,
+    /// The dock's charging contacts closed and ended the move.
+    Docked = 6,
 }
 
 impl CommandOutcome {
@@ -246,6 +268,8 @@ impl CommandOutcome {
             2 => Self::Obstructed,
             3 => Self::Stopped,
             4 => Self::DeadMan,
+            5 => Self::Lifted,
+            6 => Self::Docked,
             _ => return None,
         })
     }
@@ -271,6 +295,8 @@ pub enum RefusalReason {
     NotArmed = 5,
     /// The command was meant for the board before a reset.
     OtherBoard = 6,
+    /// The mower is lifted or tilted: no wheels, no blade.
+    Lifted = 7,
 }
 
 impl RefusalReason {
@@ -283,6 +309,7 @@ impl RefusalReason {
             4 => Self::UnknownCommand,
             5 => Self::NotArmed,
             6 => Self::OtherBoard,
+            7 => Self::Lifted,
             _ => return None,
         })
     }
@@ -449,6 +476,144 @@ pub struct MissionStatus {
     pub zone_waypoints_done: u32,
     /// That zone's waypoints.
     pub zone_waypoints_total: u32,
+    /// The mower's day: its activity, the battery, the schedule (all zero
+    /// for a mission without a day).
+    pub day: DayStatus,
+}
+
+/// The mower's day in the mission status.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct DayStatus {
+    /// [`MowerActivity`] code; 0 for a mission without a day.
+    pub activity: u8,
+    /// [`HomeReason`] code of the last way home; 0 for none.
+    pub home_reason: u8,
+    /// The battery's state of charge as the mission reads it, %.
+    pub battery_pct: f32,
+    /// Minutes until the next mowing window opens: 0 while one is open.
+    pub minutes_to_window: u32,
+    /// The energy the way home takes from here with its margin, Wh.
+    pub way_home_wh: f32,
+    /// Runs into the dock begun.
+    pub dockings_tried: u32,
+    /// Runs into the dock that closed the contacts.
+    pub dockings_made: u32,
+    /// Times the mower went back out to where it stopped and mowed on.
+    pub resumes: u32,
+    /// Mission time spent mowing, ms.
+    pub mowing_ms: u64,
+    /// Mission time spent on the way home and docking, ms.
+    pub returning_ms: u64,
+    /// Mission time docked with the charger pushing current, ms.
+    pub charging_ms: u64,
+}
+
+/// What the mower is doing, in the terms of Home Assistant's lawn mower
+/// (whose activities are mowing, paused, docked, returning and error;
+/// [`MowerActivity::home_assistant`] maps the finer ones onto them).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
+pub enum MowerActivity {
+    /// In the dock, not charging.
+    Docked = 1,
+    /// In the dock, charging.
+    Charging = 2,
+    /// Backing out of the dock and driving back to work.
+    Leaving = 3,
+    /// Mowing.
+    Mowing = 4,
+    /// On the way home.
+    Returning = 5,
+    /// The last metres into the dock.
+    Docking = 6,
+    /// Paused by the owner.
+    Paused = 7,
+    /// Stopped by a fault: lifted, stuck, safe-stopped, a flat pack.
+    Error = 8,
+}
+
+impl MowerActivity {
+    /// The activity from its code.
+    pub fn from_u8(v: u8) -> Option<Self> {
+        Some(match v {
+            1 => Self::Docked,
+            2 => Self::Charging,
+            3 => Self::Leaving,
+            4 => Self::Mowing,
+            5 => Self::Returning,
+            6 => Self::Docking,
+            7 => Self::Paused,
+            8 => Self::Error,
+            _ => return None,
+        })
+    }
+
+    /// A lower-case name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Docked => "docked",
+            Self::Charging => "charging",
+            Self::Leaving => "leaving",
+            Self::Mowing => "mowing",
+            Self::Returning => "returning",
+            Self::Docking => "docking",
+            Self::Paused => "paused",
+            Self::Error => "error",
+        }
+    }
+
+    /// Home Assistant's lawn mower activity for it.
+    pub fn home_assistant(self) -> &'static str {
+        match self {
+            Self::Docked | Self::Charging => "docked",
+            Self::Leaving | Self::Mowing => "mowing",
+            Self::Returning | Self::Docking => "returning",
+            Self::Paused => "paused",
+            Self::Error => "error",
+        }
+    }
+}
+
+/// Why the mower went home.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
+pub enum HomeReason {
+    /// The battery would not take it much farther than home.
+    Battery = 1,
+    /// It rains.
+    Rain = 2,
+    /// The mowing window closed.
+    Schedule = 3,
+    /// The plan is done.
+    Done = 4,
+    /// The owner sent it home.
+    Operator = 5,
+}
+
+impl HomeReason {
+    /// The reason from its code.
+    pub fn from_u8(v: u8) -> Option<Self> {
+        Some(match v {
+            1 => Self::Battery,
+            2 => Self::Rain,
+            3 => Self::Schedule,
+            4 => Self::Done,
+            5 => Self::Operator,
+            _ => return None,
+        })
+    }
+
+    /// A lower-case name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Battery => "battery",
+            Self::Rain => "rain",
+            Self::Schedule => "schedule",
+            Self::Done => "done",
+            Self::Operator => "operator",
+        }
+    }
 }
 
 /// An operator command from the browser.
@@ -489,6 +654,9 @@ pub enum OperatorAction {
     BladeOn = 11,
     /// Manual mode: turn the cutting blade off (ignored in automatic mode).
     BladeOff = 12,
+    /// Go home to the dock and stay there until the owner starts mowing
+    /// again (a mission with a dock; ignored without one).
+    Dock = 13,
 }
 
 impl OperatorAction {
@@ -507,6 +675,7 @@ impl OperatorAction {
             10 => Self::DecreaseStep,
             11 => Self::BladeOn,
             12 => Self::BladeOff,
+            13 => Self::Dock,
             _ => return None,
         })
     }
@@ -543,6 +712,7 @@ impl OperatorAction {
                 | Self::Stop
                 | Self::IncreaseStep
                 | Self::DecreaseStep
+                | Self::Dock
         )
     }
 }
@@ -652,6 +822,38 @@ pub struct GroundTruth {
     pub zone_count: u32,
     /// The first [`GroundTruth::zone_count`] are the zones'.
     pub zones: [ZoneTruth; MAX_ZONES],
+    /// The pack, the dock and the lift sensor.
+    pub body: BodyTruth,
+}
+
+/// The body's part of the ground truth: the pack, the dock, lifts.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct BodyTruth {
+    /// The pack's state of charge, 0..1.
+    pub soc: f64,
+    /// What the pack gave the mower so far, Wh.
+    pub energy_used_wh: f64,
+    /// Times the contacts closed with the pack not full.
+    pub charges: u32,
+    /// Times the contacts closed.
+    pub dockings_made: u32,
+    /// Simulated ms the dock charged the pack.
+    pub charging_ms: u64,
+    /// Times the pack went flat away from the dock.
+    pub stranded: u32,
+    /// Lifts that stopped wheels and blade.
+    pub lift_stops: u32,
+    /// Longest time from a lift to wheels and blade stopped, simulated ms.
+    pub lift_stop_ms_max: u64,
+    /// The contacts touch the dock now.
+    pub on_contacts: bool,
+    /// It rains now.
+    pub raining: bool,
+    /// Lawn cut again near the resumes that earlier bouts had cut, m².
+    pub double_mowed_m2: f64,
+    /// Times the blade started again after the mower left its dock.
+    pub resumes: u32,
 }
 
 /// The most zones a garden's ground truth reports.
@@ -771,6 +973,8 @@ mod tests {
             CommandOutcome::Obstructed,
             CommandOutcome::Stopped,
             CommandOutcome::DeadMan,
+            CommandOutcome::Lifted,
+            CommandOutcome::Docked,
         ] {
             assert_eq!(CommandOutcome::from_u8(o as u8), Some(o));
         }
@@ -781,16 +985,34 @@ mod tests {
             RefusalReason::UnknownCommand,
             RefusalReason::NotArmed,
             RefusalReason::OtherBoard,
+            RefusalReason::Lifted,
         ] {
             assert_eq!(RefusalReason::from_u8(r as u8), Some(r));
         }
         assert_eq!(CommandOutcome::Obstructed as u8, 2);
-        for v in [0, 5, 255] {
+        for v in [0, 7, 255] {
             assert_eq!(CommandOutcome::from_u8(v), None);
         }
-        for v in [0, 7, 255] {
+        for v in [0, 8, 255] {
             assert_eq!(RefusalReason::from_u8(v), None);
         }
+    }
+
+    #[test]
+    fn activities_keep_their_codes_and_map_onto_home_assistants() {
+        for code in 1..=8 {
+            let a = MowerActivity::from_u8(code).unwrap();
+            assert_eq!(a as u8, code);
+            assert!(["mowing", "paused", "docked", "returning", "error"]
+                .contains(&a.home_assistant()));
+        }
+        assert_eq!(MowerActivity::Charging.home_assistant(), "docked");
+        assert_eq!(MowerActivity::Docking.home_assistant(), "returning");
+        assert_eq!(MowerActivity::from_u8(0), None);
+        for code in 1..=5 {
+            assert_eq!(HomeReason::from_u8(code).unwrap() as u8, code);
+        }
+        assert_eq!(HomeReason::from_u8(6), None);
     }
 
     #[test]
@@ -829,12 +1051,13 @@ mod tests {
             (OperatorAction::DecreaseStep, 10),
             (OperatorAction::BladeOn, 11),
             (OperatorAction::BladeOff, 12),
+            (OperatorAction::Dock, 13),
         ];
         for (action, code) in actions {
             assert_eq!(action as u8, code);
             assert_eq!(OperatorAction::from_u8(code), Some(action));
         }
-        for v in [0, 13, 255] {
+        for v in [0, 14, 255] {
             assert_eq!(OperatorAction::from_u8(v), None);
         }
     }

@@ -8,6 +8,17 @@
 pub const TICKS_PER_M: f32 = 68_000.0;
 /// Distance between the wheels' contact points of the thesis robot, metres.
 pub const WHEEL_BASE_M: f32 = 0.30;
+/// The motors' duty on a straight, of 255: the firmware's cruise.
+pub const CRUISE_DUTY: i16 = 200;
+/// The wheels' ground speed at full duty, metres per second (the
+/// simulator's chassis).
+pub const MAX_WHEEL_SPEED_MPS: f32 = 0.30;
+
+/// The ground speed at [`CRUISE_DUTY`], metres per second.
+pub fn cruise_mps() -> f32 {
+    f32::from(CRUISE_DUTY) / 255.0 * MAX_WHEEL_SPEED_MPS
+}
+
 /// Period of the device's sensor reports, milliseconds (20 Hz): the
 /// firmware's default, and what the mapper expects when it counts the
 /// reports that never arrived.

@@ -175,6 +175,10 @@ mod tests {
                 heading_mdeg: i32::MIN,
                 active_id: u64::MAX,
                 flags: u32::MAX,
+                battery_mv: u16::MAX,
+                charge_ma: u16::MAX,
+                pitch_mdeg: i32::MIN,
+                roll_mdeg: i32::MIN,
             }),
         };
         let mut out = [0u8; MAX_FRAME];

@@ -134,6 +134,9 @@ pub enum NakReason {
     /// The command was meant for a board of another boot epoch: it was
     /// sent before this board started.
     OtherBoard = 6,
+    /// The mower is lifted or tilted past its limit: nothing that moves
+    /// the wheels or turns the blade on runs until it stands again.
+    Lifted = 7,
 }
 
 /// How a command ended.
@@ -148,6 +151,11 @@ pub enum Outcome {
     Stopped = 3,
     /// The dead-man switch tripped.
     DeadMan = 4,
+    /// The mower was lifted or tilted past its limit: wheels and blade
+    /// stopped.
+    Lifted = 5,
+    /// The charging contacts closed: a move onto the dock ends there.
+    Docked = 6,
 }
 
 /// The periodic sensor report.
@@ -172,8 +180,16 @@ pub struct Report {
     /// ID of the running command, 0 when idle.
     pub active_id: u64,
     /// Bits of [`report_flags`]: armed, moving, stopped by an obstacle,
-    /// blade on.
+    /// blade on, on the dock, charging, rain, lifted, tilted.
     pub flags: u32,
+    /// The battery pack's voltage, millivolts.
+    pub battery_mv: u16,
+    /// The charging current from the dock, milliamperes.
+    pub charge_ma: u16,
+    /// The IMU's pitch, millidegrees, nose up positive.
+    pub pitch_mdeg: i32,
+    /// The IMU's roll, millidegrees, left side up positive.
+    pub roll_mdeg: i32,
 }
 
 /// Bits of [`Report::flags`]. The serial gateway maps them to the flags
@@ -188,4 +204,14 @@ pub mod report_flags {
     pub const OBSTACLE_STOP: u32 = 1 << 2;
     /// The cutting motor is on.
     pub const BLADE: u32 = 1 << 3;
+    /// The charging contacts touch the dock.
+    pub const DOCKED: u32 = 1 << 4;
+    /// The dock is charging the pack.
+    pub const CHARGING: u32 = 1 << 5;
+    /// The rain sensor is wet.
+    pub const RAIN: u32 = 1 << 6;
+    /// The lift sensor says the body is off its wheels.
+    pub const LIFTED: u32 = 1 << 7;
+    /// The body is tilted past the firmware's limit.
+    pub const TILTED: u32 = 1 << 8;
 }

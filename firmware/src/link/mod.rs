@@ -17,6 +17,6 @@ pub use crc::{crc32, crc32_by_nibbles};
 pub use messages::*;
 
 /// Largest payload (before CRC and COBS) of any frame.
-pub const MAX_PAYLOAD: usize = 96;
+pub const MAX_PAYLOAD: usize = 112;
 /// Largest frame on the wire, delimiter included.
 pub const MAX_FRAME: usize = MAX_PAYLOAD + 4 + (MAX_PAYLOAD + 4) / 254 + 2;

@@ -136,6 +136,10 @@ fn main() {
             heading_mdeg: 91_250,
             active_id: 1_000_000,
             flags: 3,
+            battery_mv: 26_400,
+            charge_ma: 0,
+            pitch_mdeg: 2_500,
+            roll_mdeg: -1_200,
         }),
     };
     let ack = DeviceFrame {

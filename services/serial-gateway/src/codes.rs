@@ -11,11 +11,16 @@ use tankerino_ipc_types::{report_flags as ipc, CommandOutcome, RefusalReason};
 
 /// Each flag of the firmware's report with the flag of a sensor report
 /// that says the same.
-const FLAGS: [(u32, u32); 4] = [
+const FLAGS: [(u32, u32); 9] = [
     (wire::ARMED, ipc::ARMED),
     (wire::MOVING, ipc::MOVING),
     (wire::OBSTACLE_STOP, ipc::OBSTACLE_STOP),
     (wire::BLADE, ipc::BLADE),
+    (wire::DOCKED, ipc::DOCKED),
+    (wire::CHARGING, ipc::CHARGING),
+    (wire::RAIN, ipc::RAIN),
+    (wire::LIFTED, ipc::LIFTED),
+    (wire::TILTED, ipc::TILTED),
 ];
 
 /// The flags of a firmware report (`link::Report::flags`) as a sensor
@@ -35,6 +40,8 @@ pub fn outcome(o: Outcome) -> CommandOutcome {
         Outcome::Obstructed => CommandOutcome::Obstructed,
         Outcome::Stopped => CommandOutcome::Stopped,
         Outcome::DeadMan => CommandOutcome::DeadMan,
+        Outcome::Lifted => CommandOutcome::Lifted,
+        Outcome::Docked => CommandOutcome::Docked,
     }
 }
 
@@ -47,6 +54,7 @@ pub fn refusal(r: NakReason) -> RefusalReason {
         NakReason::UnknownCommand => RefusalReason::UnknownCommand,
         NakReason::NotArmed => RefusalReason::NotArmed,
         NakReason::OtherBoard => RefusalReason::OtherBoard,
+        NakReason::Lifted => RefusalReason::Lifted,
     }
 }
 
@@ -61,6 +69,8 @@ mod tests {
             Outcome::Obstructed,
             Outcome::Stopped,
             Outcome::DeadMan,
+            Outcome::Lifted,
+            Outcome::Docked,
         ] {
             assert_eq!(outcome(o) as u8, o as u8, "{o:?}");
             assert_eq!(CommandOutcome::from_u8(o as u8), Some(outcome(o)));
@@ -72,6 +82,7 @@ mod tests {
             NakReason::UnknownCommand,
             NakReason::NotArmed,
             NakReason::OtherBoard,
+            NakReason::Lifted,
         ] {
             assert_eq!(refusal(r) as u8, r as u8, "{r:?}");
             assert_eq!(RefusalReason::from_u8(r as u8), Some(refusal(r)));
@@ -85,6 +96,11 @@ mod tests {
             (wire::MOVING, ipc::MOVING),
             (wire::OBSTACLE_STOP, ipc::OBSTACLE_STOP),
             (wire::BLADE, ipc::BLADE),
+            (wire::DOCKED, ipc::DOCKED),
+            (wire::CHARGING, ipc::CHARGING),
+            (wire::RAIN, ipc::RAIN),
+            (wire::LIFTED, ipc::LIFTED),
+            (wire::TILTED, ipc::TILTED),
         ];
         for (w, i) in pairs {
             assert_eq!(report_flags(w), i);

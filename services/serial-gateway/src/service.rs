@@ -438,6 +438,10 @@ impl Gateway {
                         heading_mdeg: report.heading_mdeg,
                         active_command: report.active_id,
                         flags: codes::report_flags(report.flags),
+                        battery_mv: report.battery_mv,
+                        charge_ma: report.charge_ma,
+                        pitch_mdeg: report.pitch_mdeg,
+                        roll_mdeg: report.roll_mdeg,
                     })?;
                 }
                 HostEvent::Epoch { old, new } => {
