@@ -149,6 +149,7 @@ pub fn run(setup: &Setup) -> Outcome {
         sensor_radius: setup.cut_width / 2.0,
         lidar_angle_mdeg: 0,
         ultrasonic_cache: None,
+        body: tankerino_simulator::body::Body::bare(setup.cut_width / 2.0),
     };
     let physics = Physics {
         chassis: Chassis::thesis(setup.cut_width / 2.0),

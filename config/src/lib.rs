@@ -4,7 +4,10 @@
 
 use std::path::{Path, PathBuf};
 
+pub mod day;
 pub mod in_place;
+
+pub use day::DayConfig;
 
 use serde::{Deserialize, Serialize};
 use tankerino_garden::{Garden, GardenError};
@@ -101,6 +104,10 @@ pub struct MissionConfig {
     /// without it.
     #[serde(default)]
     pub mqtt: Option<MqttConfig>,
+    /// The mower's day: its dock, battery, schedule and weather. Without
+    /// it the mission mows its plan once and has no battery to mind.
+    #[serde(default)]
+    pub day: Option<DayConfig>,
 }
 
 /// The mower's ID on a broker when none is given.
@@ -205,9 +212,32 @@ impl MissionConfig {
         }
     }
 
-    /// Where the mower starts the mission on `map`, `(x, y, heading)`: a
-    /// garden's start ([`Garden::start_pose`]), else [`start_pose`].
+    /// The dock of the mower's day: the one the day names, else the
+    /// garden's; `None` without a day.
+    pub fn dock(&self) -> Result<Option<day::DockPose>, WorldError> {
+        let Some(day) = &self.day else {
+            return Ok(None);
+        };
+        if let Some(d) = day.dock {
+            return Ok(Some(d));
+        }
+        Ok(self
+            .load_garden()?
+            .and_then(|g| g.dock)
+            .map(|d| day::DockPose {
+                x: d.position.0,
+                y: d.position.1,
+                heading_deg: d.heading_deg,
+            }))
+    }
+
+    /// Where the mower starts the mission on `map`, `(x, y, heading)`:
+    /// docked when the mission has a day with a dock, else a garden's
+    /// start ([`Garden::start_pose`]), else [`start_pose`].
     pub fn start_pose(&self, map: &GridMap) -> Result<(f64, f64, f64), WorldError> {
+        if let Some(dock) = self.dock()? {
+            return Ok(dock.docked(BODY_RADIUS_M));
+        }
         match self.load_garden()? {
             Some(garden) => Ok(garden.start_pose()),
             None => start_pose(map, self.cut_width_m).ok_or(WorldError::NoRoom),
@@ -320,7 +350,7 @@ pub fn start_pose(map: &GridMap, cut_width: f64) -> Option<(f64, f64, f64)> {
     Some((x, y, 0.0))
 }
 
-/// Parses a duration with its unit, `500ms`, `5s` or `2m`, into
+/// Parses a duration with its unit, `500ms`, `5s`, `2m` or `1h`, into
 /// milliseconds. A bare number is refused: its unit would be a guess.
 pub fn parse_duration_ms(s: &str) -> Result<u64, String> {
     let s = s.trim();
@@ -330,17 +360,19 @@ pub fn parse_duration_ms(s: &str) -> Result<u64, String> {
         (v, 1000.0)
     } else if let Some(v) = s.strip_suffix('m') {
         (v, 60_000.0)
+    } else if let Some(v) = s.strip_suffix('h') {
+        (v, 3_600_000.0)
     } else if s.parse::<f64>().is_ok() {
         return Err(format!(
-            "`{s}` has no unit: write {s}ms, {s}s or {s}m (milliseconds, seconds, minutes)"
+            "`{s}` has no unit: write {s}ms, {s}s, {s}m or {s}h (milliseconds, seconds, minutes, hours)"
         ));
     } else {
-        return Err(format!("`{s}` is not a duration (e.g. 500ms, 5s, 2m)"));
+        return Err(format!("`{s}` is not a duration (e.g. 500ms, 5s, 2m, 1h)"));
     };
     let v: f64 = num
         .trim()
         .parse()
-        .map_err(|_| format!("`{s}` is not a duration (e.g. 500ms, 5s, 2m)"))?;
+        .map_err(|_| format!("`{s}` is not a duration (e.g. 500ms, 5s, 2m, 1h)"))?;
     let ms = v * scale;
     if !(ms.is_finite() && ms >= 0.0 && ms < u64::MAX as f64) {
         return Err(format!("`{s}` is not a duration"));
@@ -363,6 +395,7 @@ mod tests {
         assert_eq!(parse_duration_ms("5s"), Ok(5000));
         assert_eq!(parse_duration_ms(" 1.5s "), Ok(1500));
         assert_eq!(parse_duration_ms("2m"), Ok(120_000));
+        assert_eq!(parse_duration_ms("2h"), Ok(7_200_000));
         let bare = parse_duration_ms("7").unwrap_err();
         assert!(bare.contains("no unit") && bare.contains("7ms") && bare.contains("7s"));
         assert!(parse_duration_ms("soon").is_err());
@@ -394,6 +427,7 @@ mod tests {
             zones: Vec::new(),
             fixed_link_timing: false,
             mqtt: None,
+            day: None,
         };
         c.save().unwrap();
         assert_eq!(MissionConfig::load(&dir).unwrap(), c);

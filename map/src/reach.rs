@@ -55,6 +55,64 @@ pub fn connected_from(mask: &[bool], width: usize, height: usize, start: usize) 
     seen
 }
 
+/// The length of the shortest 8-connected way from cell `start` to each
+/// clearance cell of `mask` (a map `width` cells wide, cells `resolution`
+/// metres), metres; `f64::INFINITY` where none leads. Diagonal steps need
+/// both side cells clear, as in [`connected_from`].
+pub fn distances_from(mask: &[bool], width: usize, resolution: f64, start: usize) -> Vec<f64> {
+    use std::cmp::Reverse;
+    use std::collections::BinaryHeap;
+    let mut dist = vec![f64::INFINITY; mask.len()];
+    if start >= mask.len() || !mask[start] {
+        return dist;
+    }
+    let height = mask.len() / width;
+    // Distances in whole micro-steps keep the heap's keys exact.
+    const STRAIGHT: u64 = 1_000_000;
+    const DIAGONAL: u64 = 1_414_214;
+    let mut steps = vec![u64::MAX; mask.len()];
+    let mut heap = BinaryHeap::from([Reverse((0u64, start))]);
+    steps[start] = 0;
+    while let Some(Reverse((d, i))) = heap.pop() {
+        if d > steps[i] {
+            continue;
+        }
+        let (x, y) = ((i % width) as i64, (i / width) as i64);
+        for (dx, dy) in [
+            (1, 0),
+            (-1, 0),
+            (0, 1),
+            (0, -1),
+            (1, 1),
+            (1, -1),
+            (-1, 1),
+            (-1, -1),
+        ] {
+            let (nx, ny) = (x + dx, y + dy);
+            if nx < 0 || ny < 0 || nx >= width as i64 || ny >= height as i64 {
+                continue;
+            }
+            let at = |x: i64, y: i64| mask[y as usize * width + x as usize];
+            let diagonal = dx != 0 && dy != 0;
+            if diagonal && !(at(x + dx, y) && at(x, y + dy)) {
+                continue;
+            }
+            let j = ny as usize * width + nx as usize;
+            let nd = d + if diagonal { DIAGONAL } else { STRAIGHT };
+            if mask[j] && nd < steps[j] {
+                steps[j] = nd;
+                heap.push(Reverse((nd, j)));
+            }
+        }
+    }
+    for (d, s) in dist.iter_mut().zip(steps) {
+        if s != u64::MAX {
+            *d = s as f64 / STRAIGHT as f64 * resolution;
+        }
+    }
+    dist
+}
+
 /// The nearest clearance cell to world point `(x, y)`, by distance to the
 /// point (ties to the lower index), if any cell has clearance.
 pub fn nearest_clear_cell(map: &GridMap, mask: &[bool], x: f64, y: f64) -> Option<usize> {
@@ -96,6 +154,29 @@ pub fn reachable_cells(map: &GridMap, start: (f64, f64), cut_width: f64) -> Vec<
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn distances_go_around_what_blocks_the_way() {
+        // 5 x 3 cells of 1 m; a wall in column 2 but for the top row.
+        let mut mask = vec![true; 15];
+        mask[2] = false;
+        mask[7] = false;
+        let d = distances_from(&mask, 5, 1.0, 0);
+        assert_eq!(d[0], 0.0);
+        assert_eq!(d[1], 1.0);
+        assert_eq!(d[5], 1.0);
+        assert!((d[6] - 2f64.sqrt()).abs() < 1e-6);
+        // Up, over the wall's end and down again.
+        assert!(
+            (d[4] - (3.0 + 2.0 * 2f64.sqrt() + 1.0)).abs() < 1e-6,
+            "{}",
+            d[4]
+        );
+        assert!(d[2].is_infinite());
+        assert!(distances_from(&mask, 5, 1.0, 2)
+            .iter()
+            .all(|d| d.is_infinite()));
+    }
 
     #[test]
     fn wall_splits_reach() {

@@ -8,6 +8,8 @@
 //!   firmware and the host agree on (available without the standard
 //!   library, for the firmware).
 //! - [`angle`]: headings wrapped into one turn.
+//! - [`battery`]: the pack's voltage against its charge, what the wheels,
+//!   the blade and the electronics draw, how the dock charges.
 //! - [`sensors`]: where the five ultrasonic sensors and the lidar sit, what
 //!   a reading means and how noisy the estimators take it to be.
 //! - [`stats`]: a histogram of durations with percentiles, and the nearest
@@ -27,6 +29,8 @@
 
 #[cfg(feature = "std")]
 pub mod angle;
+#[cfg(feature = "std")]
+pub mod battery;
 #[cfg(feature = "std")]
 pub mod line_faults;
 #[cfg(feature = "std")]

@@ -525,6 +525,7 @@ mod tests {
             zones: Vec::new(),
             fixed_link_timing: false,
             mqtt: None,
+            day: None,
         };
         std::fs::create_dir_all(cfg.state_dir()).unwrap();
         let compass = CompassCalibration::default();

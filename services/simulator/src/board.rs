@@ -1,16 +1,20 @@
 //! The HAL traits of the firmware, implemented on the simulated robot.
 
-use tankerino_firmware::hal::{Blade, Compass, Encoders, Lidar, Motors, Ultrasonic};
+use tankerino_firmware::hal::{
+    Attitude, Blade, Compass, Encoders, Imu, Lidar, Motors, Power, Rain, Ultrasonic,
+};
 use tankerino_model::angle::wrap;
 use tankerino_model::sensors::{LIDAR_MAX_M, ULTRASONIC_ANGLES, ULTRASONIC_MAX_M};
 
+use crate::body::Body;
 use crate::noise::{NoiseModel, NoiseSource};
 use crate::robot::RobotState;
 use crate::world::World;
 
 /// The simulated board: the robot's state seen through its sensors, and
 /// driven by its actuators (the motors' duties, the blade in
-/// [`RobotState::blade_on`]).
+/// [`RobotState::blade_on`]); the pack, the contacts, the rain and lift
+/// sensors are the [`Body`]'s.
 pub struct SimBoard<'w> {
     /// The true robot state, advanced by the physics between control steps.
     pub state: RobotState,
@@ -32,6 +36,8 @@ pub struct SimBoard<'w> {
     /// The last ultrasonic readings and the physics step they belong to:
     /// the firmware asks several times per control period, the echo is one.
     pub ultrasonic_cache: Option<(u64, [u16; 5])>,
+    /// The pack, the dock's contacts, the rain and the lift sensor.
+    pub body: Body,
 }
 
 fn to_mm(d: f64) -> u16 {
@@ -126,6 +132,39 @@ impl Lidar for SimBoard<'_> {
     }
 }
 
+impl Power for SimBoard<'_> {
+    fn pack_mv(&mut self) -> u16 {
+        let v = self.body.pack_volts(&self.state, self.duty);
+        (v * 1000.0).round().clamp(0.0, f64::from(u16::MAX)) as u16
+    }
+
+    fn charge_ma(&mut self) -> u16 {
+        let w = self.body.charge_w();
+        let v = self.body.pack_volts(&self.state, self.duty).max(1.0);
+        (w / v * 1000.0).round().clamp(0.0, f64::from(u16::MAX)) as u16
+    }
+
+    fn on_contacts(&mut self) -> bool {
+        self.body.on_contacts
+    }
+}
+
+impl Rain for SimBoard<'_> {
+    fn is_wet(&mut self) -> bool {
+        self.body.wet()
+    }
+}
+
+impl Imu for SimBoard<'_> {
+    fn attitude(&mut self) -> Attitude {
+        // The simulated lawn is flat: level unless someone lifts the mower.
+        Attitude {
+            lifted: self.body.lifted(),
+            ..Attitude::default()
+        }
+    }
+}
+
 impl Compass for SimBoard<'_> {
     fn heading_mdeg(&mut self) -> i32 {
         let n = self.noise;
@@ -166,6 +205,7 @@ mod tests {
             sensor_radius: 0.125,
             lidar_angle_mdeg: 0,
             ultrasonic_cache: None,
+            body: Body::bare(0.125),
         };
         let physics = Physics {
             chassis: Chassis::thesis(0.125),

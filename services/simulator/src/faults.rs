@@ -10,6 +10,8 @@
 //! `split=P` (a frame is let out in two parts one control period apart),
 //! `stray=P` (per frame: garbage bytes before it). `reset@T` (e.g.
 //! `reset@30s`) resets the board at simulated time T; it may repeat.
+//! `lift@T+D` (e.g. `lift@40s+2s`) lifts the mower off its wheels at T for
+//! D; it may repeat.
 //! T has its unit, `ms`, `s` or `m`; the delays of `delay_ms` are plain
 //! numbers of milliseconds, the unit being in the key's name.
 
@@ -26,6 +28,8 @@ pub struct FaultSpec {
     pub to_host: LineFaults,
     /// Simulated times (ms) at which the board resets, ascending.
     pub resets_ms: Vec<u64>,
+    /// When the mower is lifted and for how long, in order.
+    pub lifts: Vec<tankerino_config::day::Shower>,
 }
 
 /// A point in time such as `30s`: the unit is required.
@@ -61,6 +65,11 @@ impl FaultSpec {
         for item in spec.split(',').map(str::trim).filter(|s| !s.is_empty()) {
             if let Some(t) = item.strip_prefix("reset@") {
                 out.resets_ms.push(parse_time_ms(t)?);
+                continue;
+            }
+            if item.starts_with("lift@") {
+                out.lifts
+                    .extend(tankerino_config::day::parse_spans(item, "lift")?);
                 continue;
             }
             let (key, value) = item
@@ -104,6 +113,7 @@ impl FaultSpec {
             }
         }
         out.resets_ms.sort_unstable();
+        out.lifts.sort_by_key(|l| l.start_ms);
         Ok(out)
     }
 }
@@ -136,6 +146,9 @@ mod tests {
     fn reset_times_need_a_unit_and_delays_are_milliseconds() {
         assert_eq!(FaultSpec::parse("reset@1500ms").unwrap().resets_ms, [1500]);
         assert_eq!(FaultSpec::parse("reset@2m").unwrap().resets_ms, [120_000]);
+        let lifts = FaultSpec::parse("lift@40s+2s,drop=0.1").unwrap().lifts;
+        assert_eq!((lifts[0].start_ms, lifts[0].duration_ms), (40_000, 2_000));
+        assert!(FaultSpec::parse("lift@40s").is_err());
         let e = FaultSpec::parse("reset@30").unwrap_err();
         assert!(e.contains("unit") && e.contains("30s"), "{e}");
         // The unit of delay_ms is in its name (CONTRACT.md: `delay_ms=0..50`).

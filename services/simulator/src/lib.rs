@@ -12,14 +12,17 @@
 //! - [`robot`]: wheel and body physics.
 //! - [`noise`]: the sensor and actuator noise models.
 //! - [`faults`]: the `--faults` spec: what the serial line injects, each
-//!   direction a `tankerino_model::line_faults::FaultyLine`.
+//!   direction a `tankerino_model::line_faults::FaultyLine`, board resets
+//!   and lifts.
 //! - [`board`]: the HAL traits implemented on the simulated robot.
+//! - [`body`]: the pack, the dock's contacts, the rain and lift sensors.
 //! - [`truth`]: ground-truth accounting; [`garden_truth`]: its part on an
 //!   owner's garden (no-go areas, off limits, the blade, each zone cut).
 //! - [`pty`]: the pseudo-terminal.
 //! - [`service`]: the process shell (clock, pty and iceoryx2 I/O).
 
 pub mod board;
+pub mod body;
 pub mod faults;
 pub mod garden_truth;
 pub mod noise;

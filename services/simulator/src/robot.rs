@@ -23,7 +23,7 @@ impl Chassis {
     /// The thesis robot with a body of `body_radius`.
     pub fn thesis(body_radius: f64) -> Self {
         Self {
-            max_wheel_speed: 0.30,
+            max_wheel_speed: f64::from(tankerino_model::robot::MAX_WHEEL_SPEED_MPS),
             motor_tau: 0.05,
             wheel_base: 0.30,
             body_radius,
@@ -381,6 +381,7 @@ mod tests {
             sensor_radius: 0.125,
             lidar_angle_mdeg: 0,
             ultrasonic_cache: None,
+            body: crate::body::Body::bare(0.125),
         };
         let physics = Physics {
             chassis: Chassis::thesis(0.125),

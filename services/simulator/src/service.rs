@@ -14,7 +14,7 @@ use tankerino_firmware::link::MAX_FRAME;
 use tankerino_ipc_types::channel::{Receiver, Sender};
 use tankerino_ipc_types::open::{create_node, Heartbeats, Ports, HEARTBEAT_PERIOD};
 use tankerino_ipc_types::wake::{wait, waitset, Guard, Waits};
-use tankerino_ipc_types::{GroundTruth, Pose, ZoneTruth, MAX_ZONES};
+use tankerino_ipc_types::{BodyTruth, GroundTruth, Pose, ZoneTruth, MAX_ZONES};
 
 // Every zone of a garden has its place in the ground truth.
 const _: () = assert!(tankerino_garden::MAX_ZONES <= MAX_ZONES);
@@ -22,6 +22,7 @@ use tankerino_map::{encode_png, GridMap};
 use tankerino_model::sensors::ULTRASONIC_RADIUS_M;
 
 use crate::board::SimBoard;
+use crate::body::Body;
 use crate::faults::{FaultSpec, FaultyLine, BAUD};
 use crate::garden_truth::GardenTruth;
 use crate::noise::{NoiseModel, NoiseSource};
@@ -195,6 +196,12 @@ impl<'w> Robot<'w> {
         let to_robot = FaultyLine::new(faults.to_robot, cfg.seed ^ 0x7472).with_baud(BAUD);
         let to_host = FaultyLine::new(faults.to_host, cfg.seed ^ 0x6873).with_baud(BAUD);
         let resets = faults.resets_ms.into_iter().peekable();
+        let dock = cfg.dock()?;
+        let (capacity_wh, weather) = cfg.day.as_ref().map_or(
+            (tankerino_model::battery::DEFAULT_CAPACITY_WH, Vec::new()),
+            |d| (d.battery_wh, d.weather.clone()),
+        );
+        let body = Body::new(capacity_wh, dock, BODY_RADIUS_M, weather, faults.lifts);
         let device_cfg = DeviceConfig::new(new_epoch());
         let device = Device::new(device_cfg);
         let board = SimBoard {
@@ -212,6 +219,7 @@ impl<'w> Robot<'w> {
             sensor_radius: ULTRASONIC_RADIUS_M,
             lidar_angle_mdeg: 0,
             ultrasonic_cache: None,
+            body,
         };
         Ok(Self {
             truth,
@@ -284,7 +292,27 @@ impl<'w> Robot<'w> {
                 .iter()
                 .map(|s| s.dropped + s.corrupted + s.duplicated + s.reordered + s.split)
                 .sum(),
+            body: self.body_truth(),
             ..self.garden_truth()
+        }
+    }
+
+    /// The body's part of the ground truth.
+    fn body_truth(&self) -> BodyTruth {
+        let b = &self.board.body;
+        BodyTruth {
+            soc: b.soc(),
+            energy_used_wh: b.energy_used_wh,
+            charges: b.charges,
+            dockings_made: b.contacts_made,
+            charging_ms: b.charging_ms,
+            stranded: b.stranded,
+            lift_stops: b.lift_stops,
+            lift_stop_ms_max: b.lift_stop_ms_max,
+            on_contacts: b.on_contacts,
+            raining: b.wet(),
+            double_mowed_m2: self.truth.double_mowed_m2(),
+            resumes: self.truth.resumes(),
         }
     }
 
@@ -414,11 +442,15 @@ impl<'w> Simulator<'w> {
         let r = &mut self.robot;
         let sim_ms = self.sim_ms;
         let device_ms = sim_ms - r.boot_ms;
+        // The rain and the lift sensor read at this period's time.
+        r.board.body.now_ms = sim_ms;
         let n = pty.read_available(&mut self.rx);
         r.to_robot.push(&self.rx[..n], sim_ms);
         let bytes = r.to_robot.pull(sim_ms);
         r.device.handle_bytes(&bytes, device_ms, &mut r.board);
         r.device.tick(device_ms, &mut r.board);
+        let (duty, blade) = (r.board.duty, r.board.state.blade_on);
+        r.board.body.observe_lift(duty, blade);
         let trips = r.device.stats().deadman_trips;
         if trips > r.deadman_trips_seen {
             r.deadman_trips_seen = trips;
@@ -429,17 +461,29 @@ impl<'w> Simulator<'w> {
     }
 
     /// Moves the robot one control period under the duties the firmware
-    /// set, and shows the truth where it went.
+    /// set (none from a flat pack, none in the air), steps the body, and
+    /// shows the truth where it went.
     fn step_physics(&mut self) {
         let r = &mut self.robot;
         let dt = CONTROL_PERIOD_MS as f64 / 1000.0;
-        let step = r.physics.step(
-            &mut r.board.state,
-            r.board.duty,
-            dt,
-            &mut r.board.rng,
-            r.in_contact,
-        );
+        let body = &r.board.body;
+        let duty = if body.flat || body.lifted() {
+            (0, 0)
+        } else {
+            r.board.duty
+        };
+        if r.board.body.flat {
+            r.board.state.blade_on = false;
+        }
+        let step = r
+            .physics
+            .step(&mut r.board.state, duty, dt, &mut r.board.rng, r.in_contact);
+        let state = r.board.state;
+        let was_docked = r.board.body.on_contacts;
+        r.board.body.step(self.sim_ms, dt, &state, duty);
+        if was_docked && !r.board.body.on_contacts {
+            r.truth.left_dock();
+        }
         r.in_contact = step.in_contact;
         r.truth
             .observe(self.sim_ms, &r.board.state, step.moved, step.new_contact);

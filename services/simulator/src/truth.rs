@@ -97,7 +97,22 @@ pub struct Truth {
     err_n: u64,
     err_max: f64,
     garden: Option<GardenTruth>,
+    /// For each cell, the bout that first cut it (0: uncut).
+    cut_bout: Vec<u32>,
+    /// Bouts of mowing: the first blade turning after the mower left its
+    /// dock starts the next (the first bout is the mission's first).
+    bout: u32,
+    /// The mower left the dock: the blade's next turning starts a bout.
+    bout_pending: bool,
+    /// Metres driven with the blade on in this bout.
+    bout_blade_m: f64,
+    double_mowed_cells: u32,
 }
+
+/// After a resume, lawn that an earlier bout cut and this one cuts again
+/// within its first this many metres with the blade on is counted as
+/// double-mowed.
+pub const RESUME_WINDOW_M: f64 = 1.0;
 
 /// The position error the localization targets allow at most, metres.
 pub const ERROR_BOUND_M: f64 = 0.25;
@@ -134,7 +149,28 @@ impl Truth {
             err_n: 0,
             err_max: 0.0,
             garden: None,
+            cut_bout: vec![0; n],
+            bout: 0,
+            bout_pending: true,
+            bout_blade_m: 0.0,
+            double_mowed_cells: 0,
         }
+    }
+
+    /// The mower left its dock: the blade's next turning is a resume.
+    pub fn left_dock(&mut self) {
+        self.bout_pending = true;
+    }
+
+    /// Lawn cut again within [`RESUME_WINDOW_M`] of each resume that an
+    /// earlier bout had cut, square metres.
+    pub fn double_mowed_m2(&self) -> f64 {
+        f64::from(self.double_mowed_cells) * self.map.resolution().powi(2)
+    }
+
+    /// Bouts of mowing after the first: the resumes the truth saw.
+    pub fn resumes(&self) -> u32 {
+        self.bout.saturating_sub(1)
     }
 
     /// The same accounting on an owner's garden: only lawn cells count as
@@ -199,6 +235,14 @@ impl Truth {
         let reach = (self.radius / self.map.resolution()).ceil() as i64 + 1;
         // Only a turning blade mows.
         let reach = if state.blade_on { reach } else { -1 };
+        if state.blade_on {
+            if std::mem::take(&mut self.bout_pending) {
+                self.bout += 1;
+                self.bout_blade_m = 0.0;
+            }
+            self.bout_blade_m += moved;
+        }
+        let in_window = self.bout > 1 && self.bout_blade_m <= RESUME_WINDOW_M;
         for dy in -reach..=reach {
             for dx in -reach..=reach {
                 let (nx, ny) = (cx + dx, cy + dy);
@@ -214,8 +258,14 @@ impl Truth {
                     let i = self.map.index(nx as usize, ny as usize);
                     if !self.mowed[i] {
                         self.mowed[i] = true;
+                        self.cut_bout[i] = self.bout;
                         if self.reachable[i] {
                             self.mowed_count += 1;
+                        }
+                    } else if in_window && self.cut_bout[i] < self.bout {
+                        self.cut_bout[i] = self.bout;
+                        if self.reachable[i] {
+                            self.double_mowed_cells += 1;
                         }
                     }
                 }
@@ -324,6 +374,38 @@ impl Truth {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn lawn_cut_again_after_a_resume_is_counted_near_the_resume_only() {
+        let map = GridMap::new(100, 20, 0.05, (0.0, 0.0), Cell::Free);
+        let mut t = Truth::new(map, 0.25, (0.2, 0.5));
+        let drive = |t: &mut Truth, from: f64, to: f64, blade: bool| {
+            let mut x = from;
+            while x < to {
+                let s = RobotState {
+                    x,
+                    y: 0.5,
+                    blade_on: blade,
+                    ..Default::default()
+                };
+                t.observe(0, &s, 0.01, false);
+                x += 0.01;
+            }
+        };
+        drive(&mut t, 0.2, 2.0, true);
+        assert_eq!(t.double_mowed_m2(), 0.0);
+        // Home and back: the blade starts again 10 cm behind where it
+        // stopped, and cuts on along the same line.
+        t.left_dock();
+        drive(&mut t, 1.9, 4.5, true);
+        let twice = t.double_mowed_m2();
+        // About a disk and a 10 cm strip of it, not the 2.5 m driven on.
+        assert!(twice > 0.04 && twice < 0.12, "{twice}");
+        assert_eq!(t.resumes(), 1);
+        // Back over old lawn far from any resume: not counted.
+        drive(&mut t, 0.2, 4.0, true);
+        assert_eq!(t.double_mowed_m2(), twice);
+    }
 
     #[test]
     fn counts_a_u_turn_once_and_a_corner_once() {
