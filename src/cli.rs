@@ -150,6 +150,35 @@ pub struct SimArgs {
     /// to trust (the system's when absent).
     #[arg(long)]
     pub mqtt_ca: Option<PathBuf>,
+    /// The dock, `X,Y,HEADING_DEG`, where the garden has none. With a dock
+    /// (the garden's or this) and any of the mower's day options the
+    /// mission runs the mower's day: it starts docked, mows within the
+    /// schedule, goes home to charge and when it rains, and resumes.
+    #[arg(long, allow_hyphen_values = true)]
+    pub dock: Option<String>,
+    /// The pack's usable energy, watt-hours (default 50 with a day).
+    #[arg(long)]
+    pub battery_wh: Option<f64>,
+    /// Run the schedule over this many simulated days (at most; the run
+    /// ends sooner when the lawn is mowed and the mower is docked).
+    #[arg(long)]
+    pub days: Option<u32>,
+    /// Scripted rain, e.g. `rain@2h+30m,rain@26h+1h` (start after the
+    /// mission's start, then duration).
+    #[arg(long)]
+    pub weather: Option<String>,
+    /// Weekly mowing windows, e.g. `mon-fri 09:00-12:00; sat 10:00-16:00`
+    /// (default: every day, all day).
+    #[arg(long)]
+    pub schedule: Option<String>,
+    /// After rain the lawn must have been dry this long before the mower
+    /// goes out again, minutes.
+    #[arg(long)]
+    pub dry_minutes: Option<f64>,
+    /// The day and time of the week the simulated mission starts at,
+    /// `DAY HH:MM`.
+    #[arg(long, default_value = "mon 08:00")]
+    pub start_at: String,
 }
 
 /// `tankerino plan`.

@@ -16,6 +16,7 @@
 mod cli;
 mod history;
 mod kill;
+mod mower_day;
 mod plan;
 mod report;
 mod run;

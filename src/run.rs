@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use serde::Deserialize;
-use tankerino_config::{MissionConfig, MqttConfig, NoiseLevel, CUT_WIDTH_M};
+use tankerino_config::{DayConfig, MissionConfig, MqttConfig, NoiseLevel, CUT_WIDTH_M};
 use tankerino_ipc_types::open::{create_node, Ports, HEARTBEAT_PERIOD};
 use tankerino_ipc_types::wake::{wait, waitset};
 use tankerino_supervisor::{Deadlines, RestartPolicy, Strategy, Supervisor};
@@ -59,6 +59,10 @@ pub struct RobotConfig {
     /// without it.
     #[serde(default)]
     pub mqtt: Option<MqttConfig>,
+    /// `[day]`: the mower's day (battery, schedule, dock where the garden
+    /// has none); without it the robot mows when the owner says so.
+    #[serde(default)]
+    pub day: Option<DayConfig>,
 }
 
 /// `[robot]`.
@@ -128,6 +132,14 @@ impl Default for SupervisorSection {
     }
 }
 
+/// The minute of the week now on the robot's local clock (0 is Monday
+/// 00:00): where the schedule's windows stand when the mission starts.
+fn local_minute_of_week() -> u32 {
+    use chrono::{Datelike, Timelike};
+    let now = chrono::Local::now();
+    now.weekday().num_days_from_monday() * 1440 + now.hour() * 60 + now.minute()
+}
+
 /// Reads and checks the configuration file.
 pub fn load(path: &Path) -> Result<RobotConfig, UsageError> {
     let text = std::fs::read_to_string(path)
@@ -151,6 +163,10 @@ pub fn load(path: &Path) -> Result<RobotConfig, UsageError> {
             path.display(),
             cfg.mission.listen
         )));
+    }
+    if let Some(d) = &cfg.day {
+        d.check()
+            .map_err(|e| UsageError(format!("{}: [day]: {e}", path.display())))?;
     }
     if let Some(m) = &cfg.mqtt {
         tankerino_mqtt_gateway::Settings::from_config(m)
@@ -196,6 +212,10 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         mode: "arduino".into(),
         safety_guard: false,
         zones: Vec::new(),
+        day: robot.day.clone().map(|d| DayConfig {
+            start_minute: local_minute_of_week(),
+            ..d
+        }),
         fixed_link_timing: false,
         mqtt: robot.mqtt.clone(),
     };

@@ -31,6 +31,7 @@ use tankerino_supervisor::{
 use crate::cli::{LinkTiming, Noise, SimArgs};
 use crate::history;
 use crate::kill::{KillSchedule, KillSpec};
+use crate::mower_day::{self, DayLog};
 use crate::report::summary;
 use crate::supervision::{Supervision, Woken};
 use crate::UsageError;
@@ -242,7 +243,9 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
             mower_id: args.mower_id.clone(),
             ca_file: args.mqtt_ca.clone(),
         }),
+        day: mower_day::from_args(&args)?,
     };
+    mower_day::check_ground(&cfg)?;
     let kill = args
         .kill
         .as_deref()
@@ -287,7 +290,13 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
     let mut supervision = Supervision::new(&ports)?;
     let mut schedule = kill.map(|k| KillSchedule::new(k, args.seed));
     let mut kills_injected = 0u64;
-    let max_sim_ms = (args.max_sim_minutes * 60_000.0) as u64;
+    // A run of the mower's day lasts its days.
+    let max_sim_ms = cfg
+        .day
+        .as_ref()
+        .and_then(mower_day::run_ms)
+        .unwrap_or((args.max_sim_minutes * 60_000.0) as u64);
+    let mut day_log = DayLog::default();
     let mut seen = Observed::default();
     let mut completed_at: Option<Instant> = None;
     let mut reported_completion = false;
@@ -353,6 +362,9 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
             }
         }
         let sim_ms = seen.truth.map_or(0, |t| t.sim_time_ms);
+        if let (Some(t), Some(m)) = (&seen.truth, &seen.mission) {
+            day_log.observe(t, &m.day);
+        }
         if let (Some(t), false) = (&seen.truth, reported_completion) {
             progress.show(t);
         }
@@ -389,6 +401,7 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
                 &args,
                 true,
                 &seen,
+                &day_log,
                 &supervision_section(&supervisor, &supervision, kills_injected),
                 wall_start.elapsed(),
             );
@@ -399,8 +412,8 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
         }
         if sim_ms >= max_sim_ms && !reported_completion {
             eprintln!(
-                "tankerino: time is up after {} simulated minutes",
-                args.max_sim_minutes
+                "tankerino: time is up after {:.0} simulated minutes",
+                max_sim_ms as f64 / 60_000.0
             );
             break false;
         }
@@ -433,6 +446,7 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
         &args,
         completed,
         &seen,
+        &day_log,
         &supervisor_section,
         wall_start.elapsed(),
     );
@@ -501,10 +515,18 @@ fn build_report(
     args: &SimArgs,
     completed: bool,
     seen: &Observed,
+    day_log: &DayLog,
     supervisor: &SupervisorStats,
     wall: Duration,
 ) -> Report {
     let truth = seen.truth.unwrap_or_default();
+    let (day, days) = match (&cfg.day, &seen.mission) {
+        (Some(_), Some(m)) => {
+            let (total, days) = day_log.figures(&truth, &m.day);
+            (Some(total), days)
+        }
+        _ => (None, Vec::new()),
+    };
     let link = seen.link.unwrap_or_default();
     let read = |name: &str| std::fs::read_to_string(cfg.state_file(name)).unwrap_or_default();
     let h = history::check(
@@ -599,6 +621,8 @@ fn build_report(
         supervisor: supervisor.clone(),
         throughput: throughput(sim_time_s, truth.path_length_m, truth.mowed_m2),
         zones,
+        day,
+        days,
     }
 }
 

@@ -275,8 +275,9 @@ pub fn plan_zoned(
         .collect();
     let drive_map = raster(&garden.drivable(), "the drivable ground")?;
     let drive = ClearanceGrid::new(&drive_map, cut);
+    let roomy = ClearanceGrid::new(&drive_map, cut + 2.0 * TRANSIT_MARGIN_M);
     let ways = Ways {
-        roomy: ClearanceGrid::new(&drive_map, cut + 2.0 * TRANSIT_MARGIN_M),
+        roomy: &roomy,
         tight: &drive,
     };
     let first_inside = jobs
@@ -450,8 +451,38 @@ pub const TRANSIT_MARGIN_M: f64 = 0.05;
 /// The drivable ground's clearance, for the mower and with
 /// [`TRANSIT_MARGIN_M`] to spare.
 struct Ways<'a> {
-    roomy: ClearanceGrid,
+    roomy: &'a ClearanceGrid,
     tight: &'a ClearanceGrid,
+}
+
+/// The ways over an owner's garden with the blade off, found as the zoned
+/// plan's transits are (A* over the drivable ground's raster, with
+/// [`TRANSIT_MARGIN_M`] to spare where there is room): for a mission's
+/// errands, home to the dock and back to where mowing stopped.
+pub struct GardenWays {
+    roomy: ClearanceGrid,
+    tight: ClearanceGrid,
+}
+
+impl GardenWays {
+    /// The ways of `garden` for a mower of `cut` width.
+    pub fn new(garden: &Owner, cut: f64) -> Result<Self, ZonedError> {
+        let drive_map = raster(&garden.drivable(), "the drivable ground")?;
+        Ok(Self {
+            roomy: ClearanceGrid::new(&drive_map, cut + 2.0 * TRANSIT_MARGIN_M),
+            tight: ClearanceGrid::new(&drive_map, cut),
+        })
+    }
+
+    /// The way from `from` to `to`, both ends included; `None` when none
+    /// leads there (or either end is more than 10 cm from clear ground).
+    pub fn way(&self, from: (f64, f64), to: (f64, f64)) -> Option<Vec<(f64, f64)>> {
+        let ways = Ways {
+            roomy: &self.roomy,
+            tight: &self.tight,
+        };
+        drive_to(&ways, from, to)
+    }
 }
 
 impl Ways<'_> {
@@ -468,7 +499,7 @@ impl Ways<'_> {
             let hops_clear =
                 self.tight.segment_is_clear(a, ra) && self.tight.segment_is_clear(rb, b);
             if let Some(mid) = hops_clear
-                .then(|| astar::transit(&self.roomy, ra, rb))
+                .then(|| astar::transit(self.roomy, ra, rb))
                 .flatten()
             {
                 let mut way = vec![a];

@@ -73,6 +73,49 @@ pub struct Report {
     /// the garden's order.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub zones: Vec<ZoneSummary>,
+    /// The mower's day, for a mission with one: the whole run.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub day: Option<DayFigures>,
+    /// The mower's day, each simulated day apart (day 1 first).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub days: Vec<DayFigures>,
+}
+
+/// The mower's day (CONTRACT.md's `day`): the pack, the dock, the time
+/// spent on each activity, resumes and lifts. The dock's contacts, the
+/// pack and the lifts come from the simulator's ground truth; the
+/// dockings tried, the resumes and the time by activity from the mission.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct DayFigures {
+    /// Times the contacts closed with the pack not full.
+    pub charges: u64,
+    /// Runs into the dock begun.
+    pub dockings_tried: u64,
+    /// Runs into the dock that closed the contacts.
+    pub dockings_made: u64,
+    /// Times the pack went flat away from the dock.
+    pub stranded: u64,
+    /// What the pack gave the mower, Wh.
+    pub energy_wh: f64,
+    /// Time spent mowing, simulated seconds.
+    pub mowing_s: f64,
+    /// Time docked with the charger pushing current, simulated seconds.
+    pub charging_s: f64,
+    /// Time on the way home and docking, simulated seconds.
+    pub returning_s: f64,
+    /// Times the mower went back out to where it stopped and mowed on.
+    pub resumes: u64,
+    /// Lawn cut twice around the points where mowing resumed, m² (not
+    /// measured yet: absent).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub double_mowed_m2: Option<f64>,
+    /// Lifts that stopped wheels and blade.
+    pub lift_stops: u64,
+    /// Longest time from a lift to wheels and blade stopped, ms.
+    pub lift_stop_ms_max: f64,
+    /// Of the whole day list only: the lawn mowed by the end of the day, %.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub coverage_pct: Option<f64>,
 }
 
 /// How fast the mission went (CONTRACT.md's `throughput`).
@@ -348,6 +391,24 @@ mod tests {
                 coverage_pct: 99.5,
                 edge_coverage_pct: 98.25,
                 length_m: 120.5,
+            }],
+            day: Some(DayFigures {
+                charges: 2,
+                dockings_tried: 3,
+                dockings_made: 3,
+                energy_wh: 61.5,
+                mowing_s: 5400.0,
+                charging_s: 3600.0,
+                returning_s: 300.0,
+                resumes: 2,
+                double_mowed_m2: Some(0.4),
+                lift_stops: 1,
+                lift_stop_ms_max: 10.0,
+                ..DayFigures::default()
+            }),
+            days: vec![DayFigures {
+                coverage_pct: Some(99.2),
+                ..DayFigures::default()
             }],
         }
     }

@@ -5,11 +5,15 @@
 //! plan report) live in `tankerino-coverage`; this crate drives them on a
 //! mission.
 //!
+//! - [`day`]: the mower's day: when it mows, goes home, leaves the dock,
+//!   and what it is doing (sans-IO).
 //! - [`guard`]: the safety rule on the mission's straight moves (sans-IO).
 //! - [`mission`]: the mission executor: manual and automatic mode, the
-//!   plan driven one move at a time (sans-IO).
+//!   plan driven one move at a time, the errands to and from the dock
+//!   (sans-IO).
 //! - [`service`]: the planner service's process shell.
 
+pub mod day;
 pub mod guard;
 pub mod mission;
 pub mod service;

@@ -58,6 +58,9 @@ use tankerino_model::angle::wrap;
 
 use crate::guard::{Guard, Verdict};
 
+mod errand;
+pub use errand::{DockPlace, Errand, ErrandEvent, DOCK_APPROACH_M, DOCK_TRIES};
+
 /// A waypoint nearer than this is reached, metres.
 pub const REACHED_M: f64 = 0.05;
 /// A waypoint nearer than this and behind the robot was passed, metres.
@@ -247,6 +250,8 @@ pub enum Output {
         /// Why.
         reason: &'static str,
     },
+    /// An errand to or from the dock came this far (for the mower's day).
+    Errand(ErrandEvent),
 }
 
 /// An owner's garden and the zones to mow, in order (empty: all).
@@ -364,6 +369,27 @@ pub struct Mission {
     guarded: GuardCounts,
     /// The manual drive's step: an index into [`MANUAL_STEPS`].
     manual_step: usize,
+    /// The dock, when the mission has one.
+    dock: Option<DockPlace>,
+    /// On a garden, the ways the errands drive (as the plan's transits).
+    ways: Option<Arc<tankerino_coverage::zoned::GardenWays>>,
+    /// The errand to or from the dock under way.
+    errand: Option<Errand>,
+    /// The errand's transit still to drive.
+    errand_leg: Vec<(f64, f64)>,
+    /// The errand's one move of this stage was requested.
+    errand_sent: bool,
+    /// A move ended where the dock's contacts closed.
+    docked_outcome: bool,
+    /// Runs into the dock that missed on this way home.
+    dock_tries: u32,
+    /// Where mowing stopped, to go back to.
+    resume_at: Option<(f64, f64)>,
+    /// Keep the pose where the way home begins as the point to go back to.
+    mark_resume: bool,
+    /// Held by a fault: nothing is driven, an outstanding request is
+    /// still asked for.
+    held: bool,
 }
 
 /// What the safety rule did to the mission's moves.
@@ -414,6 +440,16 @@ impl Mission {
             covariance: [0.0; 9],
             guarded: GuardCounts::default(),
             manual_step: MANUAL_START,
+            dock: None,
+            ways: None,
+            errand: None,
+            errand_leg: Vec::new(),
+            errand_sent: false,
+            docked_outcome: false,
+            dock_tries: 0,
+            resume_at: None,
+            mark_resume: false,
+            held: false,
         }
     }
 
@@ -543,6 +579,17 @@ impl Mission {
         self.plan_error.as_deref()
     }
 
+    /// Holds the mission (a fault: nothing is driven until released) or
+    /// releases it.
+    pub fn hold(&mut self, held: bool) {
+        self.held = held;
+    }
+
+    /// The last pose estimate, `(x, y, theta)`.
+    pub fn pose(&self) -> Option<(f64, f64, f64)> {
+        self.pose.map(|p| (p.x, p.y, p.theta))
+    }
+
     /// The latest map.
     pub fn set_map(&mut self, map: GridMap) {
         self.map = Some(map);
@@ -600,6 +647,8 @@ impl Mission {
                 self.request(CommandKind::Stop, 0, now, ids, &mut out);
             }
             OperatorAction::AutopilotOn | OperatorAction::AutopilotOff => {}
+            // The mower's day sends it home (`Mission::go_home`).
+            OperatorAction::Dock => {}
             OperatorAction::Stop => self.request(CommandKind::Stop, 0, now, ids, &mut out),
             // The step changes in either mode; it is only driven in manual.
             OperatorAction::IncreaseStep => {
@@ -717,10 +766,13 @@ impl Mission {
                     self.blade_settle = self.pose_count.wrapping_add(SETTLE_POSES + 1);
                 }
                 if state == CommandState::Done
-                    && CommandOutcome::from_u8(s.reason) == Some(CommandOutcome::Obstructed)
-                    && self.phase == Phase::Driving
+                    && outcome == Some(CommandOutcome::Obstructed)
+                    && (self.phase == Phase::Driving || self.errand.is_some())
                 {
                     self.obstructed = true;
+                }
+                if state == CommandState::Done && outcome == Some(CommandOutcome::Docked) {
+                    self.docked_outcome = true;
                 }
                 self.outstanding = None;
                 if !blade {
@@ -768,6 +820,9 @@ impl Mission {
             }
             return out;
         }
+        if self.held {
+            return out;
+        }
         if self.map_changed {
             self.map_changed = false;
             if let Some(m) = &self.map {
@@ -778,6 +833,17 @@ impl Mission {
                     (None, None) => {}
                 }
             }
+        }
+        let errands = matches!(self.phase, Phase::Driving | Phase::Completed);
+        if let Some(errand) = self.errand.filter(|_| errands) {
+            if self.pose_count.wrapping_sub(self.settle_until) > u32::MAX / 2 {
+                return out; // still waiting for fresh poses
+            }
+            let (Some(pose), Some(_)) = (self.pose, self.grid.as_ref()) else {
+                return out;
+            };
+            self.drive_errand(errand, pose, now, ids, &mut out);
+            return out;
         }
         match self.phase {
             Phase::Manual | Phase::Completed => {}

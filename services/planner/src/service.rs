@@ -16,13 +16,15 @@ use tankerino_ipc_types::channel::{Receiver, Sender, SliceReceiver, SliceSender}
 use tankerino_ipc_types::open::{create_node, Heartbeats, Ports, HEARTBEAT_PERIOD};
 use tankerino_ipc_types::wake::{wait, waitset, wake_pair, Guard, Waits, WakeUp, Waker};
 use tankerino_ipc_types::{
-    CommandRequest, CommandStatus, FixedText, MissionState, MissionStatus, OperatorAction,
-    OperatorCommand, PathHeader, PathPoint, Pose, ServiceTable, TileHeader, MAX_PATH_POINTS,
+    CommandRequest, CommandStatus, FixedText, MissionState, MissionStatus, MowerActivity,
+    OperatorAction, OperatorCommand, PathHeader, PathPoint, Pose, SensorReport, ServiceTable,
+    TileHeader, MAX_PATH_POINTS,
 };
 use tankerino_map::safety::SafetyPolicy;
 use tankerino_map::tiles::{GridAssembler, MapGeometry, TileRect};
 use tankerino_map::GridMap;
 
+use crate::day::{Day, DayCounts, DayPolicy, Order};
 use crate::mission::{IdSource, Mission, Output, Phase, Plan, PlanResult};
 
 /// The mission status is published when it changes, and again this often
@@ -139,7 +141,7 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
     let iox = cfg.iox_config()?;
     let node = create_node("planner", &iox)?;
     let ports = Ports::new(&node);
-    let inputs = Inputs::open(&ports)?;
+    let inputs = Inputs::open(&ports, loaded.day.is_some())?;
     let (mut planner, plan_ready) = Planner::open(cfg, loaded, &ports)?;
     planner.ask_again_after_restart()?;
     // The loop sleeps until an input comes, the plan is ready, or a timer
@@ -163,8 +165,10 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
             planner.ask_again()?;
         }
         planner.take_plans(&mut outputs);
+        planner.step_day(now, &mut outputs);
         outputs.extend(planner.mission.poll(now, &mut planner.ids));
         planner.carry_out(outputs)?;
+        planner.save_day(due.status)?;
         planner.save_autopilot()?;
         planner.save_and_publish_plan()?;
         planner.publish_status(due.status)?;
@@ -182,6 +186,8 @@ const PLAN_FILE: &str = "plan.json";
 const DRIVE_MARGIN_M: f64 = 0.03;
 /// The requests not answered yet, in the state directory.
 const UNRESOLVED_FILE: &str = "unresolved.json";
+/// What the mower's day counted, in the state directory.
+const DAY_FILE: &str = "day.json";
 
 /// What the planner starts from: the mission (with the saved plan, if it
 /// is the same planner's) and what earlier runs left.
@@ -196,6 +202,34 @@ struct Loaded {
     unresolved: BTreeMap<u64, CommandRequest>,
     /// The command log, opened to append.
     log: std::fs::File,
+    /// The mower's day, when the mission has one with a dock.
+    day: Option<Day>,
+}
+
+/// The mower's day of `cfg`, going on from what an earlier run counted;
+/// `None` for a mission without a day or without a dock.
+fn load_day(cfg: &MissionConfig, mission: &mut Mission) -> anyhow::Result<Option<Day>> {
+    let (Some(day), Some(dock)) = (&cfg.day, cfg.dock()?) else {
+        return Ok(None);
+    };
+    mission.set_dock(dock);
+    let path = cfg.state_file(DAY_FILE);
+    let counts = match std::fs::read(&path) {
+        Ok(bytes) => serde_json::from_slice(&bytes).unwrap_or_else(|e| {
+            tracing::warn!("ignoring an unreadable {}: {e}", path.display());
+            DayCounts::default()
+        }),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => DayCounts::default(),
+        Err(e) => return Err(e).with_context(|| format!("reading {}", path.display())),
+    };
+    let policy = DayPolicy {
+        schedule: day.schedule.clone(),
+        capacity_wh: day.battery_wh,
+        dry_ms: (day.dry_min * 60_000.0) as u64,
+        start_minute: day.start_minute,
+        cruise: crate::day::cruise(),
+    };
+    Ok(Some(Day::new(policy, counts)))
 }
 
 /// Loads what the planner starts from (see [`Loaded`]).
@@ -281,6 +315,7 @@ fn load(cfg: &MissionConfig) -> anyhow::Result<Loaded> {
         .append(true)
         .open(cfg.state_file("commands.log"))
         .context("opening the command log")?;
+    let day = load_day(cfg, &mut mission)?;
     Ok(Loaded {
         mission,
         fixed_map,
@@ -288,6 +323,7 @@ fn load(cfg: &MissionConfig) -> anyhow::Result<Loaded> {
         ids,
         unresolved,
         log,
+        day,
     })
 }
 
@@ -301,17 +337,25 @@ struct Inputs {
     statuses: Receiver<CommandStatus>,
     operator: Receiver<OperatorCommand>,
     table: Receiver<ServiceTable>,
+    /// The sensor reports, for the mower's day (the pack, the dock's
+    /// contacts, rain, lifts); only a mission with a day takes them.
+    reports: Option<Receiver<SensorReport>>,
 }
 
 impl Inputs {
-    /// Opens the planner's subscriptions.
-    fn open(ports: &Ports) -> anyhow::Result<Self> {
+    /// Opens the planner's subscriptions; the sensor reports' with a day.
+    fn open(ports: &Ports, day: bool) -> anyhow::Result<Self> {
         Ok(Self {
             tiles: ports.map_tiles()?.receiver()?,
             poses: ports.pose()?.receiver()?,
             statuses: ports.command_status()?.receiver()?,
             operator: ports.operator_commands()?.receiver()?,
             table: ports.service_table()?.receiver()?,
+            reports: if day {
+                Some(ports.sensor_reports()?.receiver()?)
+            } else {
+                None
+            },
         })
     }
 
@@ -323,6 +367,9 @@ impl Inputs {
         self.statuses.clear_wakeups();
         self.operator.clear_wakeups();
         self.table.clear_wakeups();
+        if let Some(r) = &self.reports {
+            r.clear_wakeups();
+        }
     }
 }
 
@@ -330,7 +377,7 @@ impl Inputs {
 /// wake-up and its interval timers, attached to one WaitSet.
 struct Wakeups<'w, 'a> {
     waits: &'w Waits,
-    _inputs: [Guard<'w, 'a>; 6],
+    _inputs: Vec<Guard<'w, 'a>>,
     beat: Guard<'w, 'static>,
     status: Guard<'w, 'static>,
     /// Requests still unanswered after a while are asked for again (same
@@ -352,16 +399,20 @@ impl<'w, 'a> Wakeups<'w, 'a> {
         inputs: &'a Inputs,
         plan_ready: &'a WakeUp,
     ) -> anyhow::Result<Self> {
+        let mut guards = vec![
+            waits.attach_notification(&inputs.tiles)?,
+            waits.attach_notification(&inputs.poses)?,
+            waits.attach_notification(&inputs.statuses)?,
+            waits.attach_notification(&inputs.operator)?,
+            waits.attach_notification(&inputs.table)?,
+            waits.attach_notification(plan_ready)?,
+        ];
+        if let Some(r) = &inputs.reports {
+            guards.push(waits.attach_notification(r)?);
+        }
         Ok(Self {
             waits,
-            _inputs: [
-                waits.attach_notification(&inputs.tiles)?,
-                waits.attach_notification(&inputs.poses)?,
-                waits.attach_notification(&inputs.statuses)?,
-                waits.attach_notification(&inputs.operator)?,
-                waits.attach_notification(&inputs.table)?,
-                waits.attach_notification(plan_ready)?,
-            ],
+            _inputs: guards,
             beat: waits.attach_interval(HEARTBEAT_PERIOD)?,
             status: waits.attach_interval(STATUS_EVERY)?,
             reask: waits.attach_interval(UNANSWERED_REASK)?,
@@ -424,6 +475,12 @@ struct Planner {
     /// The planning thread wakes the loop when its plan is ready.
     plan_waker: Waker,
     last_status: Option<MissionStatus>,
+    /// The mower's day, when the mission has one.
+    day: Option<Day>,
+    day_path: PathBuf,
+    /// A report was taken: the first one tells whether the mower starts
+    /// in its dock.
+    reported: bool,
 }
 
 impl Planner {
@@ -438,6 +495,7 @@ impl Planner {
             ids,
             unresolved,
             log,
+            day,
         } = loaded;
         let requests = ports.command_requests()?.sender()?;
         let mission_pub = ports.mission_status()?.sender()?;
@@ -484,6 +542,9 @@ impl Planner {
             plan_rx,
             plan_waker,
             last_status: None,
+            day,
+            day_path: cfg.state_file(DAY_FILE),
+            reported: false,
         };
         Ok((planner, plan_ready))
     }
@@ -558,8 +619,31 @@ impl Planner {
             .context("receiving operator commands")?
         {
             match OperatorAction::from_u8(op.action) {
-                Some(a) => outputs.extend(self.mission.operator(a, now, &mut self.ids)),
+                Some(a) => {
+                    if let Some(day) = &mut self.day {
+                        match a {
+                            OperatorAction::AutopilotOn if !day.owner_start() => {
+                                tracing::warn!("not started: the mower is lifted or tilted");
+                            }
+                            OperatorAction::Dock => day.owner_dock(),
+                            _ => {}
+                        }
+                    }
+                    outputs.extend(self.mission.operator(a, now, &mut self.ids));
+                }
                 None => tracing::warn!(action = op.action, "ignoring an unknown operator command"),
+            }
+        }
+        if let (Some(reports), Some(day)) = (&inputs.reports, &mut self.day) {
+            while let Some(r) = reports.receive().context("receiving sensor reports")? {
+                day.report(&r, now);
+                if !std::mem::replace(&mut self.reported, true)
+                    && day.on_contacts()
+                    && self.mission.errand().is_none()
+                {
+                    tracing::info!("the mower stands in its dock");
+                    self.mission.assume_docked();
+                }
             }
         }
         while let Some(t) = inputs
@@ -593,6 +677,58 @@ impl Planner {
                     .operator(OperatorAction::AutopilotOn, now, &mut self.ids),
             );
         }
+    }
+
+    /// Steps the mower's day at `now`: the way home reckoned again when
+    /// due, the mission held while a fault holds, sent home or out of the
+    /// dock as the day orders.
+    fn step_day(&mut self, now: u64, outputs: &mut Vec<Output>) {
+        let Some(day) = &mut self.day else {
+            return;
+        };
+        if day.wants_way_home(now) {
+            if let Some(pose) = self.mission.pose() {
+                day.set_way_home(self.mission.way_home_m(pose), now);
+            }
+        }
+        let was_held = day.fault().is_some();
+        let order = day.step(now, self.mission.phase(), self.mission.errand());
+        let held = day.fault().is_some();
+        if held && !was_held {
+            tracing::warn!(fault = ?day.fault(), "the mower stops: a fault holds it");
+            outputs.extend(
+                self.mission
+                    .operator(OperatorAction::Stop, now, &mut self.ids),
+            );
+        }
+        self.mission.hold(held);
+        match order {
+            Order::Carry => {}
+            Order::GoHome => {
+                if self.mission.go_home() && self.mission.errand().is_some() {
+                    tracing::debug!(reason = ?day.home_reason(), "going home");
+                }
+            }
+            Order::Leave => {
+                if self.mission.leave_dock() {
+                    tracing::info!("leaving the dock");
+                }
+            }
+        }
+    }
+
+    /// Saves what the day counted when an event changed it, or on the
+    /// status timer (`due`) while time is being counted.
+    fn save_day(&mut self, due: bool) -> anyhow::Result<()> {
+        let Some(day) = &mut self.day else {
+            return Ok(());
+        };
+        if day.take_changed() || due {
+            let bytes = serde_json::to_vec(&day.counts()).expect("the day's counts serialise");
+            write_atomic(&self.day_path, &bytes)
+                .with_context(|| format!("saving {}", self.day_path.display()))?;
+        }
+        Ok(())
     }
 
     /// Hands the plans the planning thread made to the mission.
@@ -660,6 +796,12 @@ impl Planner {
                 }
                 Output::Skipped { waypoint, reason } => {
                     tracing::info!(waypoint, reason, "waypoint skipped");
+                }
+                Output::Errand(e) => {
+                    tracing::info!(event = ?e, "errand");
+                    if let Some(day) = &mut self.day {
+                        day.errand(e);
+                    }
                 }
             }
         }
@@ -737,8 +879,15 @@ impl Planner {
         // STATUS_EVERY for late joiners that missed nothing else.
         let mission = &self.mission;
         let (plan, next) = mission.plan();
+        let home = self.day.as_ref().is_none_or(|d| {
+            matches!(
+                d.activity(),
+                MowerActivity::Docked | MowerActivity::Charging
+            )
+        });
         let state = match mission.phase() {
-            Phase::Completed => MissionState::Completed,
+            Phase::Completed if home => MissionState::Completed,
+            Phase::Completed => MissionState::Running,
             Phase::Manual => MissionState::Idle,
             Phase::Planning | Phase::Driving => MissionState::Running,
         };
@@ -756,6 +905,11 @@ impl Planner {
             resumes: self.resumes,
             manual_step_mm: mission.manual_step().step_mm,
             manual_turn_mdeg: mission.manual_step().turn_mdeg,
+            day: self
+                .day
+                .as_ref()
+                .map(|d| d.status(self.clock()))
+                .unwrap_or_default(),
             ..zone_status(mission.zone_progress())
         };
         if due || self.last_status != Some(status) {

@@ -382,6 +382,7 @@ pub fn action_name(action: OperatorAction) -> &'static str {
         OperatorAction::DecreaseStep => "decrease",
         OperatorAction::BladeOn => "blade_on",
         OperatorAction::BladeOff => "blade_off",
+        OperatorAction::Dock => "dock",
     }
 }
 
