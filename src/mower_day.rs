@@ -196,6 +196,10 @@ fn figures(t0: &GroundTruth, d0: &DayStatus, t1: &GroundTruth, d1: &DayStatus) -
         double_mowed_m2: Some(round(b1.double_mowed_m2 - b0.double_mowed_m2, 1000.0)),
         lift_stops: n(b0.lift_stops, b1.lift_stops),
         lift_stop_ms_max: b1.lift_stop_ms_max as f64,
+        rain_home_s: (d1.rain_home_ms_max > 0).then(|| d1.rain_home_ms_max as f64 / 1000.0),
+        rain_way_home_s: (d1.rain_home_ms_max > 0).then(|| d1.rain_way_ms as f64 / 1000.0),
+        rain_dry_wait_s_min: (d1.dry_wait_ms_min != u64::MAX)
+            .then(|| d1.dry_wait_ms_min as f64 / 1000.0),
         coverage_pct: None,
     }
 }

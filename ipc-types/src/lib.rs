@@ -507,6 +507,14 @@ pub struct DayStatus {
     pub returning_ms: u64,
     /// Mission time docked with the charger pushing current, ms.
     pub charging_ms: u64,
+    /// Of the ways home for rain, the longest from the order to the
+    /// contacts closing, ms.
+    pub rain_home_ms_max: u64,
+    /// The time that way takes at cruise speed, ms.
+    pub rain_way_ms: u64,
+    /// Of the departures after rain, the shortest time since the rain
+    /// sensor was last wet, ms; `u64::MAX` before the first.
+    pub dry_wait_ms_min: u64,
 }
 
 /// What the mower is doing, in the terms of Home Assistant's lawn mower
@@ -683,7 +691,7 @@ impl OperatorAction {
     /// A manual drive command by the name the operator's interfaces give
     /// it (the web API's `POST /api/drive`, the MQTT gateway's drive
     /// topic): `forward`, `backward`, `left`, `right`, `stop`, `scan`,
-    /// `increase`, `decrease`, `blade_on`, `blade_off`.
+    /// `increase`, `decrease`, `blade_on`, `blade_off`, `dock`.
     pub fn drive_command(name: &str) -> Option<Self> {
         Some(match name {
             "forward" => Self::Forward,
@@ -696,6 +704,7 @@ impl OperatorAction {
             "decrease" => Self::DecreaseStep,
             "blade_on" => Self::BladeOn,
             "blade_off" => Self::BladeOff,
+            "dock" => Self::Dock,
             _ => return None,
         })
     }
@@ -1003,8 +1012,9 @@ mod tests {
         for code in 1..=8 {
             let a = MowerActivity::from_u8(code).unwrap();
             assert_eq!(a as u8, code);
-            assert!(["mowing", "paused", "docked", "returning", "error"]
-                .contains(&a.home_assistant()));
+            assert!(
+                ["mowing", "paused", "docked", "returning", "error"].contains(&a.home_assistant())
+            );
         }
         assert_eq!(MowerActivity::Charging.home_assistant(), "docked");
         assert_eq!(MowerActivity::Docking.home_assistant(), "returning");

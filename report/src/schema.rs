@@ -113,6 +113,17 @@ pub struct DayFigures {
     pub lift_stops: u64,
     /// Longest time from a lift to wheels and blade stopped, ms.
     pub lift_stop_ms_max: f64,
+    /// Of the ways home for rain, the longest from the order to the
+    /// contacts closing, simulated seconds (absent without rain).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rain_home_s: Option<f64>,
+    /// The time that way takes at cruise speed, seconds.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rain_way_home_s: Option<f64>,
+    /// Of the departures after rain, the shortest time since the rain
+    /// sensor was last wet, seconds.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rain_dry_wait_s_min: Option<f64>,
     /// Of the whole day list only: the lawn mowed by the end of the day, %.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub coverage_pct: Option<f64>,

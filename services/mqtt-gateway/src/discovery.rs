@@ -3,9 +3,9 @@
 //! each config retained under `homeassistant/` and naming the mower's
 //! availability topic.
 //!
-//! The mower's body has no battery, dock, rain sensor or charging contacts
-//! yet, so no entity claims them: a sensor that could only show a made-up
-//! value is left out until the body reports one.
+//! The battery sensor shows the mower's day's reading of the pack (unknown
+//! for a mission without a day); the activity follows the day's when the
+//! mission has one (docked, returning), the dock command sends it home.
 
 use serde_json::{json, Value};
 
@@ -45,6 +45,10 @@ fn entities(t: &Topics) -> Vec<(&'static str, &'static str, Value)> {
         "payload_off": "OFF",
         "device_class": "problem",
     });
+    let mut battery = sensor("Battery", &t.state, "{{ value_json.battery_pct }}");
+    battery["unit_of_measurement"] = json!("%");
+    battery["device_class"] = json!("battery");
+    battery["state_class"] = json!("measurement");
     let map = json!({
         "name": "Map",
         "image_topic": t.map,
@@ -57,6 +61,7 @@ fn entities(t: &Topics) -> Vec<(&'static str, &'static str, Value)> {
         ("sensor", "y", y),
         ("sensor", "localization", quality),
         ("sensor", "link", link),
+        ("sensor", "battery", battery),
         ("binary_sensor", "safe_stopped", safe_stopped),
         ("image", "map", map),
     ]

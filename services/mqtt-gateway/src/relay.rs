@@ -25,7 +25,8 @@ use rumqttc::QoS;
 use serde::{Deserialize, Serialize};
 use serde_json::json;
 use tankerino_ipc_types::{
-    LinkStats, MissionState, MissionStatus, OperatorAction, Pose, ServiceTable, TileHeader,
+    HomeReason, LinkStats, MissionState, MissionStatus, MowerActivity, OperatorAction, Pose,
+    ServiceTable, TileHeader,
 };
 use tankerino_map_layers::assembled::{apply_tile, Layer, MapGrid, TileError};
 
@@ -61,11 +62,15 @@ pub const SETTLE: Duration = Duration::from_secs(3);
 /// The lawn mower entity's activity, as Home Assistant names it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Activity {
-    /// The autopilot mows.
+    /// The autopilot mows (or leaves the dock to).
     Mowing,
-    /// Manual mode, waiting, or the plan done.
+    /// Manual mode, waiting, or the plan done without a dock.
     Paused,
-    /// Stopped safely after a failure: needs the owner.
+    /// In the dock, charging or not.
+    Docked,
+    /// On the way home, or docking.
+    Returning,
+    /// Stopped safely after a failure, lifted, stuck: needs the owner.
     Error,
 }
 
@@ -75,7 +80,21 @@ impl Activity {
         match self {
             Self::Mowing => "mowing",
             Self::Paused => "paused",
+            Self::Docked => "docked",
+            Self::Returning => "returning",
             Self::Error => "error",
+        }
+    }
+
+    /// The activity of the mower's day, mapped one to one onto Home
+    /// Assistant's.
+    fn of_day(a: MowerActivity) -> Self {
+        match a.home_assistant() {
+            "mowing" => Self::Mowing,
+            "docked" => Self::Docked,
+            "returning" => Self::Returning,
+            "error" => Self::Error,
+            _ => Self::Paused,
         }
     }
 }
@@ -328,14 +347,40 @@ impl Relay {
         let mission = self.mission?;
         let safe_stopped = self.services.is_some_and(|t| t.safe_stopped)
             || MissionState::from_u8(mission.state) == MissionState::SafeStopped;
+        let day = MowerActivity::from_u8(mission.day.activity);
         Some(if safe_stopped {
             Activity::Error
+        } else if let Some(a) = day {
+            Activity::of_day(a)
         } else if mission.autopilot && MissionState::from_u8(mission.state) == MissionState::Running
         {
             Activity::Mowing
         } else {
             Activity::Paused
         })
+    }
+
+    /// Whether the mission has a mower's day (a dock and a battery).
+    fn has_day(&self) -> bool {
+        self.mission
+            .is_some_and(|m| MowerActivity::from_u8(m.day.activity).is_some())
+    }
+
+    /// Why the mower last went home.
+    fn home_reason(&self) -> Option<HomeReason> {
+        self.mission
+            .and_then(|m| HomeReason::from_u8(m.day.home_reason))
+    }
+
+    /// Whether the mower's day holds it where a start would let it go:
+    /// an error, or sent home by the owner.
+    fn held(&self) -> bool {
+        self.has_day()
+            && (self.activity() == Some(Activity::Error)
+                || (matches!(
+                    self.activity(),
+                    Some(Activity::Docked | Activity::Returning)
+                ) && self.home_reason() == Some(HomeReason::Operator)))
     }
 
     /// Whether the autopilot is on, or was just asked to be.
@@ -412,9 +457,20 @@ impl Relay {
         if topic == self.topics.command {
             let autopilot = self.autopilot(now);
             match text.trim() {
-                "start_mowing" if autopilot => Verdict::Duplicate,
+                // A mower with a day that an error or the owner holds
+                // (docked, or home) starts again on a start.
+                "start_mowing" if autopilot && !self.held() => Verdict::Duplicate,
                 "start_mowing" => Verdict::Execute(OperatorAction::AutopilotOn),
-                // No dock yet: docking stops the mower where it is.
+                // With a dock the mower goes home; without one docking
+                // stops it where it is.
+                "dock" if self.has_day() => match self.activity() {
+                    Some(Activity::Docked | Activity::Returning)
+                        if self.home_reason() == Some(HomeReason::Operator) =>
+                    {
+                        Verdict::Duplicate
+                    }
+                    _ => Verdict::Execute(OperatorAction::Dock),
+                },
                 "pause" | "dock" if !autopilot => Verdict::Duplicate,
                 "pause" | "dock" => Verdict::Execute(OperatorAction::AutopilotOff),
                 _ => Verdict::Unknown,
@@ -561,6 +617,12 @@ impl Relay {
             "zone": mission.zone,
             "zone_progress_pct": pct(mission.zone_waypoints_done, mission.zone_waypoints_total),
             "safe_stopped": activity == Activity::Error,
+            "day_activity": MowerActivity::from_u8(mission.day.activity).map(MowerActivity::name),
+            "battery_pct": MowerActivity::from_u8(mission.day.activity)
+                .map(|_| round(f64::from(mission.day.battery_pct), 1)),
+            "minutes_to_window": (mission.day.activity != 0 && mission.day.minutes_to_window != u32::MAX)
+                .then_some(mission.day.minutes_to_window),
+            "home_reason": HomeReason::from_u8(mission.day.home_reason).map(HomeReason::name),
             "localization_sigma_m": self.pose.map(|(p, _)| round(position_sigma(&p), 2)),
             "link": link,
             "link_counters": link_counters,
@@ -681,6 +743,55 @@ mod tests {
             ..ServiceTable::default()
         });
         assert_eq!(r.activity(), Some(Activity::Error));
+    }
+
+    #[test]
+    fn the_days_activities_map_onto_home_assistants_and_dock_sends_it_home() {
+        let (mut r, t0) = relay();
+        let with_day = |activity: MowerActivity, reason: u8| MissionStatus {
+            day: tankerino_ipc_types::DayStatus {
+                activity: activity as u8,
+                home_reason: reason,
+                battery_pct: 57.25,
+                minutes_to_window: 0,
+                ..Default::default()
+            },
+            ..status(true, MissionState::Running)
+        };
+        for (a, want) in [
+            (MowerActivity::Charging, Activity::Docked),
+            (MowerActivity::Docked, Activity::Docked),
+            (MowerActivity::Leaving, Activity::Mowing),
+            (MowerActivity::Mowing, Activity::Mowing),
+            (MowerActivity::Docking, Activity::Returning),
+            (MowerActivity::Returning, Activity::Returning),
+            (MowerActivity::Error, Activity::Error),
+        ] {
+            r.mission(with_day(a, 0));
+            assert_eq!(r.activity(), Some(want), "{a:?}");
+        }
+        r.mission(with_day(MowerActivity::Mowing, 0));
+        let cmd = "tankerino/m/command";
+        assert_eq!(
+            r.message(cmd, b"dock", false, 1, t0),
+            Verdict::Execute(OperatorAction::Dock)
+        );
+        // Home because the owner said so: a second dock changes nothing,
+        // a start lets it out again.
+        r.mission(with_day(
+            MowerActivity::Returning,
+            HomeReason::Operator as u8,
+        ));
+        assert_eq!(r.message(cmd, b"dock", false, 2, t0), Verdict::Duplicate);
+        assert_eq!(
+            r.message(cmd, b"start_mowing", false, 3, t0),
+            Verdict::Execute(OperatorAction::AutopilotOn)
+        );
+        let state: serde_json::Value =
+            serde_json::from_str(&r.state_json(Activity::Returning)).unwrap();
+        assert_eq!(state["battery_pct"], 57.3);
+        assert_eq!(state["day_activity"], "returning");
+        assert_eq!(state["home_reason"], "operator");
     }
 
     #[test]

@@ -115,6 +115,14 @@ pub struct DayCounts {
     pub fault: Option<Fault>,
     /// The owner sent the mower home: it stays until started again.
     pub held_home: bool,
+    /// Of the ways home for rain, the longest from the order to the
+    /// contacts closing, ms, and the time that way takes at cruise speed.
+    pub rain_home_ms_max: u64,
+    /// See [`DayCounts::rain_home_ms_max`].
+    pub rain_way_ms: u64,
+    /// Of the departures after rain, the shortest time since the sensor
+    /// was last wet, ms.
+    pub dry_wait_ms_min: Option<u64>,
 }
 
 /// The mower's day.
@@ -128,7 +136,13 @@ pub struct Day {
     raining: bool,
     lifted: bool,
     way_home_wh: Option<f64>,
+    way_home_m: Option<f64>,
     way_home_at: Option<u64>,
+    /// A way home for rain under way: when it was ordered, and how long
+    /// the way takes at cruise speed, ms.
+    rain_return: Option<(u64, u64)>,
+    /// It rained since the mower last left the dock.
+    wet_since_left: bool,
     home_reason: Option<HomeReason>,
     activity: MowerActivity,
     last_step_ms: Option<u64>,
@@ -148,7 +162,10 @@ impl Day {
             raining: false,
             lifted: false,
             way_home_wh: None,
+            way_home_m: None,
             way_home_at: None,
+            rain_return: None,
+            wet_since_left: false,
             home_reason: None,
             activity: MowerActivity::Docked,
             last_step_ms: None,
@@ -200,6 +217,7 @@ impl Day {
         self.lifted = flag(report_flags::LIFTED) || flag(report_flags::TILTED);
         if self.raining {
             self.counts.last_wet_ms = Some(now);
+            self.wet_since_left = true;
         }
         if self.lifted && self.counts.fault != Some(Fault::Lifted) {
             self.counts.fault = Some(Fault::Lifted);
@@ -241,6 +259,7 @@ impl Day {
     /// The way home from here is `metres` long (`None`: none is known).
     pub fn set_way_home(&mut self, metres: Option<f64>, now: u64) {
         self.way_home_at = Some(now);
+        self.way_home_m = metres;
         self.way_home_wh = metres.map(|m| self.energy_for(m));
     }
 
@@ -249,11 +268,20 @@ impl Day {
         energy_for(metres, self.policy.capacity_wh, self.policy.cruise)
     }
 
-    /// What an errand came to.
-    pub fn errand(&mut self, e: ErrandEvent) {
+    /// What an errand came to at mission time `now`.
+    pub fn errand(&mut self, e: ErrandEvent, now: u64) {
         match e {
             ErrandEvent::DockTried => self.counts.dockings_tried += 1,
-            ErrandEvent::Docked => self.counts.dockings_made += 1,
+            ErrandEvent::Docked => {
+                self.counts.dockings_made += 1;
+                if let Some((from, way)) = self.rain_return.take() {
+                    let took = now.saturating_sub(from);
+                    if took >= self.counts.rain_home_ms_max {
+                        self.counts.rain_home_ms_max = took;
+                        self.counts.rain_way_ms = way;
+                    }
+                }
+            }
             ErrandEvent::Resumed => self.counts.resumes += 1,
             ErrandEvent::DockFailed => self.counts.fault = Some(Fault::Stuck),
             ErrandEvent::DockMissed | ErrandEvent::LeftDock => {}
@@ -322,7 +350,7 @@ impl Day {
                 if self.counts.held_home {
                     self.home(HomeReason::Operator)
                 } else if self.raining {
-                    self.home(HomeReason::Rain)
+                    self.rain_home(now)
                 } else if !window_open {
                     self.home(HomeReason::Schedule)
                 } else if self.low_battery() {
@@ -335,7 +363,7 @@ impl Day {
                 if self.counts.held_home {
                     self.home(HomeReason::Operator)
                 } else if self.raining {
-                    self.home(HomeReason::Rain)
+                    self.rain_home(now)
                 } else if !window_open {
                     self.home(HomeReason::Schedule)
                 } else {
@@ -350,6 +378,14 @@ impl Day {
                     && self.dry(now)
                     && full;
                 if go {
+                    // Rain since it last left (home for it or not): how
+                    // long the lawn had been dry.
+                    if let Some(wet) = self.counts.last_wet_ms.filter(|_| self.wet_since_left) {
+                        let waited = now.saturating_sub(wet);
+                        let min = self.counts.dry_wait_ms_min.get_or_insert(waited);
+                        *min = (*min).min(waited);
+                    }
+                    self.wet_since_left = false;
                     Order::Leave
                 } else {
                     Order::Carry
@@ -357,6 +393,16 @@ impl Day {
             }
             _ => Order::Carry,
         }
+    }
+
+    /// Home for rain, timed from the first order to the contacts.
+    fn rain_home(&mut self, now: u64) -> Order {
+        if self.rain_return.is_none() {
+            let speed = self.policy.cruise.0.max(1e-3);
+            let way_ms = self.way_home_m.map_or(0, |m| (m / speed * 1000.0) as u64);
+            self.rain_return = Some((now, way_ms));
+        }
+        self.home(HomeReason::Rain)
     }
 
     fn home(&mut self, reason: HomeReason) -> Order {
@@ -386,6 +432,8 @@ impl Day {
             Some(Errand::ToDock | Errand::Align | Errand::BackOut) => MowerActivity::Returning,
             Some(Errand::Enter) => MowerActivity::Docking,
             None if phase == Phase::Completed => MowerActivity::Returning,
+            // Still planning: where the reports put it.
+            None if phase == Phase::Planning && self.on_contacts => MowerActivity::Docked,
             None => MowerActivity::Mowing,
         }
     }
@@ -404,6 +452,9 @@ impl Day {
             mowing_ms: self.counts.mowing_ms,
             returning_ms: self.counts.returning_ms,
             charging_ms: self.counts.charging_ms,
+            rain_home_ms_max: self.counts.rain_home_ms_max,
+            rain_way_ms: self.counts.rain_way_ms,
+            dry_wait_ms_min: self.counts.dry_wait_ms_min.unwrap_or(u64::MAX),
         }
     }
 }
@@ -490,8 +541,14 @@ mod tests {
     fn rain_sends_it_home_and_it_waits_out_the_dry_time() {
         let mut d = Day::new(policy("mon-sun 00:00-24:00"), DayCounts::default());
         d.report(&report(0.9, MOWING | report_flags::RAIN), 1_000);
+        d.set_way_home(Some(12.0), 1_000);
         assert_eq!(d.step(1_000, Phase::Driving, None), Order::GoHome);
         assert_eq!(d.home_reason(), Some(HomeReason::Rain));
+        // Home 80 s later, the contacts closed: timed against the way's 60 s.
+        d.step(2_000, Phase::Driving, Some(Errand::ToDock));
+        d.errand(ErrandEvent::Docked, 81_000);
+        assert_eq!(d.counts().rain_home_ms_max, 80_000);
+        assert_eq!(d.counts().rain_way_ms, 60_000);
         // Home, full, the rain over at 10 minutes: out only 30 dry minutes later.
         let docked = report(0.99, report_flags::DOCKED | report_flags::RAIN);
         d.report(&docked, 600_000);
@@ -509,6 +566,7 @@ mod tests {
             d.step(600_000 + 30 * 60_000, Phase::Driving, Some(Errand::Docked)),
             Order::Leave
         );
+        assert_eq!(d.counts().dry_wait_ms_min, Some(30 * 60_000));
     }
 
     #[test]
@@ -600,9 +658,9 @@ mod tests {
             ErrandEvent::DockMissed,
             ErrandEvent::Resumed,
         ] {
-            d.errand(e);
+            d.errand(e, 2);
         }
-        d.errand(ErrandEvent::DockFailed);
+        d.errand(ErrandEvent::DockFailed, 2);
         d.step(2, Phase::Driving, Some(Errand::ToDock));
         assert_eq!(d.activity(), MowerActivity::Error);
         let c = d.counts();

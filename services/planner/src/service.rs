@@ -799,8 +799,9 @@ impl Planner {
                 }
                 Output::Errand(e) => {
                     tracing::info!(event = ?e, "errand");
+                    let now = self.clock();
                     if let Some(day) = &mut self.day {
-                        day.errand(e);
+                        day.errand(e, now);
                     }
                 }
             }

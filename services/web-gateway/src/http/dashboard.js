@@ -129,6 +129,7 @@ function render(s) {
   if (s.sensors) rows.push(["ultrasonic", "Ultrasonic (mm)", s.sensors.ultrasonic_mm.join(" ")]);
   if (s.sensors) rows.push(["blade", "Blade", s.sensors.blade ? "on" : "off"]);
   fillTable($("status"), rows);
+  renderDay(m.day, s.sensors);
   const l = s.link, c = s.commands;
   const msg = l ? [
     ["link", "Link", (l.connected ? "up" : "down") + ", epoch " + l.epoch],
@@ -152,6 +153,24 @@ function render(s) {
   }
   if (viewing === null) later.layers();
   draw();
+}
+
+// The mower's day: what it does, the battery, the next mowing window.
+function renderDay(d, sensors) {
+  $("day-section").style.display = d ? "block" : "none";
+  if (!d) return;
+  const win = d.minutes_to_window === null ? "none in the schedule"
+    : d.minutes_to_window === 0 ? "open now"
+    : "in " + clock(d.minutes_to_window * 60);
+  const rows = [
+    ["day-activity", "Activity", d.activity + (d.home_reason && d.activity !== "mowing" ? " (" + d.home_reason + ")" : "")],
+    ["day-battery", "Battery", fmt(d.battery_pct, 0) + " %" + (sensors ? ", " + fmt(sensors.battery_v, 2) + " V" : "")],
+    ["day-window", "Mowing window", win],
+    ["day-dockings", "Dockings made / tried", d.dockings_made + " / " + d.dockings_tried],
+    ["day-resumes", "Resumed", d.resumes + " times"],
+  ];
+  if (sensors) rows.push(["day-sensors", "Rain / lifted", (sensors.rain ? "wet" : "dry") + " / " + (sensors.lifted ? "LIFTED" : "no")]);
+  fillTable($("day"), rows);
 }
 
 function renderBanner(s) {

@@ -10,8 +10,8 @@ use std::time::Instant;
 
 use serde::Serialize;
 use tankerino_ipc_types::{
-    report_flags, CommandKind, GroundTruth, LinkStats, MissionState, OperatorAction, PathPoint,
-    SensorReport, ServiceRunState,
+    report_flags, CommandKind, GroundTruth, HomeReason, LinkStats, MissionState, MowerActivity,
+    OperatorAction, PathPoint, SensorReport, ServiceRunState,
 };
 use tankerino_model::link::LinkCounters;
 
@@ -181,8 +181,35 @@ pub struct MissionView {
     pub zone_waypoints_done: u32,
     /// That zone's waypoints.
     pub zone_waypoints_total: u32,
+    /// The mower's day; null for a mission without one.
+    pub day: Option<DayView>,
     /// Age of the status, null before the first.
     pub age_ms: Option<u64>,
+}
+
+/// The mower's day: what it does, its battery, the schedule.
+#[derive(Debug, Serialize)]
+pub struct DayView {
+    /// "docked", "charging", "leaving", "mowing", "returning", "docking",
+    /// "paused" or "error".
+    pub activity: &'static str,
+    /// The same in Home Assistant's terms: "mowing", "paused", "docked",
+    /// "returning" or "error".
+    pub home_assistant: &'static str,
+    /// Why it last went home ("battery", "rain", "schedule", "done",
+    /// "operator"), null before the first time.
+    pub home_reason: Option<&'static str>,
+    /// The battery's state of charge, %.
+    pub battery_pct: f64,
+    /// Minutes until the next mowing window opens, 0 while one is open,
+    /// null for a schedule without one.
+    pub minutes_to_window: Option<u32>,
+    /// Runs into the dock begun and made.
+    pub dockings_tried: u32,
+    /// See `dockings_tried`.
+    pub dockings_made: u32,
+    /// Times the mower went back out to where it stopped.
+    pub resumes: u32,
 }
 
 /// Coverage counted on the mirrored map.
@@ -304,6 +331,16 @@ pub struct SensorView {
     pub obstacle_stop: bool,
     /// The cutting motor is on.
     pub blade: bool,
+    /// The battery pack's voltage, volts.
+    pub battery_v: f64,
+    /// The charging contacts touch the dock.
+    pub docked: bool,
+    /// The dock charges the pack.
+    pub charging: bool,
+    /// The rain sensor is wet.
+    pub rain: bool,
+    /// Lifted off its wheels or tilted past the firmware's limit.
+    pub lifted: bool,
     /// Age of the report.
     pub age_ms: u64,
 }
@@ -518,8 +555,23 @@ fn mission_view(snapshot: &Snapshot, now: Instant) -> MissionView {
         zone: m.zone.checked_sub(1),
         zone_waypoints_done: m.zone_waypoints_done,
         zone_waypoints_total: m.zone_waypoints_total,
+        day: day_view(&m.day),
         age_ms: snapshot.mission.map(|s| age_ms(&s, now)),
     }
+}
+
+fn day_view(d: &tankerino_ipc_types::DayStatus) -> Option<DayView> {
+    let activity = MowerActivity::from_u8(d.activity)?;
+    Some(DayView {
+        activity: activity.name(),
+        home_assistant: activity.home_assistant(),
+        home_reason: HomeReason::from_u8(d.home_reason).map(HomeReason::name),
+        battery_pct: (f64::from(d.battery_pct) * 10.0).round() / 10.0,
+        minutes_to_window: (d.minutes_to_window != u32::MAX).then_some(d.minutes_to_window),
+        dockings_tried: d.dockings_tried,
+        dockings_made: d.dockings_made,
+        resumes: d.resumes,
+    })
 }
 
 fn link(l: &LinkStats, age_ms: u64) -> LinkView {
@@ -597,6 +649,11 @@ fn sensors(s: &SensorReport, age_ms: u64) -> SensorView {
         moving: s.flags & report_flags::MOVING != 0,
         obstacle_stop: s.flags & report_flags::OBSTACLE_STOP != 0,
         blade: s.flags & report_flags::BLADE != 0,
+        battery_v: f64::from(s.battery_mv) / 1000.0,
+        docked: s.flags & report_flags::DOCKED != 0,
+        charging: s.flags & report_flags::CHARGING != 0,
+        rain: s.flags & report_flags::RAIN != 0,
+        lifted: s.flags & (report_flags::LIFTED | report_flags::TILTED) != 0,
         age_ms,
     }
 }
@@ -759,6 +816,12 @@ mod tests {
                     zone: 2,
                     zone_waypoints_done: 3,
                     zone_waypoints_total: 9,
+                    day: tankerino_ipc_types::DayStatus {
+                        activity: MowerActivity::Charging as u8,
+                        home_reason: HomeReason::Rain as u8,
+                        battery_pct: 42.5,
+                        ..Default::default()
+                    },
                     ..MissionStatus::default()
                 },
                 at: now,
@@ -784,6 +847,11 @@ mod tests {
         assert_eq!(v["mission"]["zone"], 1);
         assert_eq!(v["mission"]["zone_waypoints_done"], 3);
         assert_eq!(v["mission"]["zone_waypoints_total"], 9);
+        assert_eq!(v["mission"]["day"]["activity"], "charging");
+        assert_eq!(v["mission"]["day"]["home_assistant"], "docked");
+        assert_eq!(v["mission"]["day"]["home_reason"], "rain");
+        assert_eq!(v["mission"]["day"]["battery_pct"], 42.5);
+        assert_eq!(v["mission"]["day"]["minutes_to_window"], 0);
         assert_eq!(v["services"].as_array().unwrap().len(), 8);
         assert_eq!(v["services"][0]["name"], "mapper");
         assert_eq!(v["services"][0]["uptime_s"], 1.5);
