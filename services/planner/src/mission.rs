@@ -383,6 +383,12 @@ pub struct Mission {
     docked_outcome: bool,
     /// Runs into the dock that missed on this way home.
     dock_tries: u32,
+    /// How far the run in under way went on beyond its planned end.
+    creep_m: f64,
+    /// Moves of this errand's transits an obstacle stopped.
+    errand_obstructions: u32,
+    /// Drives back to the approach point after a sweep on this way home.
+    realigns: u32,
     /// Where mowing stopped, to go back to.
     resume_at: Option<(f64, f64)>,
     /// Keep the pose where the way home begins as the point to go back to.
@@ -447,6 +453,9 @@ impl Mission {
             errand_sent: false,
             docked_outcome: false,
             dock_tries: 0,
+            creep_m: 0.0,
+            errand_obstructions: 0,
+            realigns: 0,
             resume_at: None,
             mark_resume: false,
             held: false,

@@ -3,11 +3,15 @@
 //!
 //! Home is an A* transit with the blade off to the approach point, a
 //! [`DOCK_APPROACH_M`] out from the docked pose on the dock's centre line;
-//! a turn onto the dock's heading; and one straight move in, a little
+//! a turn onto the dock's heading and a lidar sweep over the dock (back to
+//! the approach point when it shows the mower off the line); and one
+//! straight move in, a little
 //! longer than the way left, that the firmware ends where the charging
-//! contacts close (`CommandOutcome::Docked`). A run in that ends without
-//! the contacts backs out to the approach point and tries again, at most
-//! [`DOCK_TRIES`] times. Leaving reverses out along the same line; then a
+//! contacts close (`CommandOutcome::Docked`). A run that ends short of
+//! the dock (nothing stopped it) goes on in short steps, up to 1.5 m
+//! more: the estimate was short of the dock, and the dock is ahead. One
+//! that the dock's face stopped without the contacts backs out to the
+//! approach point and tries again, at most [`DOCK_TRIES`] times. Leaving reverses out along the same line; then a
 //! transit with the blade off takes the mower back to the point where it
 //! stopped mowing, and the plan goes on from its next waypoint.
 
@@ -28,6 +32,17 @@ pub const DOCK_APPROACH_M: f64 = 0.6;
 const DOCK_OVERSHOOT_M: f64 = 0.08;
 /// Runs into the dock before the mission gives up.
 pub const DOCK_TRIES: u32 = 3;
+/// A run in that ended short of the dock (neither the contacts nor the
+/// dock's face stopped it) goes on in steps of this, metres: the dock is
+/// ahead, the estimate was short of it.
+const CREEP_STEP_M: f64 = 0.15;
+/// At most this far beyond the run's planned end, metres.
+const CREEP_MAX_M: f64 = 1.5;
+/// Times a way home drives to the approach point again because a sweep
+/// at it showed the mower off the dock's line.
+const MAX_REALIGNS: u32 = 3;
+/// Moves of a transit an obstacle stopped before the errand gives up.
+const MAX_ERRAND_OBSTRUCTIONS: u32 = 8;
 /// Aligned with the dock's heading within this, degrees.
 const ALIGN_DEG: f64 = 2.0;
 /// Farther than this off the dock's line after a miss, the mower drives
@@ -46,6 +61,13 @@ pub struct DockPlace {
 }
 
 impl DockPlace {
+    /// How far `pose` is off the dock's centre line, metres.
+    pub fn off_line(&self, pose: Pose) -> f64 {
+        let (ax, ay) = self.approach;
+        let h = self.docked.2;
+        ((pose.x - ax) * h.sin() - (pose.y - ay) * h.cos()).abs()
+    }
+
     /// The places of `dock` for the mower's body.
     pub fn new(dock: DockPose) -> Self {
         Self {
@@ -160,6 +182,8 @@ impl Mission {
                 self.dock_tries = 0;
             }
         }
+        self.errand_obstructions = 0;
+        self.realigns = 0;
         true
     }
 
@@ -170,6 +194,7 @@ impl Mission {
             return false;
         }
         self.start_errand(Errand::Leave);
+        self.errand_obstructions = 0;
         true
     }
 
@@ -207,6 +232,15 @@ impl Mission {
                     self.resume_at = Some((pose.x, pose.y));
                 }
                 if obstructed {
+                    self.errand_obstructions += 1;
+                    if self.errand_obstructions >= MAX_ERRAND_OBSTRUCTIONS {
+                        if errand == Errand::ToDock {
+                            out.push(Output::Errand(ErrandEvent::DockFailed));
+                            self.errand = None;
+                            return;
+                        }
+                        return self.back_at_work(out);
+                    }
                     self.errand_leg.clear();
                     self.request(
                         CommandKind::Backward,
@@ -256,6 +290,16 @@ impl Mission {
                         CommandKind::TurnRight
                     };
                     self.request(kind, mdeg, now, ids, out);
+                } else if !std::mem::replace(&mut self.errand_sent, true) {
+                    // Facing the dock: a lidar sweep over it and what
+                    // stands around it sharpens the estimate before the
+                    // run in.
+                    self.request(CommandKind::Scan, 0, now, ids, out);
+                } else if place.off_line(pose) > OFF_LINE_M && self.realigns < MAX_REALIGNS {
+                    // The sweep put the mower off the dock's line: to the
+                    // approach point again.
+                    self.realigns += 1;
+                    self.start_errand(Errand::ToDock);
                 } else {
                     self.start_errand(Errand::Enter);
                     self.drive_errand(Errand::Enter, pose, now, ids, out);
@@ -265,6 +309,7 @@ impl Mission {
                 if !self.errand_sent {
                     self.errand_sent = true;
                     self.docked_outcome = false;
+                    self.creep_m = 0.0;
                     let (dx, dy, h) = place.docked;
                     let along = (dx - pose.x) * h.cos() + (dy - pose.y) * h.sin();
                     let mm = ((along.max(0.0) + DOCK_OVERSHOOT_M) * 1000.0).round() as u32;
@@ -274,6 +319,10 @@ impl Mission {
                     self.errand = Some(Errand::Docked);
                     self.dock_tries = 0;
                     out.push(Output::Errand(ErrandEvent::Docked));
+                } else if !obstructed && self.creep_m < CREEP_MAX_M {
+                    self.creep_m += CREEP_STEP_M;
+                    let mm = (CREEP_STEP_M * 1000.0).round() as u32;
+                    self.request(CommandKind::Forward, mm, now, ids, out);
                 } else {
                     self.dock_tries += 1;
                     if self.dock_tries >= DOCK_TRIES {
@@ -309,10 +358,7 @@ impl Mission {
                 }
                 // Off the line after the miss: drive to the approach point
                 // again; else turn in from here.
-                let (ax, ay) = place.approach;
-                let h = place.docked.2;
-                let off = ((pose.x - ax) * h.sin() - (pose.y - ay) * h.cos()).abs();
-                let next = if off > OFF_LINE_M {
+                let next = if place.off_line(pose) > OFF_LINE_M {
                     Errand::ToDock
                 } else {
                     Errand::Align
@@ -410,13 +456,15 @@ mod tests {
     }
 
     /// A robot that does exactly what it is told, and a dock whose
-    /// contacts close on the run in, after `misses` runs that do not.
+    /// contacts close on the run in, after `misses` runs that its face
+    /// stops beside them and `shorts` runs that end short of it.
     struct Yard {
         mission: Mission,
         ids: Counter,
         pose: Pose,
         t: u64,
         misses: u32,
+        shorts: u32,
         events: Vec<ErrandEvent>,
         blade: Option<bool>,
     }
@@ -436,6 +484,7 @@ mod tests {
                 pose,
                 t: 0,
                 misses,
+                shorts: 0,
                 events: Vec::new(),
                 blade: None,
             }
@@ -473,14 +522,23 @@ mod tests {
             let kind = CommandKind::from_u8(r.kind).unwrap();
             let entering = self.mission.errand() == Some(Errand::Enter);
             self.pose = match kind {
+                CommandKind::Forward if entering && self.shorts > 0 => {
+                    // The estimate was ahead of the truth: the run ends
+                    // 10 cm short of the contacts, nothing stopped it.
+                    self.shorts -= 1;
+                    let (x, y, h) = self.mission.dock_place().unwrap().docked;
+                    Pose::new(x - 0.1 * h.cos(), y - 0.1 * h.sin(), h)
+                }
                 CommandKind::Forward if entering && self.misses == 0 => {
                     outcome = CommandOutcome::Docked;
                     let (x, y, h) = self.mission.dock_place().unwrap().docked;
                     Pose::new(x, y, h)
                 }
                 CommandKind::Forward if entering => {
+                    // Beside the contacts, the dock's face ahead: a little
+                    // off the line, stopped by the obstacle.
                     self.misses -= 1;
-                    // Beside the contacts: a little off the line.
+                    outcome = CommandOutcome::Obstructed;
                     let p = self.pose.after(Move::Forward { distance_m: v });
                     Pose::new(p.x, p.y + 0.02, p.theta)
                 }
@@ -584,6 +642,13 @@ mod tests {
                 ErrandEvent::Docked
             ]
         );
+        // A run that ends short of the dock goes on, without a new try.
+        let mut y = Yard::new(0);
+        y.shorts = 1;
+        y.until("mowing", |y| y.mission.plan().1 >= 2);
+        y.mission.go_home();
+        y.until("docked", |y| y.mission.errand() == Some(Errand::Docked));
+        assert_eq!(y.events, [ErrandEvent::DockTried, ErrandEvent::Docked]);
         let mut y = Yard::new(DOCK_TRIES);
         y.until("mowing", |y| y.mission.plan().1 >= 2);
         y.mission.go_home();
