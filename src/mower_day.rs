@@ -186,7 +186,7 @@ fn figures(t0: &GroundTruth, d0: &DayStatus, t1: &GroundTruth, d1: &DayStatus) -
     DayFigures {
         charges: n(b0.charges, b1.charges),
         dockings_tried: n(d0.dockings_tried, d1.dockings_tried),
-        dockings_made: n(b0.dockings_made, b1.dockings_made),
+        dockings_made: n(d0.dockings_made, d1.dockings_made),
         stranded: n(b0.stranded, b1.stranded),
         energy_wh: round(b1.energy_used_wh - b0.energy_used_wh, 1000.0),
         mowing_s: round(s(d0.mowing_ms, d1.mowing_ms), 10.0),
@@ -196,9 +196,14 @@ fn figures(t0: &GroundTruth, d0: &DayStatus, t1: &GroundTruth, d1: &DayStatus) -
         double_mowed_m2: Some(round(b1.double_mowed_m2 - b0.double_mowed_m2, 1000.0)),
         lift_stops: n(b0.lift_stops, b1.lift_stops),
         lift_stop_ms_max: b1.lift_stop_ms_max as f64,
-        rain_home_s: (d1.rain_home_ms_max > 0).then(|| d1.rain_home_ms_max as f64 / 1000.0),
-        rain_way_home_s: (d1.rain_home_ms_max > 0).then(|| d1.rain_way_ms as f64 / 1000.0),
-        rain_dry_wait_s_min: (d1.dry_wait_ms_min != u64::MAX)
+        // The rain's figures are the run's extremes so far: a stretch shows
+        // them where it changed them.
+        rain_home_s: (d1.rain_home_ms_max != d0.rain_home_ms_max)
+            .then(|| d1.rain_home_ms_max as f64 / 1000.0),
+        rain_way_home_s: (d1.rain_home_ms_max != d0.rain_home_ms_max)
+            .then(|| d1.rain_way_ms as f64 / 1000.0),
+        rain_dry_wait_s_min: (d1.dry_wait_ms_min != d0.dry_wait_ms_min
+            && d1.dry_wait_ms_min != u64::MAX)
             .then(|| d1.dry_wait_ms_min as f64 / 1000.0),
         coverage_pct: None,
     }

@@ -46,7 +46,7 @@ fn stop(s: &Scratch, mut child: Child) {
     s.assert_nothing_left();
 }
 
-/// The discovery configs of `mower`, once all nine are there.
+/// The discovery configs of `mower`, once all ten are there.
 fn discovery(ha: &Listener, mower: &str) -> Vec<(String, Value)> {
     ha.wait_for("the discovery configs", START, |latest| {
         let configs: Vec<(String, Value)> = latest
@@ -54,7 +54,7 @@ fn discovery(ha: &Listener, mower: &str) -> Vec<(String, Value)> {
             .filter(|(t, _)| t.starts_with("homeassistant/") && t.split('/').nth(2) == Some(mower))
             .filter_map(|(t, p)| Some((t.clone(), serde_json::from_slice(p).ok()?)))
             .collect();
-        (configs.len() == 9).then_some(configs)
+        (configs.len() == 10).then_some(configs)
     })
 }
 

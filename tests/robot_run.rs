@@ -120,6 +120,19 @@ fn a_bad_configuration_is_refused() {
     let config = write_config(&s, "\n[mqtt]\nurl = \"http://broker:1883\"\n");
     let err = refused(&config);
     assert!(err.contains("[mqtt]") && err.contains("scheme"), "{err}");
+    // A mowing window that closes before it opens, a pack of no energy.
+    let config = write_config(
+        &s,
+        "\n[day]\nbattery_wh = 50\nschedule = \"mon-fri 12:00-09:00\"\n",
+    );
+    let err = refused(&config);
+    assert!(err.contains("closes before it opens"), "{err}");
+    let config = write_config(
+        &s,
+        "\n[day]\nbattery_wh = 0\nschedule = \"mon-fri 09:00-12:00\"\n",
+    );
+    let err = refused(&config);
+    assert!(err.contains("[day]") && err.contains("battery"), "{err}");
     std::fs::write(&config, "[robot]\nserial_device = 3\n").unwrap();
     refused(&config);
     assert!(!s.dir.join("data").exists());

@@ -108,7 +108,7 @@ fn run(garden: &Garden, noise: NoiseModel, seed: u64, trials: u32) -> Tally {
         sensor_radius: tankerino_model::sensors::ULTRASONIC_RADIUS_M,
         lidar_angle_mdeg: 0,
         ultrasonic_cache: None,
-        body: Body::new(50.0, Some(dock), BODY_RADIUS_M, Vec::new(), Vec::new()),
+        body: Body::new(50.0, Some(dock), BODY_RADIUS_M, Vec::new(), Vec::new()).unlimited(),
     };
     let physics = Physics {
         chassis: Chassis::thesis(BODY_RADIUS_M),

@@ -88,12 +88,22 @@ pub fn load_w(duty: f64, blade: bool) -> f64 {
     ELECTRONICS_W + WHEELS_FULL_W * duty.clamp(0.0, 1.0) + if blade { BLADE_W } else { 0.0 }
 }
 
-/// The power the dock puts into a pack at `soc`, watts.
+/// The charger stops once the taper's power falls under this share of
+/// [`CHARGE_W`]: the pack is full.
+pub const TERMINATE_FRAC: f64 = 0.05;
+
+/// The power the dock puts into a pack at `soc`, watts: constant up to
+/// [`TAPER_SOC`], then tapering, and none once the taper falls under
+/// [`TERMINATE_FRAC`] of it.
 pub fn charge_w(soc: f64) -> f64 {
     if soc < TAPER_SOC {
-        CHARGE_W
+        return CHARGE_W;
+    }
+    let w = CHARGE_W * (1.0 - soc) / (1.0 - TAPER_SOC);
+    if w < CHARGE_W * TERMINATE_FRAC {
+        0.0
     } else {
-        (CHARGE_W * (1.0 - soc) / (1.0 - TAPER_SOC)).max(0.0)
+        w
     }
 }
 
@@ -143,6 +153,7 @@ mod tests {
         assert_eq!(charge_w(0.5), CHARGE_W);
         assert!(charge_w(0.95) < CHARGE_W && charge_w(0.95) > 0.0);
         assert_eq!(charge_w(1.0), 0.0);
+        assert_eq!(charge_w(0.996), 0.0, "full: the charger stops");
         assert!(drive_wh(100.0, 0.2, 0.8) > drive_wh(50.0, 0.2, 0.8));
     }
 }

@@ -82,9 +82,11 @@ pub struct Report {
 }
 
 /// The mower's day (CONTRACT.md's `day`): the pack, the dock, the time
-/// spent on each activity, resumes and lifts. The dock's contacts, the
-/// pack and the lifts come from the simulator's ground truth; the
-/// dockings tried, the resumes and the time by activity from the mission.
+/// spent on each activity, resumes and lifts. The charges, the pack, the
+/// charging time, the resumes and the lifts come from the simulator's
+/// ground truth; the dockings tried and made (the firmware's word that
+/// the contacts closed) and the time mowing and returning from the
+/// mission.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct DayFigures {
     /// Times the contacts closed with the pack not full.

@@ -115,13 +115,18 @@ pub fn remove_dead_nodes(config: &Config) -> usize {
 }
 
 /// Removes the files an instance-prefixed iceoryx2 configuration leaves in
-/// `/dev/shm` once none of its nodes is left (iceoryx2 keeps a small
-/// management segment per prefix on purpose). Returns how many were
-/// removed; nothing is touched while any node of the prefix still exists.
+/// `/dev/shm` once none of its nodes is alive (iceoryx2 keeps a small
+/// management segment per prefix on purpose): the dead nodes' resources
+/// first, then every file of the prefix, also those of a node whose
+/// process died while it was still being created. Returns how many files
+/// were removed; nothing is touched while any node of the prefix lives.
 pub fn remove_instance_files(config: &Config) -> usize {
+    remove_dead_nodes(config);
     let mut nodes = 0;
-    if Node::<ipc::Service>::list(config, |_| {
-        nodes += 1;
+    if Node::<ipc::Service>::list(config, |state| {
+        if matches!(state, NodeState::Alive(_)) {
+            nodes += 1;
+        }
         CallbackProgression::Continue
     })
     .is_err()

@@ -57,6 +57,9 @@ pub struct Body {
     /// Stepped before: contacts found closed at the first step (a mower
     /// that starts in its dock) are no docking.
     started: bool,
+    /// The pack never runs down (a mission without a day): its energy is
+    /// counted, but it stays full.
+    unlimited: bool,
 }
 
 impl Body {
@@ -87,11 +90,19 @@ impl Body {
             lift_stop_ms_max: 0,
             lift_pending: None,
             started: false,
+            unlimited: false,
         }
     }
 
-    /// A full pack of the default capacity, no dock, no rain, no lifts:
-    /// the body of a mission without a day.
+    /// The same body with a pack that never runs down: a mission without
+    /// a day mows as the thesis robot did, on a pack that lasts.
+    pub fn unlimited(mut self) -> Self {
+        self.unlimited = true;
+        self
+    }
+
+    /// A pack that never runs down, no dock, no rain, no lifts: the body
+    /// of a mission without a day.
     pub fn bare(body_radius: f64) -> Self {
         Self::new(
             battery::DEFAULT_CAPACITY_WH,
@@ -100,6 +111,7 @@ impl Body {
             Vec::new(),
             Vec::new(),
         )
+        .unlimited()
     }
 
     /// The state of charge, 0..1.
@@ -172,7 +184,9 @@ impl Body {
         } else if !self.flat {
             let used = self.load_w(state, duty) * dt_s / 3600.0;
             self.energy_used_wh += used;
-            self.energy_wh -= used;
+            if !self.unlimited {
+                self.energy_wh -= used;
+            }
             if self.energy_wh <= FLAT_SOC * self.capacity_wh {
                 self.energy_wh = 0.0;
                 self.flat = true;
@@ -255,6 +269,35 @@ mod tests {
         assert!(hours > 9.0 / battery::CHARGE_W && hours < 0.5, "{hours} h");
         assert!(b.charging_ms > 0);
         assert!(b.pack_volts(&docked, (0, 0)) > battery::pack_ocv(b.soc()));
+    }
+
+    #[test]
+    fn a_mission_without_a_day_never_runs_its_pack_down() {
+        let mut b = Body::bare(0.125);
+        let s = RobotState {
+            blade_on: true,
+            ..Default::default()
+        };
+        for i in 0..10_000 {
+            b.step(i * 1000, 1.0, &s, (255, 255));
+        }
+        assert!(!b.flat && b.stranded == 0 && b.soc() == 1.0);
+        assert!(b.energy_used_wh > 100.0);
+    }
+
+    #[test]
+    fn a_mower_that_starts_docked_is_on_its_contacts_without_a_docking() {
+        let mut b = Body::new(10.0, Some(dock()), 0.125, vec![], vec![]);
+        let (x, y, theta) = dock().docked(0.125);
+        let docked = RobotState {
+            x,
+            y,
+            theta,
+            ..Default::default()
+        };
+        b.step(0, 0.0, &docked, (0, 0));
+        assert!(b.on_contacts);
+        assert_eq!((b.contacts_made, b.charges), (0, 0));
     }
 
     #[test]

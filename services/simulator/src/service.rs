@@ -201,7 +201,20 @@ impl<'w> Robot<'w> {
             (tankerino_model::battery::DEFAULT_CAPACITY_WH, Vec::new()),
             |d| (d.battery_wh, d.weather.clone()),
         );
-        let body = Body::new(capacity_wh, dock, BODY_RADIUS_M, weather, faults.lifts);
+        let mut body = Body::new(capacity_wh, dock, BODY_RADIUS_M, weather, faults.lifts);
+        if cfg.day.is_none() {
+            // No day, no dock to charge at: the pack lasts the mission.
+            body = body.unlimited();
+        }
+        // A mower that starts docked has its contacts closed from the
+        // first report on.
+        let at_start = RobotState {
+            x: sx,
+            y: sy,
+            theta: stheta,
+            ..Default::default()
+        };
+        body.step(0, 0.0, &at_start, (0, 0));
         let device_cfg = DeviceConfig::new(new_epoch());
         let device = Device::new(device_cfg);
         let board = SimBoard {
