@@ -16,6 +16,41 @@ pub fn clearance_mask(map: &GridMap, radius: f64) -> Vec<bool> {
         .collect()
 }
 
+/// The clearance cells one 8-connected step from cell `i` of `mask` (a map
+/// `width` by `height` cells), each with whether the step is diagonal; a
+/// diagonal step needs both side cells clear.
+fn steps(
+    mask: &[bool],
+    width: usize,
+    height: usize,
+    i: usize,
+) -> impl Iterator<Item = (usize, bool)> + '_ {
+    let (x, y) = ((i % width) as i64, (i / width) as i64);
+    let at = move |x: i64, y: i64| mask[y as usize * width + x as usize];
+    [
+        (1, 0),
+        (-1, 0),
+        (0, 1),
+        (0, -1),
+        (1, 1),
+        (1, -1),
+        (-1, 1),
+        (-1, -1),
+    ]
+    .into_iter()
+    .filter_map(move |(dx, dy)| {
+        let (nx, ny) = (x + dx, y + dy);
+        if nx < 0 || ny < 0 || nx >= width as i64 || ny >= height as i64 || !at(nx, ny) {
+            return None;
+        }
+        let diagonal = dx != 0 && dy != 0;
+        if diagonal && !(at(x + dx, y) && at(x, y + dy)) {
+            return None;
+        }
+        Some((ny as usize * width + nx as usize, diagonal))
+    })
+}
+
 /// The clearance cells 8-connected to `start` (a cell index into the map),
 /// found by flood fill. Diagonal steps need both side cells clear.
 pub fn connected_from(mask: &[bool], width: usize, height: usize, start: usize) -> Vec<bool> {
@@ -26,27 +61,8 @@ pub fn connected_from(mask: &[bool], width: usize, height: usize, start: usize) 
     let mut queue = VecDeque::from([start]);
     seen[start] = true;
     while let Some(i) = queue.pop_front() {
-        let (x, y) = ((i % width) as i64, (i / width) as i64);
-        for (dx, dy) in [
-            (1, 0),
-            (-1, 0),
-            (0, 1),
-            (0, -1),
-            (1, 1),
-            (1, -1),
-            (-1, 1),
-            (-1, -1),
-        ] {
-            let (nx, ny) = (x + dx, y + dy);
-            if nx < 0 || ny < 0 || nx >= width as i64 || ny >= height as i64 {
-                continue;
-            }
-            let at = |x: i64, y: i64| mask[y as usize * width + x as usize];
-            if dx != 0 && dy != 0 && !(at(x + dx, y) && at(x, y + dy)) {
-                continue;
-            }
-            let j = ny as usize * width + nx as usize;
-            if mask[j] && !seen[j] {
+        for (j, _) in steps(mask, width, height, i) {
+            if !seen[j] {
                 seen[j] = true;
                 queue.push_back(j);
             }
@@ -70,42 +86,22 @@ pub fn distances_from(mask: &[bool], width: usize, resolution: f64, start: usize
     // Distances in whole micro-steps keep the heap's keys exact.
     const STRAIGHT: u64 = 1_000_000;
     const DIAGONAL: u64 = 1_414_214;
-    let mut steps = vec![u64::MAX; mask.len()];
+    let mut best = vec![u64::MAX; mask.len()];
     let mut heap = BinaryHeap::from([Reverse((0u64, start))]);
-    steps[start] = 0;
+    best[start] = 0;
     while let Some(Reverse((d, i))) = heap.pop() {
-        if d > steps[i] {
+        if d > best[i] {
             continue;
         }
-        let (x, y) = ((i % width) as i64, (i / width) as i64);
-        for (dx, dy) in [
-            (1, 0),
-            (-1, 0),
-            (0, 1),
-            (0, -1),
-            (1, 1),
-            (1, -1),
-            (-1, 1),
-            (-1, -1),
-        ] {
-            let (nx, ny) = (x + dx, y + dy);
-            if nx < 0 || ny < 0 || nx >= width as i64 || ny >= height as i64 {
-                continue;
-            }
-            let at = |x: i64, y: i64| mask[y as usize * width + x as usize];
-            let diagonal = dx != 0 && dy != 0;
-            if diagonal && !(at(x + dx, y) && at(x, y + dy)) {
-                continue;
-            }
-            let j = ny as usize * width + nx as usize;
+        for (j, diagonal) in steps(mask, width, height, i) {
             let nd = d + if diagonal { DIAGONAL } else { STRAIGHT };
-            if mask[j] && nd < steps[j] {
-                steps[j] = nd;
+            if nd < best[j] {
+                best[j] = nd;
                 heap.push(Reverse((nd, j)));
             }
         }
     }
-    for (d, s) in dist.iter_mut().zip(steps) {
+    for (d, s) in dist.iter_mut().zip(best) {
         if s != u64::MAX {
             *d = s as f64 / STRAIGHT as f64 * resolution;
         }
