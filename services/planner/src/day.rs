@@ -346,26 +346,19 @@ impl Day {
         let window_open = self.minutes_to_window(now) == Some(0);
         match errand {
             None if phase == Phase::Completed => self.home(HomeReason::Done),
-            None if phase == Phase::Driving => {
+            // Mowing, or on the way out to mow: the reasons to go home;
+            // the battery's only while mowing (leaving, it is charged).
+            None | Some(Errand::Leave | Errand::ToResume)
+                if phase == Phase::Driving || errand.is_some() =>
+            {
                 if self.counts.held_home {
                     self.home(HomeReason::Operator)
                 } else if self.raining {
                     self.rain_home(now)
                 } else if !window_open {
                     self.home(HomeReason::Schedule)
-                } else if self.low_battery() {
+                } else if errand.is_none() && self.low_battery() {
                     self.home(HomeReason::Battery)
-                } else {
-                    Order::Carry
-                }
-            }
-            Some(Errand::Leave | Errand::ToResume) => {
-                if self.counts.held_home {
-                    self.home(HomeReason::Operator)
-                } else if self.raining {
-                    self.rain_home(now)
-                } else if !window_open {
-                    self.home(HomeReason::Schedule)
                 } else {
                     Order::Carry
                 }

@@ -945,12 +945,10 @@ impl Mission {
             }
             let target = self.leg[0];
             let distance = (target.0 - pose.x).hypot(target.1 - pose.y);
-            let bearing = wrap((target.1 - pose.y).atan2(target.0 - pose.x) - pose.theta);
-            let passed = distance < PASSED_M && bearing.abs() > std::f64::consts::FRAC_PI_2;
             // A target the robot keeps circling close by is reached as a
             // walled lawn's would be.
             let worn = self.moves_to_target >= MAX_MOVES_CLOSE && distance < REACHED_M;
-            if distance < self.precision.reached_m || passed || worn {
+            if distance < self.precision.reached_m || passed(pose, target) || worn {
                 self.line_from = Some(target);
                 self.moves_to_target = 0;
                 self.leg.remove(0);
@@ -972,20 +970,8 @@ impl Mission {
             if distance < REACHED_M && first.is_some() {
                 self.moves_to_target += 1;
             }
-            match first.as_ref() {
-                Some(Move::Turn { angle_rad }) => {
-                    let mdeg = (angle_rad.abs().to_degrees() * 1000.0).round() as u32;
-                    let kind = if *angle_rad > 0.0 {
-                        CommandKind::TurnLeft
-                    } else {
-                        CommandKind::TurnRight
-                    };
-                    self.request(kind, mdeg, now, ids, out);
-                }
-                Some(Move::Forward { distance_m }) => {
-                    let mm = (distance_m * 1000.0).round() as u32;
-                    self.request(CommandKind::Forward, mm, now, ids, out);
-                }
+            match first {
+                Some(m) => self.request_move(m, now, ids, out),
                 None => {
                     self.leg.remove(0);
                     self.moves_to_target = 0;
@@ -997,6 +983,35 @@ impl Mission {
                 }
             }
             return;
+        }
+    }
+}
+
+/// Whether the robot at `pose` has passed `target`: close by, and behind it.
+fn passed(pose: Pose, target: (f64, f64)) -> bool {
+    let distance = (target.0 - pose.x).hypot(target.1 - pose.y);
+    let bearing = wrap((target.1 - pose.y).atan2(target.0 - pose.x) - pose.theta);
+    distance < PASSED_M && bearing.abs() > std::f64::consts::FRAC_PI_2
+}
+
+impl Mission {
+    /// Requests `m` as the robot's command: a turn left or right by its
+    /// angle, or a forward move by its length.
+    fn request_move(&mut self, m: Move, now: u64, ids: &mut dyn IdSource, out: &mut Vec<Output>) {
+        match m {
+            Move::Turn { angle_rad } => {
+                let mdeg = (angle_rad.abs().to_degrees() * 1000.0).round() as u32;
+                let kind = if angle_rad > 0.0 {
+                    CommandKind::TurnLeft
+                } else {
+                    CommandKind::TurnRight
+                };
+                self.request(kind, mdeg, now, ids, out);
+            }
+            Move::Forward { distance_m } => {
+                let mm = (distance_m * 1000.0).round() as u32;
+                self.request(CommandKind::Forward, mm, now, ids, out);
+            }
         }
     }
 }

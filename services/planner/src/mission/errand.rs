@@ -22,7 +22,7 @@ use tankerino_coverage::zoned::GardenWays;
 use tankerino_ipc_types::CommandKind;
 use tankerino_model::angle::wrap;
 
-use super::{line_step, IdSource, Mission, Output, BACK_OFF_M, PASSED_M};
+use super::{line_step, passed, IdSource, Mission, Output, BACK_OFF_M};
 
 /// How far out from the docked pose the straight run into the dock
 /// begins, metres.
@@ -283,13 +283,7 @@ impl Mission {
             Errand::Align => {
                 let turn = wrap(place.docked.2 - pose.theta);
                 if turn.abs().to_degrees() > ALIGN_DEG {
-                    let mdeg = (turn.abs().to_degrees() * 1000.0).round() as u32;
-                    let kind = if turn > 0.0 {
-                        CommandKind::TurnLeft
-                    } else {
-                        CommandKind::TurnRight
-                    };
-                    self.request(kind, mdeg, now, ids, out);
+                    self.request_move(Move::Turn { angle_rad: turn }, now, ids, out);
                 } else if !std::mem::replace(&mut self.errand_sent, true) {
                     // Facing the dock: a lidar sweep over it and what
                     // stands around it sharpens the estimate before the
@@ -389,28 +383,15 @@ impl Mission {
                 return true;
             };
             let distance = (target.0 - pose.x).hypot(target.1 - pose.y);
-            let bearing = wrap((target.1 - pose.y).atan2(target.0 - pose.x) - pose.theta);
-            let passed = distance < PASSED_M && bearing.abs() > std::f64::consts::FRAC_PI_2;
-            if distance < self.precision.reached_m || passed {
+            if distance < self.precision.reached_m || passed(pose, target) {
                 self.line_from = Some(target);
                 self.errand_leg.remove(0);
                 continue;
             }
             let from = self.line_from.unwrap_or((pose.x, pose.y));
             match line_step(pose, from, target, self.precision) {
-                Some(Move::Turn { angle_rad }) => {
-                    let mdeg = (angle_rad.abs().to_degrees() * 1000.0).round() as u32;
-                    let kind = if angle_rad > 0.0 {
-                        CommandKind::TurnLeft
-                    } else {
-                        CommandKind::TurnRight
-                    };
-                    self.request(kind, mdeg, now, ids, out);
-                    return false;
-                }
-                Some(Move::Forward { distance_m }) => {
-                    let mm = (distance_m * 1000.0).round() as u32;
-                    self.request(CommandKind::Forward, mm, now, ids, out);
+                Some(m) => {
+                    self.request_move(m, now, ids, out);
                     return false;
                 }
                 None => {
