@@ -39,7 +39,7 @@
 //! [`Device::poll_executed`].
 
 use crate::control::{Controller, Finished};
-use crate::hal::{Board, RobotParams};
+use crate::hal::{Attitude, Board, RobotParams};
 use crate::link::{
     encode_frame, report_flags, Command, DeviceFrame, DeviceMsg, FrameDecoder, HostFrame,
     NakReason, Outcome, Report,
@@ -197,6 +197,8 @@ pub struct Device {
     booted: bool,
     /// Lifted or tilted past the limit at the last control period.
     lifted: bool,
+    /// The attitude read at the last control period (the report's).
+    attitude: Attitude,
     /// The charging contacts were closed at the last control period.
     on_contacts: bool,
     last_scan: Option<(i32, u16)>,
@@ -225,6 +227,7 @@ impl Device {
             blade_on: false,
             booted: false,
             lifted: false,
+            attitude: Attitude::default(),
             on_contacts: false,
             last_scan: None,
             now_ms: 0,
@@ -499,8 +502,8 @@ impl Device {
     /// limit, stops the wheels and the blade in this control period.
     fn guard_body(&mut self, board: &mut impl Board) {
         let a = board.attitude();
-        let limit = self.config.tilt_limit_mdeg;
-        let unsafe_now = a.lifted || a.pitch_mdeg.abs() > limit || a.roll_mdeg.abs() > limit;
+        self.attitude = a;
+        let unsafe_now = a.lifted || self.tilted();
         if unsafe_now && !self.lifted {
             self.stats.lift_stops += 1;
         }
@@ -510,16 +513,22 @@ impl Device {
         self.lifted = unsafe_now;
     }
 
+    /// Whether the last attitude read pitches or rolls past the limit.
+    fn tilted(&self) -> bool {
+        let limit = self.config.tilt_limit_mdeg;
+        self.attitude.pitch_mdeg.abs() > limit || self.attitude.roll_mdeg.abs() > limit
+    }
+
     fn report(&mut self, now_ms: u64, board: &mut impl Board) {
         let (ticks_left, ticks_right) = board.ticks();
         let (lidar_angle_mdeg, lidar_mm) = match self.last_scan.take() {
             Some(r) => r,
             None => (board.angle_mdeg(), board.range_mm()),
         };
-        let attitude = board.attitude();
+        // The attitude of this control period, read once by the safety rule.
+        let attitude = self.attitude;
         let charge_ma = board.charge_ma();
-        let limit = self.config.tilt_limit_mdeg;
-        let tilted = attitude.pitch_mdeg.abs() > limit || attitude.roll_mdeg.abs() > limit;
+        let tilted = self.tilted();
         let flag = |on: bool, bit: u32| if on { bit } else { 0 };
         let flags = flag(self.armed, report_flags::ARMED)
             | flag(self.controller.is_moving(), report_flags::MOVING)
