@@ -6,7 +6,9 @@
 //! Times are wall-clock from the mission's start: processes die and are
 //! restarted in real time whatever the simulation's speed.
 //! The simulator is the robot's body, not a service of the brain: it is
-//! never killed.
+//! never killed. `power@TIME` cuts the robot's power: every process of
+//! the brain is killed at once, the board boots again, and the supervisor
+//! forgets what it knew (a new supervisor comes up with the power).
 
 use rand::rngs::SmallRng;
 use rand::{Rng, SeedableRng};
@@ -20,6 +22,9 @@ pub const KILLABLE: [&str; 5] = [
     "planner",
     "web-gateway",
 ];
+
+/// The target of `--kill power@TIME`: the power cut, not a service.
+pub const POWER: &str = "power";
 
 /// Whether `--kill NAME@TIME` may name the service: any of a mission's
 /// services but the simulator (the MQTT gateway too, where it runs).
@@ -52,9 +57,9 @@ impl KillSpec {
                 .split_once('@')
                 .ok_or_else(|| format!("`{part}`: expected SERVICE@TIME or every=PERIOD"))?;
             let name = name.trim();
-            if !killable_by_name(name) {
+            if name != POWER && !killable_by_name(name) {
                 return Err(format!(
-                    "`{name}` cannot be killed; one of: {}",
+                    "`{name}` cannot be killed; one of: {}, or {POWER} (a power cut)",
                     tankerino_ipc_types::SERVICE_NAMES
                         .iter()
                         .copied()
@@ -136,6 +141,10 @@ mod tests {
             ]))
         );
         assert!(KillSpec::parse("simulator@1s").is_err());
+        assert_eq!(
+            KillSpec::parse("power@20s"),
+            Ok(KillSpec::At(vec![(POWER.into(), 20_000)]))
+        );
         assert!(KillSpec::parse("every=0s").is_err());
         assert!(KillSpec::parse("mapper").is_err());
         assert!(KillSpec::parse("mapper@soon").is_err());

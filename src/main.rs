@@ -18,6 +18,7 @@ mod history;
 mod kill;
 mod mower_day;
 mod plan;
+mod power_cut;
 mod report;
 mod run;
 mod sdnotify;

@@ -122,25 +122,42 @@ pub fn check_ground(cfg: &MissionConfig) -> Result<(), UsageError> {
     Ok(())
 }
 
-/// How long a run of the day lasts at most, simulated ms: its days.
+/// Simulated ms from the day's midnight to the start of the run.
+fn since_midnight_ms(day: &DayConfig) -> u64 {
+    u64::from(day.start_minute % (24 * 60)) * 60_000
+}
+
+/// How long a run of the day lasts at most, simulated ms: its days, the
+/// first from the start to its midnight (a run started at Monday 08:50
+/// with `--days 2` ends at Tuesday's midnight).
 pub fn run_ms(day: &DayConfig) -> Option<u64> {
-    (day.days > 0).then(|| u64::from(day.days) * DAY_MS)
+    (day.days > 0).then(|| u64::from(day.days) * DAY_MS - since_midnight_ms(day))
 }
 
 /// The day's figures at moments of the run: the ground truth and the
-/// mission's day, kept at each simulated midnight of the run (counted
-/// from its start) to tell the days apart.
+/// mission's day, kept at each midnight of the schedule's clock to tell
+/// the days apart (the first day is the part of it the run started in).
 #[derive(Debug, Default)]
 pub struct DayLog {
+    /// Simulated ms from the first day's midnight to the run's start.
+    offset_ms: u64,
     /// At the end of each day passed.
     marks: Vec<(GroundTruth, DayStatus)>,
 }
 
 impl DayLog {
+    /// The log of a run of `day`, whose days end at midnight.
+    pub fn new(day: &DayConfig) -> Self {
+        Self {
+            offset_ms: since_midnight_ms(day),
+            marks: Vec::new(),
+        }
+    }
+
     /// Notes the truth and the mission's day as the run goes: a day ends
-    /// when the truth's clock passes its last millisecond.
+    /// when the truth's clock passes its midnight.
     pub fn observe(&mut self, truth: &GroundTruth, day: &DayStatus) {
-        let ended = (truth.sim_time_ms / DAY_MS) as usize;
+        let ended = ((self.offset_ms + truth.sim_time_ms) / DAY_MS) as usize;
         while self.marks.len() < ended {
             self.marks.push((*truth, *day));
         }
@@ -196,6 +213,10 @@ fn figures(t0: &GroundTruth, d0: &DayStatus, t1: &GroundTruth, d1: &DayStatus) -
         double_mowed_m2: Some(round(b1.double_mowed_m2 - b0.double_mowed_m2, 1000.0)),
         lift_stops: n(b0.lift_stops, b1.lift_stops),
         lift_stop_ms_max: b1.lift_stop_ms_max as f64,
+        mowing_outside_window_s: round(
+            s(b0.blade_outside_window_ms, b1.blade_outside_window_ms),
+            10.0,
+        ),
         // The rain's figures are the run's extremes so far: a stretch shows
         // them where it changed them.
         rain_home_s: (d1.rain_home_ms_max != d0.rain_home_ms_max)
@@ -251,5 +272,32 @@ mod tests {
         assert_eq!((days[0].mowing_s, days[1].mowing_s), (900.0, 100.0));
         assert_eq!(days[1].coverage_pct, Some(88.0));
         assert!((days[0].energy_wh + days[1].energy_wh - total.energy_wh).abs() < 1e-9);
+    }
+
+    #[test]
+    fn days_end_at_midnight_of_the_schedule_s_clock() {
+        let day = DayConfig {
+            dock: None,
+            battery_wh: 10.0,
+            schedule: Schedule::always(),
+            dry_min: 0.0,
+            days: 2,
+            weather: Vec::new(),
+            start_minute: 23 * 60 + 50, // Monday 23:50
+        };
+        // Monday's last ten minutes, then all of Tuesday.
+        assert_eq!(run_ms(&day), Some(2 * DAY_MS - (23 * 60 + 50) * 60_000));
+        let mut log = DayLog::new(&day);
+        let (t, d) = at(9 * 60_000, 1, 60_000);
+        log.observe(&t, &d);
+        // The first truth after midnight closes Monday.
+        let (t, d) = at(10 * 60_000 + 100, 1, 60_000);
+        log.observe(&t, &d);
+        let (t, d) = at(11 * 60_000, 2, 120_000);
+        log.observe(&t, &d);
+        let (total, days) = log.figures(&t, &d);
+        assert_eq!(total.charges, 2);
+        assert_eq!(days.len(), 2, "{days:?}");
+        assert_eq!((days[0].charges, days[1].charges), (1, 1));
     }
 }

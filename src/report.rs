@@ -5,6 +5,26 @@ use tankerino_report::Report;
 
 /// A few lines for the console.
 pub fn summary(report: &Report) -> String {
+    let mut text = numbers(report);
+    for c in &report.supervisor.power_cuts {
+        text.push_str(&format!(
+            "\n  power cut at {:.0} s: zone {}, {} waypoints reached; resumed {}, {:.2} m2 cut again",
+            c.sim_s,
+            c.zone_before,
+            c.waypoints_done_before,
+            match (c.zone_after, c.waypoints_done_after, c.resumed_after_s) {
+                (Some(z), Some(w), Some(t)) =>
+                    format!("{t:.1} s later in zone {z} at {w} waypoints"),
+                _ => "never".to_string(),
+            },
+            c.double_mowed_m2
+        ));
+    }
+    text
+}
+
+/// The lines every mission has.
+fn numbers(report: &Report) -> String {
     format!(
         "mission {} on {} with {} ({} noise, seed {}): {:.1} sim s in {:.1} s\n  \
          coverage {:.1}% ({} of {} cells), explored {:.1}%\n  \

@@ -26,6 +26,13 @@ pub fn run(args: ServiceArgs) -> anyhow::Result<()> {
                 iox_config: cfg.iox_config()?,
                 mode: cfg.mode.clone(),
                 map_name: cfg.map.clone(),
+                schedule: cfg
+                    .day
+                    .as_ref()
+                    .map(|d| tankerino_web_gateway::ScheduleSetting {
+                        configured: d.schedule.clone(),
+                        path: cfg.state_file(tankerino_config::day::SCHEDULE_FILE),
+                    }),
             })
         }
         "mqtt-gateway" => tankerino_mqtt_gateway::run(&cfg),

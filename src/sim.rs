@@ -30,8 +30,9 @@ use tankerino_supervisor::{
 
 use crate::cli::{LinkTiming, Noise, SimArgs};
 use crate::history;
-use crate::kill::{KillSchedule, KillSpec};
+use crate::kill::{KillSchedule, KillSpec, POWER};
 use crate::mower_day::{self, DayLog};
+use crate::power_cut::PowerCuts;
 use crate::report::summary;
 use crate::supervision::{Supervision, Woken};
 use crate::UsageError;
@@ -254,7 +255,10 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
         .map_err(|e| UsageError(format!("--kill: {e}")))?;
     let services = mission_services(cfg.mqtt.is_some());
     if let Some(KillSpec::At(at)) = &kill {
-        if let Some((name, _)) = at.iter().find(|(n, _)| !services.contains(&n.as_str())) {
+        if let Some((name, _)) = at
+            .iter()
+            .find(|(n, _)| n != POWER && !services.contains(&n.as_str()))
+        {
             return Err(
                 UsageError(format!("--kill: `{name}` does not run in this mission")).into(),
             );
@@ -290,13 +294,14 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
     let mut supervision = Supervision::new(&ports)?;
     let mut schedule = kill.map(|k| KillSchedule::new(k, args.seed));
     let mut kills_injected = 0u64;
+    let mut power_cuts = PowerCuts::default();
     // A run of the mower's day lasts its days.
     let max_sim_ms = cfg
         .day
         .as_ref()
         .and_then(mower_day::run_ms)
         .unwrap_or((args.max_sim_minutes * 60_000.0) as u64);
-    let mut day_log = DayLog::default();
+    let mut day_log = cfg.day.as_ref().map(DayLog::new).unwrap_or_default();
     let mut seen = Observed::default();
     let mut completed_at: Option<Instant> = None;
     let mut reported_completion = false;
@@ -353,6 +358,7 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
             mission_sub.clear_wakeups();
             while let Some(s) = mission_sub.receive().context("receiving mission status")? {
                 seen.mission = Some(*s);
+                power_cuts.observe(&s, seen.truth.map_or(0, |t| t.sim_time_ms));
             }
         }
         if link_came {
@@ -372,6 +378,19 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
             // Kill times are wall-clock: processes die in real time, and the
             // restart intensity is counted in real time too.
             for name in s.due(wall_start.elapsed().as_millis() as u64) {
+                if name == POWER {
+                    // The board boots again where the mower stands, every
+                    // process of the brain dies at once, and this
+                    // supervisor forgets what a new one would not know.
+                    supervisor.signal("simulator", Signal::SIGUSR1);
+                    for service in services.iter().filter(|s| **s != "simulator") {
+                        supervisor.signal(service, Signal::SIGKILL);
+                    }
+                    supervision.power_cut();
+                    power_cuts.cut(sim_ms, seen.mission.as_ref(), seen.truth.as_ref());
+                    tracing::warn!(sim_s = sim_ms / 1000, "injected a power cut");
+                    continue;
+                }
                 if supervisor.signal(&name, Signal::SIGKILL) {
                     kills_injected += 1;
                     tracing::warn!(service = %name, sim_s = sim_ms / 1000, "injected SIGKILL");
@@ -402,7 +421,13 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
                 true,
                 &seen,
                 &day_log,
-                &supervision_section(&supervisor, &supervision, kills_injected),
+                &supervision_section(
+                    &supervisor,
+                    &supervision,
+                    kills_injected,
+                    &power_cuts,
+                    seen.truth.as_ref(),
+                ),
                 wall_start.elapsed(),
             );
             let path = write_report(&report_dir, &data_dir, &report)?;
@@ -426,7 +451,13 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
     if !killed.is_empty() {
         tracing::warn!(?killed, "services did not stop in time and were killed");
     }
-    let supervisor_section = supervision_section(&supervisor, &supervision, kills_injected);
+    let supervisor_section = supervision_section(
+        &supervisor,
+        &supervision,
+        kills_injected,
+        &power_cuts,
+        seen.truth.as_ref(),
+    );
     drop(woken_by);
     drop(inputs_ready);
     drop(supervision);
@@ -489,6 +520,8 @@ fn supervision_section(
     supervisor: &Supervisor,
     supervision: &Supervision,
     kills_injected: u64,
+    power_cuts: &PowerCuts,
+    truth: Option<&GroundTruth>,
 ) -> SupervisorStats {
     let mut recoveries: Vec<u64> = supervisor
         .recoveries()
@@ -499,6 +532,7 @@ fn supervision_section(
     let stats = supervision.stats();
     SupervisorStats {
         kills_injected,
+        power_cuts: power_cuts.figures(truth),
         restarts: restarts_of(supervisor),
         recovery_ms_p50: percentile(&recoveries, 50),
         recovery_ms_p99: percentile(&recoveries, 99),

@@ -121,6 +121,14 @@ impl Supervision {
         })
     }
 
+    /// The power was cut: the supervisor that comes up with it knows no
+    /// command of the one before (nothing to replay) and no gateway to
+    /// replay to.
+    pub fn power_cut(&mut self) {
+        self.ledger = Ledger::new();
+        self.gateway_restarted = false;
+    }
+
     /// Counters so far.
     pub fn stats(&self) -> SupervisionStats {
         self.stats.clone()

@@ -99,6 +99,37 @@ impl Live {
         assert!(status.is_success(), "{status}");
     }
 
+    /// `PUT /api/schedule` with `text`: the status and the answer.
+    fn put_schedule(&self, text: &str) -> (u16, Value) {
+        self.rt.block_on(async {
+            let r = self
+                .http
+                .put(format!("{}/api/schedule", self.base))
+                .bearer_auth(&self.token)
+                .json(&serde_json::json!({ "schedule": text }))
+                .send()
+                .await
+                .expect("PUT /api/schedule");
+            (r.status().as_u16(), r.json().await.expect("JSON"))
+        })
+    }
+
+    /// `GET /api/schedule`'s windows.
+    fn schedule(&self) -> String {
+        self.rt.block_on(async {
+            let v: Value = self
+                .http
+                .get(format!("{}/api/schedule", self.base))
+                .send()
+                .await
+                .expect("GET /api/schedule")
+                .json()
+                .await
+                .expect("JSON");
+            v["schedule"].as_str().expect("schedule").to_owned()
+        })
+    }
+
     /// Waits (at most `timeout`) until `what` holds of the state.
     fn wait_for(&self, what: &str, timeout: Duration, holds: impl Fn(&Value) -> bool) -> Value {
         let until = Instant::now() + timeout;
@@ -110,6 +141,13 @@ impl Live {
             assert!(Instant::now() < until, "never {what}: {s}");
             std::thread::sleep(Duration::from_millis(50));
         }
+    }
+
+    /// Ends the mission as Ctrl-C does, and waits for it to stop.
+    fn stop(self) -> std::process::ExitStatus {
+        let pid = nix::unistd::Pid::from_raw(self.child.id() as i32);
+        nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGINT).expect("SIGINT");
+        self.wait_exit(Duration::from_secs(60))
     }
 
     /// Waits for the mission to end by itself.
@@ -187,7 +225,7 @@ fn a_day_charges_resumes_waits_out_rain_and_stops_for_a_lift() {
         s["mission"]["day"]["activity"] != "error"
     });
     let status = live.wait_exit(Duration::from_secs(900));
-    assert!(status.success(), "{status}");
+    assert!(status.success(), "{status}: {}", s.report());
 
     let r = s.report();
     assert_eq!(r["completed"], true, "{r}");
@@ -218,6 +256,179 @@ fn a_day_charges_resumes_waits_out_rain_and_stops_for_a_lift() {
     assert!(f("rain_dry_wait_s_min") >= 180.0, "{d}");
     let days = r["days"].as_array().expect("days");
     assert_eq!(days.len(), 1, "{r}");
+    s.assert_nothing_left();
+}
+
+/// Two days of the schedule's calendar in a few simulated minutes: the run
+/// starts on Monday at 23:50 with a window that closes at 23:56; the
+/// mower goes home at the close, waits docked through midnight for
+/// Tuesday's window at 00:04, goes back out to where it stopped and mows
+/// both lawns. The report has a Monday and a Tuesday, and the blade never
+/// turned outside a window.
+#[test]
+fn two_days_mow_only_inside_their_windows() {
+    let s = Scratch::new("days");
+    let garden = two_lawns();
+    let out = s.sim(&[
+        "--map",
+        &garden,
+        "--noise",
+        "ideal",
+        "--localizer",
+        "odometry",
+        "--speed",
+        "20",
+        "--days",
+        "2",
+        "--start-at",
+        "mon 23:50",
+        "--schedule",
+        "mon 23:50-23:56; tue 00:04-23:00",
+    ]);
+    let r = s.report();
+    assert!(out.status.success(), "{}: {r}", out.status);
+    assert_eq!(r["completed"], true, "{r}");
+    for z in r["zones"].as_array().unwrap() {
+        assert!(z["coverage_pct"].as_f64().unwrap() >= 98.5, "{z}: {r}");
+    }
+    let days = r["days"].as_array().expect("days");
+    assert_eq!(days.len(), 2, "a Monday and a Tuesday: {r}");
+    let f = |d: &Value, k: &str| d[k].as_f64().unwrap_or_else(|| panic!("{k}: {d}"));
+    // Monday's window is six minutes long; the way home is blade off.
+    assert!(f(&days[0], "mowing_s") > 60.0, "{r}");
+    assert!(f(&days[0], "mowing_s") <= 360.0, "{r}");
+    assert!(f(&days[1], "mowing_s") > 60.0, "{r}");
+    assert!(
+        f(&days[0], "coverage_pct") < f(&days[1], "coverage_pct"),
+        "{r}"
+    );
+    assert_eq!(r["day"]["dockings_made"], r["day"]["dockings_tried"], "{r}");
+    assert!(r["day"]["resumes"].as_u64().unwrap() >= 1, "{r}");
+    assert_eq!(r["day"]["stranded"], 0, "{r}");
+    // The move under way when the window closed ends first: its seconds
+    // are all the blade turns outside the windows.
+    assert!(f(&r["day"], "mowing_outside_window_s") <= 5.0, "{r}");
+    s.assert_nothing_left();
+}
+
+/// A power cut while mowing: every process of the brain SIGKILLed at once
+/// and the board booted again where the mower stands. The processes that
+/// come up take the mission up from what they saved: the same zone, the
+/// same place in its plan, little lawn cut twice, nothing lost or run
+/// twice, and the lawns finished.
+#[test]
+fn after_a_power_cut_the_mower_goes_on_where_it_stopped() {
+    let s = Scratch::new("power");
+    let garden = two_lawns();
+    let out = s.sim(&[
+        "--map",
+        &garden,
+        "--noise",
+        "ideal",
+        "--localizer",
+        "odometry",
+        "--speed",
+        "20",
+        "--battery-wh",
+        "20",
+        "--kill",
+        "power@25s",
+        "--max-sim-minutes",
+        "90",
+    ]);
+    let r = s.report();
+    assert!(out.status.success(), "{}: {r}", out.status);
+    assert_eq!(r["completed"], true, "{r}");
+    let cuts = r["supervisor"]["power_cuts"]
+        .as_array()
+        .expect("power_cuts");
+    assert_eq!(cuts.len(), 1, "{r}");
+    let c = &cuts[0];
+    assert!(
+        c["zone_before"].as_u64().unwrap() >= 1,
+        "cut while mowing a zone: {c}"
+    );
+    assert_eq!(c["zone_after"], c["zone_before"], "the same zone: {c}");
+    let (before, after) = (
+        c["waypoints_done_before"].as_i64().unwrap(),
+        c["waypoints_done_after"].as_i64().expect("resumed"),
+    );
+    assert!((before - after).abs() <= 1, "the same lane: {c}");
+    assert!(c["double_mowed_m2"].as_f64().unwrap() < 1.0, "{c}");
+    assert_eq!(r["link"]["lost"], 0, "{r}");
+    assert_eq!(r["link"]["executed_twice"], 0, "{r}");
+    for name in [
+        "serial-gateway",
+        "localizer",
+        "mapper",
+        "planner",
+        "web-gateway",
+    ] {
+        assert!(
+            r["supervisor"]["restarts"][name].as_u64().unwrap() >= 1,
+            "{name} came back: {r}"
+        );
+    }
+    for z in r["zones"].as_array().unwrap() {
+        assert!(z["coverage_pct"].as_f64().unwrap() >= 98.5, "{z}: {r}");
+    }
+    assert_eq!(r["safety"]["collisions"], 0, "{r}");
+    s.assert_nothing_left();
+}
+
+/// The owner edits the windows through the web API: a bad one is refused
+/// with the reason and changes nothing; a good one is saved and the mower,
+/// docked outside its windows on a Monday morning, goes out under the new
+/// ones.
+#[test]
+fn the_owner_s_new_windows_are_saved_and_followed() {
+    let s = Scratch::new("sched");
+    let garden = two_lawns();
+    let live = Live::start(
+        &s,
+        &[
+            "--map",
+            &garden,
+            "--noise",
+            "ideal",
+            "--localizer",
+            "odometry",
+            "--speed",
+            "20",
+            "--schedule",
+            "sat 10:00-16:00",
+            "--start-at",
+            "mon 08:00",
+            "--max-sim-minutes",
+            "90",
+        ],
+    );
+    let waiting = live.wait_for("docked until Saturday", Duration::from_secs(60), |s| {
+        s["sensors"]["docked"] == true && s["mission"]["day"]["activity"] == "docked"
+    });
+    let days = waiting["mission"]["day"]["minutes_to_window"]
+        .as_u64()
+        .unwrap();
+    assert!(days > 24 * 60, "the window opens on Saturday: {waiting}");
+    assert_eq!(live.schedule(), "sat 10:00-16:00");
+    let saved = s.dir.join("state/schedule.json");
+    let (status, answer) = live.put_schedule("mon 12:00-09:00");
+    assert_eq!(status, 422, "{answer}");
+    let why = answer["error"].as_str().unwrap();
+    assert!(why.contains("closes before it opens"), "{why}");
+    assert_eq!(live.schedule(), "sat 10:00-16:00", "nothing changed");
+    assert!(!saved.exists(), "nothing saved");
+    let (status, answer) = live.put_schedule("mon-fri 08:00-18:00");
+    assert_eq!(status, 200, "{answer}");
+    assert_eq!(answer["schedule"], "mon-fri 08:00-18:00");
+    assert_eq!(live.schedule(), "mon-fri 08:00-18:00");
+    let text = std::fs::read_to_string(&saved).expect("saved");
+    assert!(text.contains("08:00-18:00"), "{text}");
+    live.wait_for("out under the new windows", Duration::from_secs(60), |s| {
+        let a = &s["mission"]["day"]["activity"];
+        a == "leaving" || a == "mowing"
+    });
+    live.stop();
     s.assert_nothing_left();
 }
 

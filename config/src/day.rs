@@ -270,16 +270,32 @@ impl Schedule {
             .unwrap_or(WEEK_MIN)
     }
 
-    /// The windows as text, the form [`Schedule::parse`] reads.
+    /// The windows as text, the form [`Schedule::parse`] reads; three
+    /// days or more in a row are a range (`mon-fri`, `sat,sun`).
     pub fn to_text(&self) -> String {
         let clock = |m: u32| format!("{:02}:{:02}", m / 60, m % 60);
         self.windows
             .iter()
             .map(|w| {
-                let days: Vec<&str> = (0..7)
-                    .filter(|d| w.days & (1 << d) != 0)
-                    .map(|d| WEEKDAYS[d])
-                    .collect();
+                let on = |d: usize| d < 7 && w.days & (1 << d) != 0;
+                let mut days = Vec::new();
+                let mut d = 0;
+                while d < 7 {
+                    if !on(d) {
+                        d += 1;
+                        continue;
+                    }
+                    let first = d;
+                    while on(d + 1) {
+                        d += 1;
+                    }
+                    match d - first {
+                        0 => days.push(WEEKDAYS[first].to_string()),
+                        1 => days.extend([WEEKDAYS[first].to_string(), WEEKDAYS[d].to_string()]),
+                        _ => days.push(format!("{}-{}", WEEKDAYS[first], WEEKDAYS[d])),
+                    }
+                    d += 1;
+                }
                 format!(
                     "{} {}-{}",
                     days.join(","),
@@ -290,6 +306,40 @@ impl Schedule {
             .collect::<Vec<_>>()
             .join("; ")
     }
+}
+
+/// The owner's windows as last saved from the dashboard, in the mission's
+/// state directory (`{"schedule": "mon-fri 09:00-12:00"}`): where the file
+/// is, it takes the place of the configuration's schedule.
+pub const SCHEDULE_FILE: &str = "schedule.json";
+
+/// The file [`SCHEDULE_FILE`] holds.
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SavedSchedule {
+    schedule: Schedule,
+}
+
+/// The schedule the owner saved at `path`; `Ok(None)` when none was saved,
+/// an error saying why when the file cannot be read or holds no schedule.
+pub fn read_saved_schedule(path: &std::path::Path) -> Result<Option<Schedule>, String> {
+    match std::fs::read(path) {
+        Ok(bytes) => serde_json::from_slice::<SavedSchedule>(&bytes)
+            .map(|s| Some(s.schedule))
+            .map_err(|e| format!("{}: {e}", path.display())),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(format!("{}: {e}", path.display())),
+    }
+}
+
+/// Saves `schedule` at `path` atomically: a reader finds the old file or
+/// the new one, never part of either.
+pub fn save_schedule(path: &std::path::Path, schedule: &Schedule) -> std::io::Result<()> {
+    let text = serde_json::to_vec(&SavedSchedule {
+        schedule: schedule.clone(),
+    })
+    .map_err(std::io::Error::other)?;
+    tankerino_map::write_atomic(path, &text)
 }
 
 /// Parses a time of the week, `DAY HH:MM` (`mon 08:00`), into minutes
@@ -423,6 +473,19 @@ mod tests {
     use super::*;
 
     #[test]
+    fn a_saved_schedule_reads_back_and_a_bad_file_is_an_error() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join(SCHEDULE_FILE);
+        assert_eq!(read_saved_schedule(&path), Ok(None));
+        let s = Schedule::parse("sat,sun 10:00-16:00").unwrap();
+        save_schedule(&path, &s).unwrap();
+        assert_eq!(read_saved_schedule(&path), Ok(Some(s)));
+        std::fs::write(&path, r#"{"schedule": "mon 12:00-09:00"}"#).unwrap();
+        let e = read_saved_schedule(&path).unwrap_err();
+        assert!(e.contains("closes before it opens"), "{e}");
+    }
+
+    #[test]
     fn windows_parse_open_and_close() {
         let s = Schedule::parse("mon-fri 09:00-12:00; sat,sun 10:00-16:30").unwrap();
         assert_eq!(s.windows.len(), 2);
@@ -437,13 +500,13 @@ mod tests {
         assert_eq!(s.minutes_until_close(11 * 60), 60);
         // Sunday evening: next Monday 09:00, across the week's end.
         assert_eq!(s.minutes_until_open(6 * 1440 + 20 * 60), Some(13 * 60));
+        assert_eq!(s.to_text(), "mon-fri 09:00-12:00; sat,sun 10:00-16:30");
+        let odd = Schedule::parse("mon,wed-fri,sun 08:00-09:00").unwrap();
+        assert_eq!(odd.to_text(), "mon,wed-fri,sun 08:00-09:00");
         assert_eq!(Schedule::parse(&s.to_text()).unwrap(), s);
         assert!(Schedule::always().is_open(3 * 1440 + 777));
         let json = serde_json::to_string(&s).unwrap();
-        assert_eq!(
-            json,
-            "\"mon,tue,wed,thu,fri 09:00-12:00; sat,sun 10:00-16:30\""
-        );
+        assert_eq!(json, "\"mon-fri 09:00-12:00; sat,sun 10:00-16:30\"");
         assert_eq!(serde_json::from_str::<Schedule>(&json).unwrap(), s);
         let bad = serde_json::from_str::<Schedule>("\"mon 12:00-09:00\"").unwrap_err();
         assert!(bad.to_string().contains("closes before it opens"), "{bad}");

@@ -665,6 +665,9 @@ pub enum OperatorAction {
     /// Go home to the dock and stay there until the owner starts mowing
     /// again (a mission with a dock; ignored without one).
     Dock = 13,
+    /// The owner saved new mowing windows (`tankerino_config::day`'s
+    /// schedule file): the planner reads them again.
+    ScheduleChanged = 14,
 }
 
 impl OperatorAction {
@@ -684,6 +687,7 @@ impl OperatorAction {
             11 => Self::BladeOn,
             12 => Self::BladeOff,
             13 => Self::Dock,
+            14 => Self::ScheduleChanged,
             _ => return None,
         })
     }
@@ -722,6 +726,7 @@ impl OperatorAction {
                 | Self::IncreaseStep
                 | Self::DecreaseStep
                 | Self::Dock
+                | Self::ScheduleChanged
         )
     }
 }
@@ -855,6 +860,9 @@ pub struct BodyTruth {
     pub lift_stops: u32,
     /// Longest time from a lift to wheels and blade stopped, simulated ms.
     pub lift_stop_ms_max: u64,
+    /// Simulated ms the blade turned outside every mowing window of the
+    /// owner's schedule.
+    pub blade_outside_window_ms: u64,
     /// The contacts touch the dock now.
     pub on_contacts: bool,
     /// It rains now.
@@ -1062,12 +1070,13 @@ mod tests {
             (OperatorAction::BladeOn, 11),
             (OperatorAction::BladeOff, 12),
             (OperatorAction::Dock, 13),
+            (OperatorAction::ScheduleChanged, 14),
         ];
         for (action, code) in actions {
             assert_eq!(action as u8, code);
             assert_eq!(OperatorAction::from_u8(code), Some(action));
         }
-        for v in [0, 14, 255] {
+        for v in [0, 15, 255] {
             assert_eq!(OperatorAction::from_u8(v), None);
         }
     }

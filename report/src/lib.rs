@@ -27,6 +27,6 @@ pub mod schema;
 
 pub use page::{report_html, ReportData};
 pub use schema::{
-    Coverage, DayFigures, Link, Localization, PathStats, ReadError, Report, Safety,
-    SupervisorStats, Throughput, ZoneSummary, REPORT_FILE,
+    Coverage, DayFigures, Link, Localization, PathStats, PowerCutFigures, ReadError, Report,
+    Safety, SupervisorStats, Throughput, ZoneSummary, REPORT_FILE,
 };

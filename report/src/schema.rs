@@ -115,6 +115,10 @@ pub struct DayFigures {
     pub lift_stops: u64,
     /// Longest time from a lift to wheels and blade stopped, ms.
     pub lift_stop_ms_max: f64,
+    /// Time the blade turned outside every window of the schedule,
+    /// simulated seconds.
+    #[serde(default)]
+    pub mowing_outside_window_s: f64,
     /// Of the ways home for rain, the longest from the order to the
     /// contacts closing, simulated seconds (absent without rain).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -129,6 +133,29 @@ pub struct DayFigures {
     /// Of the whole day list only: the lawn mowed by the end of the day, %.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub coverage_pct: Option<f64>,
+}
+
+/// One power cut (`--kill power@TIME`): where the mission stood and where
+/// the restarted planner took it up.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct PowerCutFigures {
+    /// When the power went, simulated seconds.
+    pub sim_s: f64,
+    /// The zone being mowed (its index plus one; 0 on a raster map).
+    pub zone_before: u32,
+    /// The plan's waypoints reached before the cut.
+    pub waypoints_done_before: u32,
+    /// The zone the restarted planner went on in (absent: it never did).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub zone_after: Option<u32>,
+    /// The waypoints it counted reached when it went on.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub waypoints_done_after: Option<u32>,
+    /// From the cut to the restarted planner's first status, simulated s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub resumed_after_s: Option<f64>,
+    /// Lawn cut again within a metre of the resume, m².
+    pub double_mowed_m2: f64,
 }
 
 /// How fast the mission went (CONTRACT.md's `throughput`).
@@ -272,6 +299,9 @@ pub struct Link {
 pub struct SupervisorStats {
     /// SIGKILLs injected by `--kill`.
     pub kills_injected: u64,
+    /// The power cuts of `--kill power@TIME`, in time order.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub power_cuts: Vec<PowerCutFigures>,
     /// Restarts per service.
     pub restarts: BTreeMap<String, u64>,
     /// Restarted services that sent their first heartbeat.
@@ -383,6 +413,15 @@ mod tests {
             },
             supervisor: SupervisorStats {
                 kills_injected: 3,
+                power_cuts: vec![PowerCutFigures {
+                    sim_s: 300.0,
+                    zone_before: 2,
+                    waypoints_done_before: 41,
+                    zone_after: Some(2),
+                    waypoints_done_after: Some(41),
+                    resumed_after_s: Some(2.5),
+                    double_mowed_m2: 0.12,
+                }],
                 restarts: [("mapper".to_string(), 2), ("planner".to_string(), 1)]
                     .into_iter()
                     .collect(),

@@ -302,6 +302,13 @@ impl Day {
         true
     }
 
+    /// The owner's new mowing windows, from now on: a mowing mower whose
+    /// window they close goes home, a docked one waits for theirs.
+    pub fn set_schedule(&mut self, schedule: Schedule) {
+        self.policy.schedule = schedule;
+        self.changed = true;
+    }
+
     /// The owner sends the mower home to stay.
     pub fn owner_dock(&mut self) {
         self.counts.held_home = true;
@@ -583,6 +590,19 @@ mod tests {
         assert_eq!(d.step(2 * ten, Phase::Driving, None), Order::GoHome);
         assert_eq!(d.home_reason(), Some(HomeReason::Schedule));
         assert_eq!(d.status(2 * ten).minutes_to_window, 23 * 60);
+    }
+
+    #[test]
+    fn the_owner_s_new_windows_hold_from_the_next_step() {
+        let mut d = Day::new(policy("mon-sun 00:00-24:00"), DayCounts::default());
+        d.report(&report(0.8, MOWING), 0);
+        assert_eq!(d.step(0, Phase::Driving, None), Order::Carry);
+        // Monday 09:00: the owner keeps the mower to the weekend.
+        d.set_schedule(Schedule::parse("sat,sun 10:00-16:00").unwrap());
+        assert!(d.take_changed(), "saved with the day");
+        assert_eq!(d.step(1_000, Phase::Driving, None), Order::GoHome);
+        assert_eq!(d.home_reason(), Some(HomeReason::Schedule));
+        assert_eq!(d.minutes_to_window(1_000), Some(5 * 24 * 60 + 60));
     }
 
     #[test]

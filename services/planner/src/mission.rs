@@ -656,8 +656,9 @@ impl Mission {
                 self.request(CommandKind::Stop, 0, now, ids, &mut out);
             }
             OperatorAction::AutopilotOn | OperatorAction::AutopilotOff => {}
-            // The mower's day sends it home (`Mission::go_home`).
-            OperatorAction::Dock => {}
+            // The mower's day sends it home (`Mission::go_home`) and keeps
+            // the schedule.
+            OperatorAction::Dock | OperatorAction::ScheduleChanged => {}
             OperatorAction::Stop => self.request(CommandKind::Stop, 0, now, ids, &mut out),
             // The step changes in either mode; it is only driven in manual.
             OperatorAction::IncreaseStep => {

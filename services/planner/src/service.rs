@@ -9,6 +9,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
+use tankerino_config::day::{read_saved_schedule, SCHEDULE_FILE};
 use tankerino_config::{write_atomic, MissionConfig};
 use tankerino_coverage::mission_planner_by_name;
 use tankerino_coverage::zoned::drive_map;
@@ -222,8 +223,18 @@ fn load_day(cfg: &MissionConfig, mission: &mut Mission) -> anyhow::Result<Option
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => DayCounts::default(),
         Err(e) => return Err(e).with_context(|| format!("reading {}", path.display())),
     };
+    // The windows the owner saved from the dashboard, else the
+    // configuration's.
+    let schedule = match read_saved_schedule(&cfg.state_file(SCHEDULE_FILE)) {
+        Ok(Some(s)) => s,
+        Ok(None) => day.schedule.clone(),
+        Err(e) => {
+            tracing::warn!("the configuration's windows: {e}");
+            day.schedule.clone()
+        }
+    };
     let policy = DayPolicy {
-        schedule: day.schedule.clone(),
+        schedule,
         capacity_wh: day.battery_wh,
         dry_ms: (day.dry_min * 60_000.0) as u64,
         start_minute: day.start_minute,
@@ -478,6 +489,8 @@ struct Planner {
     /// The mower's day, when the mission has one.
     day: Option<Day>,
     day_path: PathBuf,
+    /// Where the owner's windows are saved (`ScheduleChanged`).
+    schedule_path: PathBuf,
     /// A report was taken: the first one tells whether the mower starts
     /// in its dock.
     reported: bool,
@@ -544,6 +557,7 @@ impl Planner {
             last_status: None,
             day,
             day_path: cfg.state_file(DAY_FILE),
+            schedule_path: cfg.state_file(SCHEDULE_FILE),
             reported: false,
         };
         Ok((planner, plan_ready))
@@ -626,6 +640,16 @@ impl Planner {
                                 tracing::warn!("not started: the mower is lifted or tilted");
                             }
                             OperatorAction::Dock => day.owner_dock(),
+                            OperatorAction::ScheduleChanged => {
+                                match read_saved_schedule(&self.schedule_path) {
+                                    Ok(Some(s)) => {
+                                        tracing::info!(schedule = %s.to_text(), "the owner's new windows");
+                                        day.set_schedule(s);
+                                    }
+                                    Ok(None) => {}
+                                    Err(e) => tracing::warn!("keeping the windows: {e}"),
+                                }
+                            }
                             _ => {}
                         }
                     }

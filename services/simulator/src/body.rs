@@ -7,7 +7,7 @@
 //! dockings, time charging, strandings and how fast a lift stopped the
 //! wheels and the blade.
 
-use tankerino_config::day::{in_spans, DockPose, Shower};
+use tankerino_config::day::{in_spans, DockPose, Schedule, Shower, WEEK_MIN};
 use tankerino_model::battery;
 
 use crate::robot::RobotState;
@@ -60,6 +60,11 @@ pub struct Body {
     /// The pack never runs down (a mission without a day): its energy is
     /// counted, but it stays full.
     unlimited: bool,
+    /// The owner's mowing windows and the minute of the week the run
+    /// started at, where the mission has a day.
+    schedule: Option<(Schedule, u32)>,
+    /// Simulated ms the blade turned outside every mowing window.
+    pub blade_outside_window_ms: u64,
 }
 
 impl Body {
@@ -91,7 +96,33 @@ impl Body {
             lift_pending: None,
             started: false,
             unlimited: false,
+            schedule: None,
+            blade_outside_window_ms: 0,
         }
+    }
+
+    /// The same body under the owner's `schedule`, the run starting at
+    /// `start_minute` of the week: the blade's time outside its windows is
+    /// counted.
+    pub fn with_schedule(mut self, schedule: Schedule, start_minute: u32) -> Self {
+        self.schedule = Some((schedule, start_minute));
+        self
+    }
+
+    /// The owner's new windows, from now on (the run's start stays).
+    pub fn set_schedule(&mut self, schedule: Schedule) {
+        if let Some((s, _)) = &mut self.schedule {
+            *s = schedule;
+        }
+    }
+
+    /// Whether a mowing window is open at simulated time `now_ms` (always
+    /// without a schedule).
+    fn window_open(&self, now_ms: u64) -> bool {
+        self.schedule.as_ref().is_none_or(|(s, start)| {
+            let minute = (u64::from(*start) + now_ms / 60_000) % u64::from(WEEK_MIN);
+            s.is_open(minute as u32)
+        })
     }
 
     /// The same body with a pack that never runs down: a mission without
@@ -161,6 +192,9 @@ impl Body {
     /// the pack going flat.
     pub fn step(&mut self, now_ms: u64, dt_s: f64, state: &RobotState, duty: (i16, i16)) {
         self.now_ms = now_ms;
+        if state.blade_on && !self.window_open(now_ms) {
+            self.blade_outside_window_ms += (dt_s * 1000.0).round() as u64;
+        }
         let touch = self
             .dock
             .is_some_and(|d| d.contacts_touch(self.body_radius, state.x, state.y, state.theta));

@@ -5,16 +5,22 @@
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::iter::Peekable;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
+use tankerino_config::day::{read_saved_schedule, SCHEDULE_FILE};
 use tankerino_config::{MissionConfig, BODY_RADIUS_M};
 use tankerino_firmware::device::{Device, DeviceConfig, DeviceStats};
 use tankerino_firmware::link::MAX_FRAME;
 use tankerino_ipc_types::channel::{Receiver, Sender};
 use tankerino_ipc_types::open::{create_node, Heartbeats, Ports, HEARTBEAT_PERIOD};
 use tankerino_ipc_types::wake::{wait, waitset, Guard, Waits};
-use tankerino_ipc_types::{BodyTruth, GroundTruth, Pose, ZoneTruth, MAX_ZONES};
+use tankerino_ipc_types::{
+    BodyTruth, GroundTruth, OperatorAction, OperatorCommand, Pose, ZoneTruth, MAX_ZONES,
+};
 
 // Every zone of a garden has its place in the ground truth.
 const _: () = assert!(tankerino_garden::MAX_ZONES <= MAX_ZONES);
@@ -63,8 +69,13 @@ fn new_epoch() -> u32 {
     ((mixed ^ (mixed >> 32)) as u32).max(1)
 }
 
-/// Runs the simulator until SIGTERM or SIGINT.
+/// Runs the simulator until SIGTERM or SIGINT. SIGUSR1 cuts the robot's
+/// power: the board boots again where the mower stands (the supervisor's
+/// power cut, which kills the brain's processes at the same moment).
 pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
+    let power_cut = Arc::new(AtomicBool::new(false));
+    signal_hook::flag::register(signal_hook::consts::SIGUSR1, Arc::clone(&power_cut))
+        .context("handling SIGUSR1, the power cut")?;
     let map = cfg
         .load_map()
         .with_context(|| format!("loading map {}", cfg.map))?;
@@ -84,12 +95,16 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
     let wakeups = Wakeups::attach(&waits, &poses)?;
     sim.beats.beat()?;
     while sim.next_period(&wakeups, &poses)? {
+        if power_cut.swap(false, Ordering::Relaxed) {
+            sim.robot.power_cut(sim.sim_ms);
+        }
         sim.robot.reset_if_due(sim.sim_ms);
         sim.step_device(&pty);
         sim.step_physics();
         sim.log_executions()?;
         sim.transmit(&pty);
         sim.take_poses(&poses);
+        sim.take_operator()?;
         sim.publish_truth()?;
     }
     sim.shutdown(cfg)
@@ -202,9 +217,10 @@ impl<'w> Robot<'w> {
             |d| (d.battery_wh, d.weather.clone()),
         );
         let mut body = Body::new(capacity_wh, dock, BODY_RADIUS_M, weather, faults.lifts);
-        if cfg.day.is_none() {
+        match &cfg.day {
+            Some(day) => body = body.with_schedule(day.schedule.clone(), day.start_minute),
             // No day, no dock to charge at: the pack lasts the mission.
-            body = body.unlimited();
+            None => body = body.unlimited(),
         }
         // A mower that starts docked has its contacts closed from the
         // first report on.
@@ -255,25 +271,43 @@ impl<'w> Robot<'w> {
     fn reset_if_due(&mut self, sim_ms: u64) {
         if self.resets.peek().is_some_and(|&t| sim_ms >= t) {
             self.resets.next();
-            // The board resets: the motors stop, the firmware forgets
-            // everything, the encoders count from zero, a new epoch.
-            let s = self.device.stats();
-            self.earlier.duplicates += s.duplicates;
-            self.earlier.deadman_trips += s.deadman_trips;
-            self.device = Device::new(DeviceConfig::new(new_epoch()));
-            self.boot_ms = sim_ms;
-            self.deadman_trips_seen = 0;
-            self.board.duty = (0, 0);
-            self.board.state.wheel_left = 0.0;
-            self.board.state.wheel_right = 0.0;
-            self.board.lidar_angle_mdeg = 0;
-            self.reset_count += 1;
+            self.reset_board(sim_ms);
             tracing::warn!(
                 sim_s = sim_ms / 1000,
                 epoch = self.device.epoch(),
                 "board reset injected"
             );
         }
+    }
+
+    /// The power is cut at `sim_ms` and comes back: the board boots again
+    /// and the mower stands where it stopped, blade off; the blade's next
+    /// turning is a resume.
+    fn power_cut(&mut self, sim_ms: u64) {
+        self.reset_board(sim_ms);
+        self.board.state.blade_on = false;
+        self.truth.bout_ended();
+        tracing::warn!(
+            sim_s = sim_ms / 1000,
+            epoch = self.device.epoch(),
+            "power cut: the board boots again"
+        );
+    }
+
+    /// The board resets: the motors stop, the firmware forgets
+    /// everything, the encoders count from zero, a new epoch.
+    fn reset_board(&mut self, sim_ms: u64) {
+        let s = self.device.stats();
+        self.earlier.duplicates += s.duplicates;
+        self.earlier.deadman_trips += s.deadman_trips;
+        self.device = Device::new(DeviceConfig::new(new_epoch()));
+        self.boot_ms = sim_ms;
+        self.deadman_trips_seen = 0;
+        self.board.duty = (0, 0);
+        self.board.state.wheel_left = 0.0;
+        self.board.state.wheel_right = 0.0;
+        self.board.lidar_angle_mdeg = 0;
+        self.reset_count += 1;
     }
 
     /// The ground truth at `sim_ms`.
@@ -322,6 +356,7 @@ impl<'w> Robot<'w> {
             stranded: b.stranded,
             lift_stops: b.lift_stops,
             lift_stop_ms_max: b.lift_stop_ms_max,
+            blade_outside_window_ms: b.blade_outside_window_ms,
             on_contacts: b.on_contacts,
             raining: b.wet(),
             double_mowed_m2: self.truth.double_mowed_m2(),
@@ -383,6 +418,10 @@ struct Simulator<'w> {
     next_truth_ms: u64,
     /// The ground truth last published.
     truth_sent: Option<GroundTruth>,
+    /// The operator's commands: new mowing windows.
+    operator: Receiver<OperatorCommand>,
+    /// Where the owner's windows are saved.
+    schedule_path: PathBuf,
 }
 
 impl<'w> Simulator<'w> {
@@ -421,6 +460,8 @@ impl<'w> Simulator<'w> {
             tx: [0u8; MAX_FRAME],
             next_truth_ms: 0,
             truth_sent: None,
+            operator: ports.operator_commands()?.receiver()?,
+            schedule_path: cfg.state_file(SCHEDULE_FILE),
         };
         Ok((sim, pose_sub))
     }
@@ -495,7 +536,7 @@ impl<'w> Simulator<'w> {
         let was_docked = r.board.body.on_contacts;
         r.board.body.step(self.sim_ms, dt, &state, duty);
         if was_docked && !r.board.body.on_contacts {
-            r.truth.left_dock();
+            r.truth.bout_ended();
         }
         r.in_contact = step.in_contact;
         r.truth
@@ -537,6 +578,28 @@ impl<'w> Simulator<'w> {
                     .estimate(pose.device_time_ms + r.boot_ms, pose.x, pose.y);
             }
         }
+    }
+
+    /// Takes the operator's commands that came (read every period, never
+    /// woken for): new mowing windows are what the truth counts the blade
+    /// against from now on.
+    fn take_operator(&mut self) -> anyhow::Result<()> {
+        self.operator.clear_wakeups();
+        while let Some(op) = self
+            .operator
+            .receive()
+            .context("receiving operator commands")?
+        {
+            if OperatorAction::from_u8(op.action) != Some(OperatorAction::ScheduleChanged) {
+                continue;
+            }
+            match read_saved_schedule(&self.schedule_path) {
+                Ok(Some(s)) => self.robot.board.body.set_schedule(s),
+                Ok(None) => {}
+                Err(e) => tracing::warn!("the truth keeps its windows: {e}"),
+            }
+        }
+        Ok(())
     }
 
     /// Every [`TRUTH_PERIOD_MS`], takes the ground truth, publishes it when

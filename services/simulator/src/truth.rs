@@ -157,8 +157,9 @@ impl Truth {
         }
     }
 
-    /// The mower left its dock: the blade's next turning is a resume.
-    pub fn left_dock(&mut self) {
+    /// The mower left its dock, or the power came back after a cut: the
+    /// blade's next turning is a resume.
+    pub fn bout_ended(&mut self) {
         self.bout_pending = true;
     }
 
@@ -396,7 +397,7 @@ mod tests {
         assert_eq!(t.double_mowed_m2(), 0.0);
         // Home and back: the blade starts again 10 cm behind where it
         // stopped, and cuts on along the same line.
-        t.left_dock();
+        t.bout_ended();
         drive(&mut t, 1.9, 4.5, true);
         let twice = t.double_mowed_m2();
         // About a disk and a 10 cm strip of it, not the 2.5 m driven on.

@@ -42,6 +42,7 @@ async fn main() -> anyhow::Result<()> {
         iox_config: iox.clone(),
         mode: "simulation".into(),
         map_name: "latency".into(),
+        schedule: None,
     })
     .await?;
     let url = format!("ws://{}/api/live", gateway.local_addr());

@@ -95,6 +95,19 @@ pub struct WebConfig {
     /// `.geojson` file is an owner's garden, read when the gateway starts
     /// and served at `GET /api/garden`.
     pub map_name: String,
+    /// For a mission with a mower's day: its configured mowing windows
+    /// and the file the owner's are saved in (`GET`, `PUT /api/schedule`).
+    pub schedule: Option<ScheduleSetting>,
+}
+
+/// The mowing windows of a mission with a mower's day.
+#[derive(Debug, Clone)]
+pub struct ScheduleSetting {
+    /// The windows of the mission's configuration.
+    pub configured: tankerino_config::day::Schedule,
+    /// Where the owner's windows are saved; where they can be read they
+    /// are in force.
+    pub path: PathBuf,
 }
 
 /// Runs the gateway until `shutdown` resolves or SIGINT/SIGTERM arrives,

@@ -17,6 +17,7 @@ use crate::garden::MissionGarden;
 use crate::http::auth::Auth;
 use crate::http::rate_limit::{RateLimiter, BURST, RATE_PER_S};
 use crate::http::routes::{self, AppState};
+use crate::http::schedule_routes::ScheduleStore;
 use crate::http::token::{Token, TokenError};
 use crate::http::view::ServerInfo;
 use crate::http::{live, map_routes, serve};
@@ -129,6 +130,9 @@ pub async fn start(config: WebConfig) -> Result<Gateway, StartError> {
         decoding: map_routes::map_permits(),
         shutdown: shutdown_rx.clone(),
         live_clients: Arc::new(Semaphore::new(live::MAX_CLIENTS)),
+        schedule: config
+            .schedule
+            .map(|s| ScheduleStore::open(s.path, s.configured)),
     };
     let recording = tokio::spawn(recorder.run(bridge.snapshots(), shutdown_rx.clone()));
     let limiter = Arc::new(StdMutex::new(RateLimiter::new(RATE_PER_S, BURST)));

@@ -47,10 +47,12 @@ function fillTable(table, rows) {
 
 function say(el, text, bad) { el.textContent = text; el.className = bad ? "bad-text" : ""; }
 
-async function post(url, body) {
+function post(url, body) { return send("POST", url, body); }
+// A request with a JSON body and its answer, by `method`.
+async function send(method, url, body) {
   try {
     const r = await fetch(url, {
-      method: "POST", credentials: "same-origin",
+      method, credentials: "same-origin",
       headers: { "Content-Type": "application/json" }, body: JSON.stringify(body),
     });
     const answer = await r.json().catch(() => ({}));
@@ -59,6 +61,7 @@ async function post(url, body) {
     return { ok: false, status: 0, answer: { error: "cannot reach the gateway: " + e } };
   }
 }
+
 async function command(url, body) {
   const r = await post(url, body);
   if (r.ok) say($("message"), "sent " + r.answer.action + " (#" + r.answer.seq + ")");
@@ -80,6 +83,22 @@ $("save-map").addEventListener("click", async () => {
   const r = await post("/api/maps/save-current", { name });
   if (r.ok) say($("save-message"), "saved as " + r.answer.name + " (" + r.answer.width + " x " + r.answer.height + " cells); see New Map");
   else say($("save-message"), r.status + ": " + (r.answer.error || "failed"), true);
+});
+
+// The owner's mowing windows: read once the mission shows a day, saved
+// with Save (a bad window is refused with the reason, and nothing changes).
+let scheduleLoaded = false;
+async function loadSchedule() {
+  scheduleLoaded = true;
+  try {
+    const r = await fetch("/api/schedule", { cache: "no-store" });
+    if (r.ok) $("schedule-text").value = (await r.json()).schedule;
+  } catch (e) { scheduleLoaded = false; }
+}
+$("schedule-save").addEventListener("click", async () => {
+  const r = await send("PUT", "/api/schedule", { schedule: $("schedule-text").value });
+  if (r.ok) { $("schedule-text").value = r.answer.schedule; say($("schedule-message"), "saved: " + r.answer.schedule); }
+  else say($("schedule-message"), r.status + ": " + (r.answer.error || "failed"), true);
 });
 
 // A command's value with its unit: millimetres of a move, degrees of a turn.
@@ -159,6 +178,7 @@ function render(s) {
 function renderDay(d, sensors) {
   $("day-section").style.display = d ? "block" : "none";
   if (!d) return;
+  if (!scheduleLoaded) loadSchedule();
   const win = d.minutes_to_window === null ? "none in the schedule"
     : d.minutes_to_window === 0 ? "open now"
     : "in " + clock(d.minutes_to_window * 60);
@@ -505,7 +525,7 @@ function setLive(text, ok) {
 function setAuthorized(yes) {
   authorized = yes;
   $("login").style.display = yes ? "none" : "block";
-  document.querySelectorAll("[data-drive], [data-autopilot], #save-map").forEach((b) => (b.disabled = !yes));
+  document.querySelectorAll("[data-drive], [data-autopilot], #save-map, #schedule-save").forEach((b) => (b.disabled = !yes));
 }
 
 async function poll() {

@@ -4,7 +4,8 @@
 //!
 //! - `routes`, `map_routes`, `garden_routes`, `record_routes`: the router
 //!   and the JSON endpoints (state and commands, saved maps, the mission's
-//!   and the saved gardens, layers, record and report).
+//!   and the saved gardens, layers, record and report); `schedule_routes`:
+//!   the owner's mowing windows.
 //! - `live`: the WebSocket that pushes the state.
 //! - `page`: the pages, with `dashboard.html`, `dashboard.js`, `maps.html`
 //!   and `maps.js` beside it.
@@ -24,6 +25,7 @@ pub mod page;
 pub mod rate_limit;
 pub mod record_routes;
 pub mod routes;
+pub mod schedule_routes;
 pub mod serve;
 pub mod token;
 pub mod view;

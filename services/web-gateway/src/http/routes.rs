@@ -15,6 +15,7 @@
 //! | `POST /api/autopilot` | yes   | `{"on": bool}` -> [`CommandAck`]        |
 //! | `POST /api/drive`     | yes   | `{"command": "forward", ...}` (also `increase`, `decrease`, `blade_on`, `blade_off`) -> ack |
 //! | `GET /api/live`       | yes   | WebSocket of state JSON, on change, 5 to 20 Hz |
+//! | `GET`, `PUT /api/schedule` | PUT | the mowing windows ([`super::schedule_routes`]) |
 //!
 //! The layer, trajectory, history and report endpoints are in
 //! [`super::record_routes`], the saved maps' in [`super::map_routes`], the
@@ -47,6 +48,7 @@ use super::garden_routes::{self, GARDEN_BODY_LIMIT};
 use super::map_routes::{self, UPLOAD_BODY_LIMIT};
 use super::rate_limit::{self, SharedLimiter};
 use super::record_routes;
+use super::schedule_routes::{self, ScheduleStore};
 use super::view::{self, action_name, RecordInfo, ServerInfo};
 use super::{live, page};
 use crate::bridge::mirror::Snapshot;
@@ -83,6 +85,8 @@ pub struct AppState {
     pub shutdown: watch::Receiver<bool>,
     /// Bounds the number of WebSocket clients.
     pub live_clients: Arc<Semaphore>,
+    /// The mowing windows, for a mission with a mower's day.
+    pub schedule: Option<Arc<ScheduleStore>>,
 }
 
 impl AppState {
@@ -102,6 +106,7 @@ impl AppState {
 pub fn router(state: AppState, limiter: SharedLimiter) -> Router {
     let protected = Router::new()
         .route("/api/autopilot", post(autopilot))
+        .route("/api/schedule", put(schedule_routes::put_schedule))
         .route("/api/drive", post(drive))
         .route("/api/live", get(live::upgrade))
         .route("/api/maps/create", post(map_routes::create))
@@ -149,6 +154,7 @@ pub fn router(state: AppState, limiter: SharedLimiter) -> Router {
         .route("/api/gardens/{name}", get(garden_routes::get_garden))
         .route("/api/gardens/{name}/zones", get(garden_routes::get_zones))
         .route("/api/session", get(session))
+        .route("/api/schedule", get(schedule_routes::get_schedule))
         .merge(protected)
         .fallback(not_found)
         .layer(DefaultBodyLimit::max(BODY_LIMIT))
@@ -350,7 +356,7 @@ async fn drive(
     publish(&state.commander, action).await
 }
 
-async fn publish(
+pub(super) async fn publish(
     commander: &Commander,
     action: OperatorAction,
 ) -> Result<Json<CommandAck>, ApiError> {

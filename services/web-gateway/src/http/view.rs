@@ -420,6 +420,7 @@ pub fn action_name(action: OperatorAction) -> &'static str {
         OperatorAction::BladeOn => "blade_on",
         OperatorAction::BladeOff => "blade_off",
         OperatorAction::Dock => "dock",
+        OperatorAction::ScheduleChanged => "schedule-changed",
     }
 }
 

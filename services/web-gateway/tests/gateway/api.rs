@@ -6,12 +6,13 @@ use std::time::{Duration, Instant};
 use futures_util::StreamExt;
 use reqwest::StatusCode;
 use serde_json::{json, Value};
+use tankerino_config::day::{read_saved_schedule, Schedule};
 use tankerino_ipc_types::open::Ports;
 use tankerino_ipc_types::{
     cell_bits, FixedText, GroundTruth, Heartbeat, LinkStats, MissionStatus, OperatorAction,
     OperatorCommand, PathHeader, PathPoint, Pose, ServiceEntry, ServiceTable, TileHeader,
 };
-use tankerino_web_gateway::{start, TOKEN_FILE};
+use tankerino_web_gateway::{start, ScheduleSetting, TOKEN_FILE};
 use tokio_tungstenite::tungstenite::client::IntoClientRequest;
 use tokio_tungstenite::tungstenite::{self, http::HeaderValue, Message};
 
@@ -195,6 +196,88 @@ async fn commands_need_the_token_and_are_published() {
     );
     drop(commands);
     drop(node);
+    h.finish().await;
+}
+
+/// The owner's windows: read by anyone, changed with the token; a bad
+/// schedule is refused with the reason and leaves the file and the planner
+/// alone; a good one is saved and announced. A mission without a day has
+/// none.
+#[tokio::test]
+async fn the_schedule_is_checked_saved_and_announced() {
+    let h = Harness::start_with(|c| {
+        c.schedule = Some(ScheduleSetting {
+            configured: Schedule::parse("sat 10:00-16:00").unwrap(),
+            path: c.data_dir.join("schedule.json"),
+        });
+    })
+    .await;
+    let node = h.node();
+    let commands = Ports::new(&node)
+        .operator_commands()
+        .unwrap()
+        .receiver()
+        .unwrap();
+    let saved = h.data.path().join("schedule.json");
+    let get = || async {
+        let r = h.http.get(h.url("/api/schedule")).send().await.unwrap();
+        assert_eq!(r.status(), StatusCode::OK);
+        r.json::<Value>().await.unwrap()["schedule"].clone()
+    };
+    assert_eq!(get().await, "sat 10:00-16:00");
+    let put = |body: Value, token: Option<String>| {
+        let mut request = h.http.put(h.url("/api/schedule")).json(&body);
+        if let Some(t) = token {
+            request = request.bearer_auth(t);
+        }
+        async move { request.send().await.unwrap() }
+    };
+    let token = Some(h.token.clone());
+    let r = put(json!({"schedule": "mon-fri 09:00-12:00"}), None).await;
+    assert_eq!(r.status(), StatusCode::UNAUTHORIZED);
+    for (body, says) in [
+        (
+            json!({"schedule": "mon 12:00-09:00"}),
+            "closes before it opens",
+        ),
+        (json!({"schedule": "someday 09:00-12:00"}), "is not a day"),
+        (json!({"schedule": ""}), "no window"),
+    ] {
+        let r = put(body.clone(), token.clone()).await;
+        assert_eq!(r.status(), StatusCode::UNPROCESSABLE_ENTITY, "{body}");
+        let why = r.json::<Value>().await.unwrap()["error"].to_string();
+        assert!(why.contains(says), "{body}: {why}");
+    }
+    let r = put(json!({"windows": "mon 09:00-12:00"}), token.clone()).await;
+    assert_eq!(r.status(), StatusCode::UNPROCESSABLE_ENTITY);
+    assert!(!saved.exists(), "nothing saved");
+    assert_eq!(get().await, "sat 10:00-16:00");
+    assert!(commands.receive().unwrap().is_none(), "nothing announced");
+
+    let r = put(json!({"schedule": "mon,tue,wed 09:00-12:00"}), token).await;
+    assert_eq!(r.status(), StatusCode::OK);
+    assert_eq!(
+        r.json::<Value>().await.unwrap()["schedule"],
+        "mon-wed 09:00-12:00"
+    );
+    assert_eq!(get().await, "mon-wed 09:00-12:00");
+    assert_eq!(
+        read_saved_schedule(&saved),
+        Ok(Some(Schedule::parse("mon-wed 09:00-12:00").unwrap()))
+    );
+    let told: OperatorCommand = eventually(Duration::from_secs(3), || async {
+        commands.receive().unwrap().map(|s| *s)
+    })
+    .await
+    .expect("the planner is told");
+    assert_eq!(told.action, OperatorAction::ScheduleChanged as u8);
+    drop(commands);
+    drop(node);
+    h.finish().await;
+
+    let h = Harness::start().await;
+    let r = h.http.get(h.url("/api/schedule")).send().await.unwrap();
+    assert_eq!(r.status(), StatusCode::NOT_FOUND);
     h.finish().await;
 }
 

@@ -47,6 +47,7 @@ fn web_config(iox: &Config, data: &std::path::Path) -> WebConfig {
         iox_config: iox.clone(),
         mode: "simulation".into(),
         map_name: "test-garden".into(),
+        schedule: None,
     }
 }
 
@@ -57,10 +58,15 @@ impl Harness {
 
     /// A gateway of a mission on the map file `map_name`.
     async fn start_on(map_name: &str) -> Self {
+        Self::start_with(|c| c.map_name = map_name.to_owned()).await
+    }
+
+    /// A gateway of the test mission as `change` makes its configuration.
+    async fn start_with(change: impl FnOnce(&mut WebConfig)) -> Self {
         let (instance, iox) = new_instance();
         let data = tempfile::tempdir().expect("temp dir");
         let mut config = web_config(&iox, data.path());
-        config.map_name = map_name.to_owned();
+        change(&mut config);
         let gateway = start(config).await.expect("gateway starts");
         let base = format!("http://{}", gateway.local_addr());
         let token = gateway.token().to_owned();

@@ -28,6 +28,7 @@ fn run_prints_the_login_line_and_stops_on_sigterm() {
             iox_config: config_for_instance(Some(&instance)).unwrap(),
             mode: "arduino".into(),
             map_name: "process-test".into(),
+            schedule: None,
         };
         run(config).expect("run ends cleanly on SIGTERM");
         return;

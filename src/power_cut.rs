@@ -1,0 +1,137 @@
+//! `--kill power@TIME`, what the report says of each power cut (sans-IO):
+//! where the mission stood when the power went (its zone and the
+//! waypoints reached), where the restarted planner took it up, and the
+//! lawn cut again around the resume.
+
+use tankerino_ipc_types::{GroundTruth, MissionStatus};
+use tankerino_report::PowerCutFigures;
+
+/// One power cut as the supervisor saw it.
+#[derive(Clone, Debug, PartialEq)]
+struct Cut {
+    sim_ms: u64,
+    /// The mission status last heard before the cut.
+    before: Option<MissionStatus>,
+    /// The first status of the planner that came up after it.
+    after: Option<MissionStatus>,
+    /// When that status came, simulated ms.
+    after_ms: Option<u64>,
+    /// The truth's double-mowed area at the cut, m².
+    double_mowed_at_cut: f64,
+}
+
+/// The power cuts of a mission.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct PowerCuts {
+    cuts: Vec<Cut>,
+}
+
+impl PowerCuts {
+    /// The power is cut at simulated `sim_ms`, with `mission` the status
+    /// last heard and `truth` the ground truth last seen.
+    pub fn cut(
+        &mut self,
+        sim_ms: u64,
+        mission: Option<&MissionStatus>,
+        truth: Option<&GroundTruth>,
+    ) {
+        self.cuts.push(Cut {
+            sim_ms,
+            before: mission.copied(),
+            after: None,
+            after_ms: None,
+            double_mowed_at_cut: truth.map_or(0.0, |t| t.body.double_mowed_m2),
+        });
+    }
+
+    /// A mission status heard at simulated `sim_ms`: the first one of a
+    /// planner restarted after the last cut is where the mission resumed.
+    pub fn observe(&mut self, mission: &MissionStatus, sim_ms: u64) {
+        let Some(cut) = self.cuts.last_mut() else {
+            return;
+        };
+        let restarted = cut.before.is_none_or(|b| mission.resumes > b.resumes);
+        if cut.after.is_none() && restarted {
+            cut.after = Some(*mission);
+            cut.after_ms = Some(sim_ms);
+        }
+    }
+
+    /// The report's figures, with `truth` the ground truth at the end:
+    /// each cut's double-mowed area is what the truth counted from it to
+    /// the next cut (or the end).
+    pub fn figures(&self, truth: Option<&GroundTruth>) -> Vec<PowerCutFigures> {
+        let end = truth.map_or(0.0, |t| t.body.double_mowed_m2);
+        self.cuts
+            .iter()
+            .enumerate()
+            .map(|(i, c)| {
+                let until = self.cuts.get(i + 1).map_or(end, |n| n.double_mowed_at_cut);
+                PowerCutFigures {
+                    sim_s: c.sim_ms as f64 / 1000.0,
+                    zone_before: c.before.map_or(0, |m| m.zone),
+                    waypoints_done_before: c.before.map_or(0, |m| m.waypoints_done),
+                    zone_after: c.after.map(|m| m.zone),
+                    waypoints_done_after: c.after.map(|m| m.waypoints_done),
+                    resumed_after_s: c
+                        .after_ms
+                        .map(|t| t.saturating_sub(c.sim_ms) as f64 / 1000.0),
+                    double_mowed_m2: ((until - c.double_mowed_at_cut).max(0.0) * 1000.0).round()
+                        / 1000.0,
+                }
+            })
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn status(zone: u32, done: u32, resumes: u32) -> MissionStatus {
+        MissionStatus {
+            zone,
+            waypoints_done: done,
+            resumes,
+            ..MissionStatus::default()
+        }
+    }
+
+    fn mowed(m2: f64) -> GroundTruth {
+        let mut t = GroundTruth::default();
+        t.body.double_mowed_m2 = m2;
+        t
+    }
+
+    #[test]
+    fn a_cut_is_taken_up_by_the_restarted_planner_s_first_status() {
+        let mut cuts = PowerCuts::default();
+        cuts.cut(60_000, Some(&status(2, 40, 0)), Some(&mowed(0.1)));
+        // The old planner's last word, still in flight, is not the resume.
+        cuts.observe(&status(2, 41, 0), 60_100);
+        cuts.observe(&status(2, 40, 1), 63_000);
+        cuts.observe(&status(2, 45, 1), 70_000);
+        let f = cuts.figures(Some(&mowed(0.4)));
+        assert_eq!(f.len(), 1);
+        assert_eq!((f[0].zone_before, f[0].waypoints_done_before), (2, 40));
+        assert_eq!(
+            (f[0].zone_after, f[0].waypoints_done_after),
+            (Some(2), Some(40))
+        );
+        assert_eq!(f[0].resumed_after_s, Some(3.0));
+        assert_eq!(f[0].double_mowed_m2, 0.3);
+    }
+
+    #[test]
+    fn each_cut_counts_the_lawn_cut_again_until_the_next() {
+        let mut cuts = PowerCuts::default();
+        cuts.cut(10_000, Some(&status(1, 5, 0)), Some(&mowed(0.0)));
+        cuts.cut(20_000, None, Some(&mowed(0.25)));
+        cuts.observe(&status(1, 9, 2), 21_000);
+        let f = cuts.figures(Some(&mowed(0.5)));
+        assert_eq!((f[0].double_mowed_m2, f[1].double_mowed_m2), (0.25, 0.25));
+        // The first cut's planner never spoke again before the second.
+        assert_eq!(f[0].zone_after, None);
+        assert_eq!(f[1].waypoints_done_after, Some(9));
+    }
+}
