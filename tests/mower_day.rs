@@ -176,7 +176,10 @@ impl Drop for Live {
 /// at 3 minutes for 5 seconds: it charges and goes out again where it
 /// stopped until both lawns are cut, goes home in the rain and waits out
 /// the dry time, stops at the lift within a control period and stays
-/// stopped once set down until the owner starts it.
+/// stopped once set down until the owner starts it. The mission time
+/// allowed is three times what it takes: a machine short of CPU at 20 times
+/// the wall clock trips the dead-man switch and mows slower, and the test
+/// is of what the day does, not of how fast.
 #[test]
 fn a_day_charges_resumes_waits_out_rain_and_stops_for_a_lift() {
     let s = Scratch::new("day");
@@ -201,7 +204,7 @@ fn a_day_charges_resumes_waits_out_rain_and_stops_for_a_lift() {
             "--faults",
             "lift@3m+5s",
             "--max-sim-minutes",
-            "90",
+            "240",
         ],
     );
     let first = live.wait_for("the first report", Duration::from_secs(60), |s| {
@@ -334,7 +337,7 @@ fn after_a_power_cut_the_mower_goes_on_where_it_stopped() {
         "--kill",
         "power@25s",
         "--max-sim-minutes",
-        "90",
+        "240",
     ]);
     let r = s.report();
     assert!(out.status.success(), "{}: {r}", out.status);
