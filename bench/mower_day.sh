@@ -11,8 +11,9 @@
 # is the docking benchmark (example docking-bench): 100 ways home from
 # random places of each garden, realistic noise, seeds 1-3. Part 3 cuts
 # the power twice while mowing (`--kill power@15s,power@35s`, wall clock,
-# --speed 40) on two gardens, realistic noise, seeds 1-3, and prints where
-# each cut left the mission and where it went on.
+# --speed 40) on two gardens, realistic noise, seeds 1-3, beside the same
+# missions without cuts, and prints where each cut left the mission, where
+# it went on, and the lowest zone's coverage with and without the cuts.
 #
 #   bench/mower_day.sh [--days-only | --docking-only | --power-only]
 set -euo pipefail
@@ -62,24 +63,29 @@ if [ "$part" = all ] || [ "$part" = --docking-only ]; then
 fi
 if [ "$part" = all ] || [ "$part" = --power-only ]; then
     cargo build --release --bin tankerino >/dev/null 2>&1
-    echo "## power cuts: --kill power@15s,power@35s, realistic noise, MCL, --speed 40"
-    echo "| garden | seed | cut at s | zone before / after | waypoints before / after | back after s | cut again m2 | completed | lowest zone % | lost | executed twice |"
-    echo "|---|---:|---:|---|---|---:|---:|---|---:|---:|---:|"
+    echo "## power cuts: --kill power@15s,power@35s beside the same mission without, realistic noise, MCL, --speed 40"
+    echo "| garden | seed | cut at s | zone before / after | waypoints before / after | back after s | cut again m2 | lowest zone % with cuts / without | lost | executed twice |"
+    echo "|---|---:|---:|---|---|---:|---:|---|---:|---:|"
     for garden in tests/gardens/two_lawns.geojson ../shared/maps/zoned/allotment_14x10.geojson; do
         for seed in 1 2 3; do
-            dir="$root/power-$(basename "$garden" .geojson)-$seed"
-            target/release/tankerino sim --instance "pc$$$seed" --data-dir "$dir" --report-dir "$dir" \
-                --listen 127.0.0.1:0 --map "$garden" --noise realistic --seed "$seed" --speed 40 \
-                --kill power@15s,power@35s --max-sim-minutes 150 --until-done >/dev/null 2>&1 || true
-            python3 - "$dir/report.json" "$(basename "$garden" .geojson)" "$seed" <<'PY'
+            name=$(basename "$garden" .geojson)
+            for run in calm cut; do
+                kill=()
+                [ "$run" = cut ] && kill=(--kill power@15s,power@35s)
+                dir="$root/power-$name-$seed-$run"
+                target/release/tankerino sim --instance "pc$$$seed$run" --data-dir "$dir" --report-dir "$dir" \
+                    --listen 127.0.0.1:0 --map "$garden" --noise realistic --seed "$seed" --speed 40 \
+                    "${kill[@]}" --max-sim-minutes 150 --until-done >/dev/null 2>&1 || true
+            done
+            python3 - "$root/power-$name-$seed-cut/report.json" "$root/power-$name-$seed-calm/report.json" "$name" "$seed" <<'PY'
 import json, sys
-r = json.load(open(sys.argv[1]))
-low = min((z["coverage_pct"] for z in r.get("zones", [])), default=r["coverage"]["coverage_pct"])
+r, calm = (json.load(open(p)) for p in sys.argv[1:3])
+low = lambda r: min((z["coverage_pct"] for z in r.get("zones", [])), default=r["coverage"]["coverage_pct"])
 for c in r["supervisor"].get("power_cuts", []):
     get = lambda k: "-" if c.get(k) is None else c[k]
-    print(f"| {sys.argv[2]} | {sys.argv[3]} | {c['sim_s']:.0f} | {c['zone_before']} / {get('zone_after')} "
+    print(f"| {sys.argv[3]} | {sys.argv[4]} | {c['sim_s']:.0f} | {c['zone_before']} / {get('zone_after')} "
           f"| {c['waypoints_done_before']} / {get('waypoints_done_after')} | {get('resumed_after_s')} "
-          f"| {c['double_mowed_m2']:.3f} | {r['completed']} | {low:.2f} | {r['link']['lost']} "
+          f"| {c['double_mowed_m2']:.3f} | {low(r):.2f} / {low(calm):.2f} | {r['link']['lost']} "
           f"| {r['link']['executed_twice']} |")
 PY
         done

@@ -44,14 +44,14 @@ impl PowerCuts {
         });
     }
 
-    /// A mission status heard at simulated `sim_ms`: the first one of a
-    /// planner restarted after the last cut is where the mission resumed.
+    /// A mission status heard at simulated `sim_ms`, after every status
+    /// the planner killed by the last cut had sent was taken: the first is
+    /// where its successor took the mission up.
     pub fn observe(&mut self, mission: &MissionStatus, sim_ms: u64) {
         let Some(cut) = self.cuts.last_mut() else {
             return;
         };
-        let restarted = cut.before.is_none_or(|b| mission.resumes > b.resumes);
-        if cut.after.is_none() && restarted {
+        if cut.after.is_none() {
             cut.after = Some(*mission);
             cut.after_ms = Some(sim_ms);
         }
@@ -107,8 +107,6 @@ mod tests {
     fn a_cut_is_taken_up_by_the_restarted_planner_s_first_status() {
         let mut cuts = PowerCuts::default();
         cuts.cut(60_000, Some(&status(2, 40, 0)), Some(&mowed(0.1)));
-        // The old planner's last word, still in flight, is not the resume.
-        cuts.observe(&status(2, 41, 0), 60_100);
         cuts.observe(&status(2, 40, 1), 63_000);
         cuts.observe(&status(2, 45, 1), 70_000);
         let f = cuts.figures(Some(&mowed(0.4)));

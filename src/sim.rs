@@ -387,6 +387,11 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
                         supervisor.signal(service, Signal::SIGKILL);
                     }
                     supervision.power_cut();
+                    // What the dead planner said last is queued now;
+                    // whatever comes after is its successor's.
+                    while let Some(m) = mission_sub.receive().context("receiving mission status")? {
+                        seen.mission = Some(*m);
+                    }
                     power_cuts.cut(sim_ms, seen.mission.as_ref(), seen.truth.as_ref());
                     tracing::warn!(sim_s = sim_ms / 1000, "injected a power cut");
                     continue;

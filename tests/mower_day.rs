@@ -358,6 +358,10 @@ fn after_a_power_cut_the_mower_goes_on_where_it_stopped() {
     );
     assert!((before - after).abs() <= 1, "the same lane: {c}");
     assert!(c["double_mowed_m2"].as_f64().unwrap() < 1.0, "{c}");
+    // The truth saw the blade start again after the cut: a resume (the
+    // 20 Wh pack needs no charge on the way).
+    assert_eq!(r["day"]["charges"], 0, "{r}");
+    assert!(r["day"]["resumes"].as_u64().unwrap() >= 1, "{r}");
     assert_eq!(r["link"]["lost"], 0, "{r}");
     assert_eq!(r["link"]["executed_twice"], 0, "{r}");
     for name in [

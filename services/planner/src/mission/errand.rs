@@ -11,7 +11,8 @@
 //! the dock (nothing stopped it) goes on in short steps, up to 1.5 m
 //! more: the estimate was short of the dock, and the dock is ahead. One
 //! that the dock's face stopped without the contacts backs out to the
-//! approach point and tries again, at most [`DOCK_TRIES`] times. Leaving reverses out along the same line; then a
+//! approach point and tries again, aiming a little to one side of the
+//! line and then the other, at most [`DOCK_TRIES`] times. Leaving reverses out along the same line; then a
 //! transit with the blade off takes the mower back to the point where it
 //! stopped mowing, and the plan goes on from its next waypoint.
 
@@ -31,7 +32,13 @@ pub const DOCK_APPROACH_M: f64 = 0.6;
 /// contacts end it first.
 const DOCK_OVERSHOOT_M: f64 = 0.08;
 /// Runs into the dock before the mission gives up.
-pub const DOCK_TRIES: u32 = 3;
+pub const DOCK_TRIES: u32 = 5;
+/// Each run in aims this far to the left of the dock's centre line (to the
+/// right when negative), metres: a run the dock's face stopped beside the
+/// contacts says the estimate is off sideways, not to which side, so the
+/// next runs search either side of the line, a contact window's half
+/// (8 cm) at a time, covering an estimate up to 16 cm off the line.
+const LATERAL_SEARCH_M: [f64; DOCK_TRIES as usize] = [0.0, 0.04, -0.04, 0.08, -0.08];
 /// A run in that ended short of the dock (neither the contacts nor the
 /// dock's face stopped it) goes on in steps of this, metres: the dock is
 /// ahead, the estimate was short of it.
@@ -48,6 +55,10 @@ const ALIGN_DEG: f64 = 2.0;
 /// Farther than this off the dock's line after a miss, the mower drives
 /// to the approach point again before it turns in, metres.
 const OFF_LINE_M: f64 = 0.05;
+
+/// Nearer the docked pose than this, the run in keeps the dock's heading,
+/// metres.
+const AIM_MIN_M: f64 = 0.3;
 
 /// Where the errands go: the dock's docked pose and approach point.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -74,6 +85,30 @@ impl DockPlace {
             dock,
             docked: dock.docked(BODY_RADIUS_M),
             approach: dock.approach(BODY_RADIUS_M, DOCK_APPROACH_M),
+        }
+    }
+
+    /// The heading of the run in from `pose`: at the docked pose's centre,
+    /// which takes a mower a little off the line onto it over the run;
+    /// the dock's own heading within [`AIM_MIN_M`] of it.
+    pub fn aim(&self, pose: Pose) -> f64 {
+        let (dx, dy, h) = self.docked;
+        if (dx - pose.x).hypot(dy - pose.y) < AIM_MIN_M {
+            h
+        } else {
+            (dy - pose.y).atan2(dx - pose.x)
+        }
+    }
+
+    /// The same places `d` metres to the left of the centre line (to the
+    /// right when negative).
+    pub fn shifted(&self, d: f64) -> Self {
+        let h = self.docked.2;
+        let (nx, ny) = (-h.sin() * d, h.cos() * d);
+        Self {
+            dock: self.dock,
+            docked: (self.docked.0 + nx, self.docked.1 + ny, h),
+            approach: (self.approach.0 + nx, self.approach.1 + ny),
         }
     }
 }
@@ -214,10 +249,17 @@ impl Mission {
         ids: &mut dyn IdSource,
         out: &mut Vec<Output>,
     ) {
-        let Some(place) = self.dock else {
+        let Some(dock) = self.dock else {
             self.errand = None;
             return;
         };
+        // After a miss, the next run in aims beside the line.
+        let place = dock.shifted(
+            LATERAL_SEARCH_M
+                .get(self.dock_tries as usize)
+                .copied()
+                .unwrap_or(0.0),
+        );
         let obstructed = std::mem::take(&mut self.obstructed);
         // Every errand runs with the blade off.
         if errand != Errand::Docked && self.blade_on != Some(false) {
@@ -281,19 +323,26 @@ impl Mission {
                 }
             }
             Errand::Align => {
-                let turn = wrap(place.docked.2 - pose.theta);
-                if turn.abs().to_degrees() > ALIGN_DEG {
-                    self.request_move(Move::Turn { angle_rad: turn }, now, ids, out);
-                } else if !std::mem::replace(&mut self.errand_sent, true) {
-                    // Facing the dock: a lidar sweep over it and what
-                    // stands around it sharpens the estimate before the
-                    // run in.
-                    self.request(CommandKind::Scan, 0, now, ids, out);
+                let turn = wrap(place.aim(pose) - pose.theta);
+                let aligned = turn.abs().to_degrees() <= ALIGN_DEG;
+                if !self.errand_sent {
+                    if aligned {
+                        // Facing the dock: a lidar sweep over it and what
+                        // stands around it sharpens the estimate before
+                        // the run in.
+                        self.errand_sent = true;
+                        self.request(CommandKind::Scan, 0, now, ids, out);
+                    } else {
+                        self.request_move(Move::Turn { angle_rad: turn }, now, ids, out);
+                    }
                 } else if place.off_line(pose) > OFF_LINE_M && self.realigns < MAX_REALIGNS {
                     // The sweep put the mower off the dock's line: to the
                     // approach point again.
                     self.realigns += 1;
                     self.start_errand(Errand::ToDock);
+                } else if !aligned {
+                    // The sweep moved the estimate: face the contacts again.
+                    self.request_move(Move::Turn { angle_rad: turn }, now, ids, out);
                 } else {
                     self.start_errand(Errand::Enter);
                     self.drive_errand(Errand::Enter, pose, now, ids, out);
@@ -306,7 +355,12 @@ impl Mission {
                     self.creep_m = 0.0;
                     let (dx, dy, h) = place.docked;
                     let along = (dx - pose.x) * h.cos() + (dy - pose.y) * h.sin();
-                    let mm = ((along.max(0.0) + DOCK_OVERSHOOT_M) * 1000.0).round() as u32;
+                    let way = if along > 0.0 {
+                        (dx - pose.x).hypot(dy - pose.y)
+                    } else {
+                        0.0
+                    };
+                    let mm = ((way + DOCK_OVERSHOOT_M) * 1000.0).round() as u32;
                     out.push(Output::Errand(ErrandEvent::DockTried));
                     self.request(CommandKind::Forward, mm, now, ids, out);
                 } else if std::mem::take(&mut self.docked_outcome) {
@@ -575,6 +629,31 @@ mod tests {
                 self.mission.errand(),
                 self.pose
             );
+        }
+    }
+
+    #[test]
+    fn runs_after_a_miss_aim_either_side_of_the_line() {
+        // A dock facing +x: its line runs along y = 2.
+        let place = DockPlace::new(DockPose::parse("5.5,2.0,0").unwrap());
+        let (ax, ay) = place.approach;
+        assert!((ay - 2.0).abs() < 1e-9);
+        // From the approach point the run in heads straight along the line;
+        // from 3 cm off it, at the contacts.
+        assert!(place.aim(Pose::new(ax, ay, 0.0)).abs() < 1e-9);
+        let off = place.aim(Pose::new(ax, ay - 0.03, 0.0));
+        assert!(off > 0.0 && off.to_degrees() < 3.0, "{off}");
+        let left = place.shifted(LATERAL_SEARCH_M[1]);
+        let right = place.shifted(LATERAL_SEARCH_M[2]);
+        assert!((left.docked.1 - 2.04).abs() < 1e-9 && (right.docked.1 - 1.96).abs() < 1e-9);
+        assert_eq!(left.docked.0, place.docked.0);
+        assert!(left.off_line(Pose::new(ax, 2.04, 0.0)) < 1e-9);
+        // Every run searches a place of its own, the first on the line.
+        assert_eq!(LATERAL_SEARCH_M[0], 0.0);
+        for (i, a) in LATERAL_SEARCH_M.iter().enumerate() {
+            for b in &LATERAL_SEARCH_M[i + 1..] {
+                assert!((a - b).abs() >= 0.04, "{LATERAL_SEARCH_M:?}");
+            }
         }
     }
 
