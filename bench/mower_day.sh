@@ -1,13 +1,15 @@
 #!/usr/bin/env bash
 # Benchmark (not a test): the mower's day over simulated days, its
-# dockings, and power cuts. Part 1 runs `tankerino sim --days 3` on the
+# dockings, and power cuts. Part 1 runs `tankerino sim --days 2` on the
 # zoned allotment (../shared/maps/zoned/allotment_14x10.geojson: about
 # 100 m2 of lawn) starting docked on Monday 08:50 with a 15 Wh pack (a
-# seventh of what the lawn takes), a 09:00-12:00 window every day, rain in
+# seventh of what the lawn takes), a 09:00-19:00 window every day, rain in
 # the first window and in the second with 20 dry minutes asked for: the
 # release build, ideal noise with the exact odometry (the day's logic on
-# its own) beside realistic noise with the MCL localizer, --speed 120. It
-# prints the run's `day` figures and each day's from report.json. Part 2
+# its own) beside realistic noise with the MCL localizer, --speed 60 (at
+# 120 the link's heartbeats fall behind the dead-man switch thousands of
+# times). It prints the run's `day` figures and each day's from
+# report.json. Part 2
 # is the docking benchmark (example docking-bench): 100 ways home from
 # random places of each garden, realistic noise, seeds 1-3. Part 3 cuts
 # the power twice while mowing (`--kill power@15s,power@35s`, wall clock,
@@ -29,8 +31,8 @@ if [ "$part" = all ] || [ "$part" = --days-only ]; then
         dir="$root/$1"
         start=$(date +%s)
         target/release/tankerino sim --instance "day$$$1" --data-dir "$dir" --report-dir "$dir" \
-            --listen 127.0.0.1:0 --map "$garden" --noise "$1" --localizer "$2" --speed 120 \
-            --days 3 --start-at "mon 08:50" --schedule "mon-sun 09:00-12:00" --battery-wh 15 \
+            --listen 127.0.0.1:0 --map "$garden" --noise "$1" --localizer "$2" --speed 60 \
+            --days 2 --start-at "mon 08:50" --schedule "mon-sun 09:00-19:00" --battery-wh 15 \
             --weather "rain@70m+20m,rain@1540m+30m" --dry-minutes 20 --until-done \
             >/dev/null 2>&1 || true
         python3 - "$dir/report.json" "$1 noise, $2" "$(( $(date +%s) - start ))" <<'PY'
