@@ -73,9 +73,6 @@ fn new_epoch() -> u32 {
 /// power: the board boots again where the mower stands (the supervisor's
 /// power cut, which kills the brain's processes at the same moment).
 pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
-    let power_cut = Arc::new(AtomicBool::new(false));
-    signal_hook::flag::register(signal_hook::consts::SIGUSR1, Arc::clone(&power_cut))
-        .context("handling SIGUSR1, the power cut")?;
     let map = cfg
         .load_map()
         .with_context(|| format!("loading map {}", cfg.map))?;
@@ -93,6 +90,15 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
     // its heartbeat, which is in wall time whatever the speed.
     let waits = waitset()?;
     let wakeups = Wakeups::attach(&waits, &poses)?;
+    // iceoryx2 takes the signals it watches, SIGUSR1 among them, when a
+    // WaitSet first waits: one wait that does not sleep, then
+    // signal-hook's handler over iceoryx2's (it hands the signal on).
+    if wakeups.wait(Duration::ZERO)?.is_none() {
+        return sim.shutdown(cfg);
+    }
+    let power_cut = Arc::new(AtomicBool::new(false));
+    signal_hook::flag::register(signal_hook::consts::SIGUSR1, Arc::clone(&power_cut))
+        .context("handling SIGUSR1, the power cut")?;
     sim.beats.beat()?;
     while sim.next_period(&wakeups, &poses)? {
         if power_cut.swap(false, Ordering::Relaxed) {
