@@ -308,6 +308,12 @@ impl Schedule {
     }
 }
 
+/// The minute of the week (0 is Monday 00:00) at mission time `t_ms` of a
+/// mission that started at minute `start_minute`.
+pub fn week_minute(start_minute: u32, t_ms: u64) -> u32 {
+    ((u64::from(start_minute) + t_ms / 60_000) % u64::from(WEEK_MIN)) as u32
+}
+
 /// The owner's windows as last saved from the dashboard, in the mission's
 /// state directory (`{"schedule": "mon-fri 09:00-12:00"}`): where the file
 /// is, it takes the place of the configuration's schedule.
@@ -329,6 +335,19 @@ pub fn read_saved_schedule(path: &std::path::Path) -> Result<Option<Schedule>, S
             .map_err(|e| format!("{}: {e}", path.display())),
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
         Err(e) => Err(format!("{}: {e}", path.display())),
+    }
+}
+
+/// The windows in force: those the owner saved at `path`, else
+/// `configured`; with why a saved file was passed over, for the log.
+pub fn schedule_in_force(
+    path: &std::path::Path,
+    configured: &Schedule,
+) -> (Schedule, Option<String>) {
+    match read_saved_schedule(path) {
+        Ok(Some(saved)) => (saved, None),
+        Ok(None) => (configured.clone(), None),
+        Err(e) => (configured.clone(), Some(e)),
     }
 }
 
@@ -464,7 +483,7 @@ impl DayConfig {
 
     /// The minute of the week at mission time `t_ms`.
     pub fn minute_at(&self, t_ms: u64) -> u32 {
-        ((u64::from(self.start_minute) + t_ms / 60_000) % u64::from(WEEK_MIN)) as u32
+        week_minute(self.start_minute, t_ms)
     }
 }
 
@@ -477,12 +496,21 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join(SCHEDULE_FILE);
         assert_eq!(read_saved_schedule(&path), Ok(None));
+        let configured = Schedule::always();
+        assert_eq!(
+            schedule_in_force(&path, &configured),
+            (configured.clone(), None)
+        );
         let s = Schedule::parse("sat,sun 10:00-16:00").unwrap();
         save_schedule(&path, &s).unwrap();
-        assert_eq!(read_saved_schedule(&path), Ok(Some(s)));
+        assert_eq!(read_saved_schedule(&path), Ok(Some(s.clone())));
+        assert_eq!(schedule_in_force(&path, &configured), (s, None));
         std::fs::write(&path, r#"{"schedule": "mon 12:00-09:00"}"#).unwrap();
         let e = read_saved_schedule(&path).unwrap_err();
         assert!(e.contains("closes before it opens"), "{e}");
+        let (kept, why) = schedule_in_force(&path, &configured);
+        assert_eq!(kept, configured);
+        assert!(why.is_some_and(|w| w.contains("closes before it opens")));
     }
 
     #[test]

@@ -21,7 +21,7 @@
 //!   the owner starts it again.
 
 use serde::{Deserialize, Serialize};
-use tankerino_config::day::Schedule;
+use tankerino_config::day::{week_minute, Schedule};
 use tankerino_ipc_types::{report_flags, DayStatus, HomeReason, MowerActivity, SensorReport};
 use tankerino_model::battery;
 
@@ -318,9 +318,8 @@ impl Day {
     /// Minutes from mission time `now` until a mowing window opens (0
     /// while one is open).
     pub fn minutes_to_window(&self, now: u64) -> Option<u32> {
-        let minute = (u64::from(self.policy.start_minute) + now / 60_000)
-            % u64::from(tankerino_config::day::WEEK_MIN);
-        self.policy.schedule.minutes_until_open(minute as u32)
+        let minute = week_minute(self.policy.start_minute, now);
+        self.policy.schedule.minutes_until_open(minute)
     }
 
     /// Whether the rain sensor has been dry for the dry time at `now`.

@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
-use tankerino_config::day::{read_saved_schedule, SCHEDULE_FILE};
+use tankerino_config::day::{read_saved_schedule, schedule_in_force, SCHEDULE_FILE};
 use tankerino_config::{write_atomic, MissionConfig};
 use tankerino_coverage::mission_planner_by_name;
 use tankerino_coverage::zoned::drive_map;
@@ -225,14 +225,10 @@ fn load_day(cfg: &MissionConfig, mission: &mut Mission) -> anyhow::Result<Option
     };
     // The windows the owner saved from the dashboard, else the
     // configuration's.
-    let schedule = match read_saved_schedule(&cfg.state_file(SCHEDULE_FILE)) {
-        Ok(Some(s)) => s,
-        Ok(None) => day.schedule.clone(),
-        Err(e) => {
-            tracing::warn!("the configuration's windows: {e}");
-            day.schedule.clone()
-        }
-    };
+    let (schedule, passed_over) = schedule_in_force(&cfg.state_file(SCHEDULE_FILE), &day.schedule);
+    if let Some(e) = passed_over {
+        tracing::warn!("the configuration's windows: {e}");
+    }
     let policy = DayPolicy {
         schedule,
         capacity_wh: day.battery_wh,

@@ -7,7 +7,7 @@
 //! dockings, time charging, strandings and how fast a lift stopped the
 //! wheels and the blade.
 
-use tankerino_config::day::{in_spans, DockPose, Schedule, Shower, WEEK_MIN};
+use tankerino_config::day::{in_spans, week_minute, DockPose, Schedule, Shower};
 use tankerino_model::battery;
 
 use crate::robot::RobotState;
@@ -119,10 +119,9 @@ impl Body {
     /// Whether a mowing window is open at simulated time `now_ms` (always
     /// without a schedule).
     fn window_open(&self, now_ms: u64) -> bool {
-        self.schedule.as_ref().is_none_or(|(s, start)| {
-            let minute = (u64::from(*start) + now_ms / 60_000) % u64::from(WEEK_MIN);
-            s.is_open(minute as u32)
-        })
+        self.schedule
+            .as_ref()
+            .is_none_or(|(s, start)| s.is_open(week_minute(*start, now_ms)))
     }
 
     /// The same body with a pack that never runs down: a mission without

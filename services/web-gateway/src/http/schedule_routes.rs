@@ -20,7 +20,7 @@ use axum::extract::State;
 use axum::http::StatusCode;
 use axum::Json;
 use serde::{Deserialize, Serialize};
-use tankerino_config::day::{read_saved_schedule, save_schedule, Schedule};
+use tankerino_config::day::{save_schedule, schedule_in_force, Schedule};
 use tankerino_ipc_types::OperatorAction;
 use tokio::sync::Mutex;
 
@@ -42,14 +42,10 @@ impl ScheduleStore {
     /// owner's windows saved at `path`: the saved ones are in force where
     /// they can be read.
     pub fn open(path: PathBuf, configured: Schedule) -> Arc<Self> {
-        let current = match read_saved_schedule(&path) {
-            Ok(Some(saved)) => saved,
-            Ok(None) => configured,
-            Err(e) => {
-                tracing::warn!("the configuration's windows: {e}");
-                configured
-            }
-        };
+        let (current, passed_over) = schedule_in_force(&path, &configured);
+        if let Some(e) = passed_over {
+            tracing::warn!("the configuration's windows: {e}");
+        }
         Arc::new(Self {
             path,
             current: Mutex::new(current),
