@@ -71,20 +71,8 @@ fn mission_on_a_shared_garden_completes_and_cleans_up() {
 /// no collision, nothing executed twice or lost, each zone cut to 99 %.
 /// Returns the report.
 fn mow_two_lawns(s: &Scratch, extra: &[&str]) -> Value {
-    let garden =
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/gardens/two_lawns.geojson");
-    let mut args = vec![
-        "--map",
-        garden.to_str().unwrap(),
-        "--noise",
-        "ideal",
-        "--localizer",
-        "odometry",
-        "--speed",
-        "20",
-        "--max-sim-minutes",
-        "60",
-    ];
+    let garden = common::two_lawns();
+    let mut args = common::ideal_on(&garden, &["--max-sim-minutes", "60"]);
     args.extend_from_slice(extra);
     ok(&s.sim(&args));
     let r = s.report();

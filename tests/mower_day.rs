@@ -11,32 +11,8 @@ use std::process::{Child, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
-use common::Scratch;
+use common::{ideal_on, two_lawns, Scratch};
 use serde_json::Value;
-
-fn two_lawns() -> String {
-    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/gardens/two_lawns.geojson")
-        .display()
-        .to_string()
-}
-
-/// `tankerino sim`'s options of the day's tests on `garden`: the ideal
-/// mower with the exact odometry at 20 times the wall clock, then `extra`.
-fn ideal_on<'a>(garden: &'a str, extra: &[&'a str]) -> Vec<&'a str> {
-    let mut args = vec![
-        "--map",
-        garden,
-        "--noise",
-        "ideal",
-        "--localizer",
-        "odometry",
-        "--speed",
-        "20",
-    ];
-    args.extend_from_slice(extra);
-    args
-}
 
 /// A mission running in the background, and the web API it serves.
 struct Live {

@@ -16,6 +16,31 @@ pub fn bin() -> &'static str {
     env!("CARGO_BIN_EXE_tankerino")
 }
 
+/// `tests/gardens/two_lawns.geojson`: two lawns, a bed, a tree and a dock.
+pub fn two_lawns() -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/gardens/two_lawns.geojson")
+        .display()
+        .to_string()
+}
+
+/// `tankerino sim`'s options of a mission on `garden` with the ideal
+/// mower and the exact odometry at 20 times the wall clock, then `extra`.
+pub fn ideal_on<'a>(garden: &'a str, extra: &[&'a str]) -> Vec<&'a str> {
+    let mut args = vec![
+        "--map",
+        garden,
+        "--noise",
+        "ideal",
+        "--localizer",
+        "odometry",
+        "--speed",
+        "20",
+    ];
+    args.extend_from_slice(extra);
+    args
+}
+
 pub fn shared() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared")
 }

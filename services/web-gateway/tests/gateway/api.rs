@@ -7,7 +7,8 @@ use futures_util::StreamExt;
 use reqwest::StatusCode;
 use serde_json::{json, Value};
 use tankerino_config::day::{read_saved_schedule, Schedule};
-use tankerino_ipc_types::open::Ports;
+use tankerino_ipc_types::channel::Receiver;
+use tankerino_ipc_types::open::{IpcNode, Ports};
 use tankerino_ipc_types::{
     cell_bits, FixedText, GroundTruth, Heartbeat, LinkStats, MissionStatus, OperatorAction,
     OperatorCommand, PathHeader, PathPoint, Pose, ServiceEntry, ServiceTable, TileHeader,
@@ -17,6 +18,15 @@ use tokio_tungstenite::tungstenite::client::IntoClientRequest;
 use tokio_tungstenite::tungstenite::{self, http::HeaderValue, Message};
 
 use crate::{assert_no_iceoryx_leftovers, eventually, new_instance, web_config, Harness};
+
+/// A subscription to the operator's commands the gateway publishes.
+fn operator_commands(node: &IpcNode) -> Receiver<OperatorCommand> {
+    Ports::new(node)
+        .operator_commands()
+        .unwrap()
+        .receiver()
+        .unwrap()
+}
 
 #[tokio::test]
 async fn state_json_has_the_contract_shape() {
@@ -71,11 +81,7 @@ async fn state_json_has_the_contract_shape() {
 async fn commands_need_the_token_and_are_published() {
     let h = Harness::start().await;
     let node = h.node();
-    let commands = Ports::new(&node)
-        .operator_commands()
-        .unwrap()
-        .receiver()
-        .unwrap();
+    let commands = operator_commands(&node);
 
     let wrong = "0".repeat(64);
     let refused = [
@@ -213,11 +219,7 @@ async fn the_schedule_is_checked_saved_and_announced() {
     })
     .await;
     let node = h.node();
-    let commands = Ports::new(&node)
-        .operator_commands()
-        .unwrap()
-        .receiver()
-        .unwrap();
+    let commands = operator_commands(&node);
     let saved = h.data.path().join("schedule.json");
     let get = || async {
         let r = h.http.get(h.url("/api/schedule")).send().await.unwrap();
@@ -562,11 +564,7 @@ async fn websocket_checks_origin_and_token_and_pushes_state() {
 async fn bad_requests_floods_and_huge_bodies_are_refused() {
     let h = Harness::start().await;
     let node = h.node();
-    let commands = Ports::new(&node)
-        .operator_commands()
-        .unwrap()
-        .receiver()
-        .unwrap();
+    let commands = operator_commands(&node);
     let send_raw = |body: String, content_type: &str| {
         h.http
             .post(h.url("/api/drive"))
