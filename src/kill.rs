@@ -106,6 +106,11 @@ impl KillSchedule {
         (self.next_at != u64::MAX).then_some(self.next_at)
     }
 
+    /// Whether the schedule cuts the power at some time.
+    pub fn cuts_power(&self) -> bool {
+        matches!(&self.spec, KillSpec::At(v) if v.iter().any(|(n, _)| n == POWER))
+    }
+
     /// The services due to be killed by simulated time `now_ms`.
     pub fn due(&mut self, now_ms: u64) -> Vec<String> {
         let mut out = Vec::new();

@@ -19,6 +19,7 @@ mod kill;
 mod mower_day;
 mod plan;
 mod power_cut;
+mod power_off;
 mod report;
 mod run;
 mod sdnotify;

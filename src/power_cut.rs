@@ -1,7 +1,15 @@
 //! `--kill power@TIME`, what the report says of each power cut (sans-IO):
 //! where the mission stood when the power went (its zone and the
 //! waypoints reached), where the restarted planner took it up, and the
-//! lawn cut again around the resume.
+//! lawn cut again around the resume; and [`Catchup`], whether the brain
+//! took in what the board said before the power went.
+//!
+//! A real cut takes the board and the brain at once, while the localizer
+//! is a few milliseconds of the board's reports behind: at the robot's
+//! pace a few millimetres. At 20 times the wall clock those milliseconds
+//! are twenty times the ground, so the supervisor cuts the board first
+//! (the simulator stopped: the wheels stand), lets the brain take in the
+//! reports on their way, and kills it then.
 
 use tankerino_ipc_types::{GroundTruth, MissionStatus};
 use tankerino_report::PowerCutFigures;
@@ -84,9 +92,62 @@ impl PowerCuts {
     }
 }
 
+/// The board's clock of a report (or of the report a pose is of): its
+/// boot and its ms since.
+pub type ReportAt = (u32, u64);
+
+/// Whether the brain took in every report the board sent: the report
+/// last published by the serial gateway against the report of the last
+/// pose the localizer published.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Catchup {
+    report: Option<ReportAt>,
+    pose: Option<ReportAt>,
+}
+
+impl Catchup {
+    /// The serial gateway published a report sent at `at`.
+    pub fn report(&mut self, at: ReportAt) {
+        self.report = Some(at);
+    }
+
+    /// The localizer published a pose of the report sent at `at`.
+    pub fn pose(&mut self, at: ReportAt) {
+        self.pose = Some(at);
+    }
+
+    /// Whether the last pose is of the last report (or of one after it,
+    /// a report this side has not seen yet), or no report came at all.
+    pub fn caught_up(&self) -> bool {
+        match (self.report, self.pose) {
+            (None, _) => true,
+            (Some(_), None) => false,
+            (Some((re, rt)), Some((pe, pt))) => pe == re && pt >= rt,
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_brain_has_caught_up_once_a_pose_of_the_last_report_came() {
+        let mut c = Catchup::default();
+        assert!(c.caught_up(), "nothing said, nothing to take in");
+        c.report((7, 1_000));
+        assert!(!c.caught_up());
+        c.pose((7, 950));
+        c.report((7, 1_050));
+        assert!(!c.caught_up(), "two reports behind");
+        c.pose((7, 1_050));
+        assert!(c.caught_up());
+        // A pose of the boot before is not of the board's last report.
+        c.report((8, 10));
+        assert!(!c.caught_up());
+        c.pose((8, 10));
+        assert!(c.caught_up());
+    }
 
     fn status(zone: u32, done: u32, resumes: u32) -> MissionStatus {
         MissionStatus {

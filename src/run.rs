@@ -134,10 +134,17 @@ impl Default for SupervisorSection {
 
 /// The minute of the week now on the robot's local clock (0 is Monday
 /// 00:00): where the schedule's windows stand when the mission starts.
-fn local_minute_of_week() -> u32 {
+fn local_minute_of_week(now: &chrono::DateTime<chrono::Local>) -> u32 {
     use chrono::{Datelike, Timelike};
-    let now = chrono::Local::now();
     now.weekday().num_days_from_monday() * 1440 + now.hour() * 60 + now.minute()
+}
+
+/// The start of the minute of `now`, wall-clock ms since the UNIX epoch:
+/// the mission's epoch, so that its clock and the local minute of the week
+/// the day starts from agree.
+fn minute_start_unix_ms(now: &chrono::DateTime<chrono::Local>) -> u64 {
+    let ms = u64::try_from(now.timestamp_millis()).unwrap_or(0);
+    ms - ms % 60_000
 }
 
 /// Reads and checks the configuration file.
@@ -187,6 +194,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
     let data_dir = &robot.mission.data_dir;
     std::fs::create_dir_all(data_dir)
         .with_context(|| format!("creating {}", data_dir.display()))?;
+    let started = chrono::Local::now();
     let cfg = MissionConfig {
         instance: args.instance.clone(),
         data_dir: data_dir.clone(),
@@ -213,11 +221,14 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         safety_guard: false,
         zones: Vec::new(),
         day: robot.day.clone().map(|d| DayConfig {
-            start_minute: local_minute_of_week(),
+            start_minute: local_minute_of_week(&started),
             ..d
         }),
         fixed_link_timing: false,
         mqtt: robot.mqtt.clone(),
+        // The start of the minute `start_minute` names, so that the day's
+        // minute of the week is the local clock's.
+        epoch_unix_ms: Some(minute_start_unix_ms(&started)),
     };
     std::fs::create_dir_all(cfg.state_dir())
         .with_context(|| format!("creating {}", cfg.state_dir().display()))?;

@@ -9,10 +9,11 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, ExitCode};
-use std::time::{Duration, Instant};
+use std::time::{Duration, Instant, SystemTime};
 
 use anyhow::Context;
 use nix::sys::signal::Signal;
+use tankerino_config::clock::unix_ms;
 use tankerino_config::{MissionConfig, MqttConfig, NoiseLevel, BUILTIN_MAP, CUT_WIDTH_M};
 use tankerino_ipc_types::open::{create_node, Ports};
 use tankerino_ipc_types::wake::{wait, waitset};
@@ -33,6 +34,7 @@ use crate::history;
 use crate::kill::{KillSchedule, KillSpec, POWER};
 use crate::mower_day::{self, DayLog};
 use crate::power_cut::PowerCuts;
+use crate::power_off::PowerWatch;
 use crate::report::summary;
 use crate::supervision::{Supervision, Woken};
 use crate::UsageError;
@@ -215,7 +217,7 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
         .planner
         .clone()
         .unwrap_or_else(|| tankerino_planner::DEFAULT_PLANNER.to_string());
-    let cfg = MissionConfig {
+    let mut cfg = MissionConfig {
         instance: args.instance.clone(),
         data_dir: data_dir.clone(),
         map: map_name.clone(),
@@ -245,6 +247,7 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
             ca_file: args.mqtt_ca.clone(),
         }),
         day: mower_day::from_args(&args)?,
+        epoch_unix_ms: None,
     };
     mower_day::check_ground(&cfg)?;
     let kill = args
@@ -274,6 +277,8 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
     }
     std::fs::create_dir_all(&state_dir)
         .with_context(|| format!("creating {}", state_dir.display()))?;
+    // Mission time starts now, in every process the supervisor starts.
+    cfg.epoch_unix_ms = Some(unix_ms(SystemTime::now()));
     cfg.save()?;
     let iox = cfg.iox_config()?;
     let exe = std::env::current_exe().context("finding the tankerino binary")?;
@@ -295,6 +300,12 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
     let mut schedule = kill.map(|k| KillSchedule::new(k, args.seed));
     let mut kills_injected = 0u64;
     let mut power_cuts = PowerCuts::default();
+    // Only a mission with power cuts watches what the brain takes in.
+    let mut power_watch = schedule
+        .as_ref()
+        .is_some_and(KillSchedule::cuts_power)
+        .then(|| PowerWatch::open(&ports))
+        .transpose()?;
     // A run of the mower's day lasts its days.
     let max_sim_ms = cfg
         .day
@@ -354,6 +365,9 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
         while let Some(s) = truth_sub.receive().context("receiving ground truth")? {
             seen.truth = Some(*s);
         }
+        if let Some(w) = power_watch.as_mut() {
+            w.take()?;
+        }
         if mission_came {
             mission_sub.clear_wakeups();
             while let Some(s) = mission_sub.receive().context("receiving mission status")? {
@@ -378,14 +392,17 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
             // Kill times are wall-clock: processes die in real time, and the
             // restart intensity is counted in real time too.
             for name in s.due(wall_start.elapsed().as_millis() as u64) {
-                if name == POWER {
-                    // The board boots again where the mower stands, every
-                    // process of the brain dies at once, and this
-                    // supervisor forgets what a new one would not know.
-                    supervisor.signal("simulator", Signal::SIGUSR1);
-                    for service in services.iter().filter(|s| **s != "simulator") {
-                        supervisor.signal(service, Signal::SIGKILL);
-                    }
+                if let (true, Some(watch)) = (name == POWER, power_watch.as_mut()) {
+                    // The board's power goes, every process of the brain
+                    // dies, the board boots again where the mower stands,
+                    // and this supervisor forgets what a new one would not
+                    // know.
+                    let brain: Vec<&str> = services
+                        .iter()
+                        .copied()
+                        .filter(|s| *s != "simulator")
+                        .collect();
+                    let caught_up = watch.cut(&supervisor, &brain)?;
                     supervision.power_cut();
                     // What the dead planner said last is queued now;
                     // whatever comes after is its successor's.
@@ -393,7 +410,11 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
                         seen.mission = Some(*m);
                     }
                     power_cuts.cut(sim_ms, seen.mission.as_ref(), seen.truth.as_ref());
-                    tracing::warn!(sim_s = sim_ms / 1000, "injected a power cut");
+                    tracing::warn!(
+                        sim_s = sim_ms / 1000,
+                        brain_caught_up = caught_up,
+                        "injected a power cut"
+                    );
                     continue;
                 }
                 if supervisor.signal(&name, Signal::SIGKILL) {
@@ -469,6 +490,7 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
     drop(link_sub);
     drop(truth_sub);
     drop(mission_sub);
+    drop(power_watch);
     drop(node);
     if cfg.instance.is_some() {
         tankerino_supervisor::process::remove_instance_files(&iox);

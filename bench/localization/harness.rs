@@ -459,8 +459,7 @@ fn outputs_status(mission: &mut Mission, id: u64, outcome: u8) {
         id,
         state: CommandState::Done as u8,
         reason: outcome,
-        ticks_left: 0,
-        ticks_right: 0,
+        ..Default::default()
     });
 }
 

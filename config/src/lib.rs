@@ -4,9 +4,11 @@
 
 use std::path::{Path, PathBuf};
 
+pub mod clock;
 pub mod day;
 pub mod in_place;
 
+pub use clock::MissionClock;
 pub use day::DayConfig;
 
 use serde::{Deserialize, Serialize};
@@ -108,6 +110,12 @@ pub struct MissionConfig {
     /// it the mission mows its plan once and has no battery to mind.
     #[serde(default)]
     pub day: Option<DayConfig>,
+    /// When the mission started, wall-clock ms since the UNIX epoch: the
+    /// origin of [`MissionConfig::clock`] in every process. `None` in a
+    /// configuration written before it was kept (each process then counts
+    /// from its own start).
+    #[serde(default)]
+    pub epoch_unix_ms: Option<u64>,
 }
 
 /// The mower's ID on a broker when none is given.
@@ -178,6 +186,11 @@ impl MissionConfig {
         let path = Self::path_in(&self.data_dir);
         let text = serde_json::to_string_pretty(self).expect("configuration serialises");
         write_atomic(&path, text.as_bytes()).map_err(|source| ConfigError::Io { path, source })
+    }
+
+    /// The mission's clock, the same in every process (see [`clock`]).
+    pub fn clock(&self) -> MissionClock {
+        MissionClock::new(self.epoch_unix_ms, self.speed)
     }
 
     /// The iceoryx2 configuration of this mission.
@@ -428,6 +441,7 @@ mod tests {
             fixed_link_timing: false,
             mqtt: None,
             day: None,
+            epoch_unix_ms: Some(1_765_000_000_000),
         };
         c.save().unwrap();
         assert_eq!(MissionConfig::load(&dir).unwrap(), c);

@@ -238,6 +238,13 @@ pub struct CommandStatus {
     pub ticks_left: i32,
     /// Right encoder ticks travelled by this command.
     pub ticks_right: i32,
+    /// The boot ([`SensorReport::epoch`]) of the last sensor report the
+    /// gateway published before this status.
+    pub report_epoch: u32,
+    /// The board's clock ([`SensorReport::device_time_ms`]) in that
+    /// report, 0 when none came before: the reports after it show the
+    /// robot where the command left it, whatever the lag of the poses.
+    pub report_time_ms: u64,
 }
 
 /// How a command the robot ran came to its end: the

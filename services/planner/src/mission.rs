@@ -123,6 +123,24 @@ const MAX_MOVES_CLOSE: u32 = 6;
 /// Fresh poses to wait for after a command ends before the next move.
 const SETTLE_POSES: u32 = 2;
 
+/// When the board sent the report a pose is of: its boot and its clock
+/// ([`tankerino_ipc_types::SensorReport`]'s `epoch` and `device_time_ms`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ReportTime {
+    /// The board's boot.
+    pub epoch: u32,
+    /// The board's clock, ms since that boot.
+    pub device_time_ms: u64,
+}
+
+impl ReportTime {
+    /// Whether a report at `self` came after one at `earlier`: later on
+    /// the same boot, or of another boot (a reset ends every motion).
+    fn after(self, earlier: ReportTime) -> bool {
+        self.epoch != earlier.epoch || self.device_time_ms > earlier.device_time_ms
+    }
+}
+
 /// One rung of the manual drive's ladder ([`MANUAL_STEPS`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct ManualStep {
@@ -347,6 +365,14 @@ pub struct Mission {
     pose: Option<Pose>,
     pose_count: u32,
     settle_until: u32,
+    /// The report of the last pose, when the shell says.
+    report_time: Option<ReportTime>,
+    /// The next move waits for a pose of a report after this one: the
+    /// last before the status that ended the command (the poses come
+    /// through the localizer, the status straight from the gateway, and a
+    /// pose of a report sent while the robot still moved would put it
+    /// short of where it stopped).
+    settle_after: Option<ReportTime>,
     outstanding: Option<Outstanding>,
     requested: u32,
     last_request: Option<CommandRequest>,
@@ -430,6 +456,8 @@ impl Mission {
             pose: None,
             pose_count: 0,
             settle_until: 0,
+            report_time: None,
+            settle_after: None,
             outstanding: None,
             requested: 0,
             last_request: None,
@@ -611,6 +639,23 @@ impl Mission {
         self.covariance = covariance;
     }
 
+    /// The report the next pose given to [`Mission::set_pose`] is of.
+    pub fn set_report_time(&mut self, at: ReportTime) {
+        self.report_time = Some(at);
+    }
+
+    /// Whether the poses since the last command ended are fresh enough to
+    /// move on from: [`SETTLE_POSES`] of them, and the latest of a report
+    /// sent after the command's end.
+    fn settled(&self) -> bool {
+        let counted = self.pose_count.wrapping_sub(self.settle_until) <= u32::MAX / 2;
+        let fresh = match (self.settle_after, self.report_time) {
+            (Some(end), Some(at)) => at.after(end),
+            _ => true,
+        };
+        counted && fresh
+    }
+
     /// A new pose estimate.
     pub fn set_pose(&mut self, x: f64, y: f64, theta: f64) {
         self.pose = Some(Pose::new(x, y, theta));
@@ -788,6 +833,11 @@ impl Mission {
                 if !blade {
                     // The blade moves nothing: no fresh pose is needed.
                     self.settle_until = self.pose_count.wrapping_add(SETTLE_POSES);
+                    self.settle_after =
+                        (s.report_epoch != 0 || s.report_time_ms != 0).then_some(ReportTime {
+                            epoch: s.report_epoch,
+                            device_time_ms: s.report_time_ms,
+                        });
                 }
             } else {
                 o.accepted = true;
@@ -846,7 +896,7 @@ impl Mission {
         }
         let errands = matches!(self.phase, Phase::Driving | Phase::Completed);
         if let Some(errand) = self.errand.filter(|_| errands) {
-            if self.pose_count.wrapping_sub(self.settle_until) > u32::MAX / 2 {
+            if !self.settled() {
                 return out; // still waiting for fresh poses
             }
             let (Some(pose), Some(_)) = (self.pose, self.grid.as_ref()) else {
@@ -875,7 +925,7 @@ impl Mission {
                 }
             }
             Phase::Driving => {
-                if self.pose_count.wrapping_sub(self.settle_until) > u32::MAX / 2 {
+                if !self.settled() {
                     return out; // still waiting for fresh poses
                 }
                 // No driving blind: after a restart, wait for the map.
@@ -1229,6 +1279,78 @@ mod tests {
             }),
             _ => pose,
         }
+    }
+
+    /// The poses lag behind the statuses (they come through the
+    /// localizer): after a move ends, poses of the reports sent while it
+    /// ran, however many, do not start the next move; the first of a
+    /// report after its end does, from where the robot stopped.
+    #[test]
+    fn the_next_move_starts_from_a_pose_of_a_report_after_the_last_ended() {
+        let map = GridMap::new(20, 12, 0.1, (0.0, 0.0), Cell::Free);
+        let mut m = Mission::new(planner_by_name("grid").unwrap(), 0.25);
+        let mut ids = Counter(0);
+        m.set_map(map);
+        let at = |ms: u64| ReportTime {
+            epoch: 7,
+            device_time_ms: ms,
+        };
+        let start = Pose::new(0.15, 0.15, 0.0);
+        m.set_report_time(at(100));
+        m.set_pose(start.x, start.y, start.theta);
+        m.operator(OperatorAction::AutopilotOn, 0, &mut ids);
+        let mut t = 0;
+        let first = loop {
+            t += 100;
+            assert!(t < 100_000, "no first move");
+            let polled = m_poll(&mut m, t, &mut ids);
+            let outs = run_plans(&mut m, polled);
+            if let Some(r) = outs.iter().find_map(|o| match o {
+                Output::Request {
+                    request,
+                    first: true,
+                } if request.kind != CommandKind::Blade as u8 => Some(*request),
+                Output::Request { request, .. } => {
+                    m.status(&done(request.id));
+                    None
+                }
+                _ => None,
+            }) {
+                break r;
+            }
+        };
+        let end = ideal_after(start, first);
+        // The move ended after the report of 2 s: the board's reports to
+        // 2 s show the robot on its way.
+        m.status(&CommandStatus {
+            report_epoch: 7,
+            report_time_ms: 2_000,
+            ..done(first.id)
+        });
+        let halfway = Pose::new((start.x + end.x) / 2.0, (start.y + end.y) / 2.0, end.theta);
+        for ms in [1_900, 1_950, 2_000] {
+            m.set_report_time(at(ms));
+            m.set_pose(halfway.x, halfway.y, halfway.theta);
+            t += 100;
+            let moved = m_poll(&mut m, t, &mut ids)
+                .iter()
+                .any(|o| matches!(o, Output::Request { .. }));
+            assert!(!moved, "a move from a pose of {ms} ms, before the end");
+        }
+        m.set_report_time(at(2_050));
+        m.set_pose(end.x, end.y, end.theta);
+        t += 100;
+        let next = m_poll(&mut m, t, &mut ids);
+        assert!(
+            next.iter().any(|o| matches!(o, Output::Request { .. })),
+            "the pose after the end starts the next move: {next:?}"
+        );
+        // A report of a new boot is after any of the old one.
+        assert!(ReportTime {
+            epoch: 8,
+            device_time_ms: 10
+        }
+        .after(at(2_000)));
     }
 
     /// Drives the executor with an ideal robot that does exactly what it is told.

@@ -5,12 +5,12 @@
 use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
 use tankerino_config::day::{read_saved_schedule, schedule_in_force, SCHEDULE_FILE};
-use tankerino_config::{write_atomic, MissionConfig};
+use tankerino_config::{write_atomic, MissionClock, MissionConfig};
 use tankerino_coverage::mission_planner_by_name;
 use tankerino_coverage::zoned::drive_map;
 use tankerino_ipc_types::channel::{Receiver, Sender, SliceReceiver, SliceSender};
@@ -26,7 +26,7 @@ use tankerino_map::tiles::{GridAssembler, MapGeometry, TileRect};
 use tankerino_map::GridMap;
 
 use crate::day::{Day, DayCounts, DayPolicy, Order};
-use crate::mission::{IdSource, Mission, Output, Phase, Plan, PlanResult};
+use crate::mission::{IdSource, Mission, Output, Phase, Plan, PlanResult, ReportTime};
 
 /// The mission status is published when it changes, and again this often
 /// (wall time).
@@ -464,10 +464,9 @@ struct Planner {
     mission_pub: Sender<MissionStatus>,
     path_pub: SliceSender<PathPoint, PathHeader>,
     beats: Heartbeats,
-    /// Mission time runs this many times the wall clock.
-    speed: f64,
-    /// Where mission time starts, wall clock.
-    start: Instant,
+    /// The mission's clock: the simulator's time, and the same across a
+    /// restart of the planner (the day's windows stay where they are).
+    clock: MissionClock,
     assembler: MapAssembler,
     autopilot_path: PathBuf,
     /// Whether the autopilot is still to be switched on.
@@ -510,8 +509,7 @@ impl Planner {
         let mission_pub = ports.mission_status()?.sender()?;
         let path_pub = ports.plan_path()?.sender(MAX_PATH_POINTS)?;
         let beats = Heartbeats::open(ports, "planner")?;
-        let speed = cfg.speed.max(0.01);
-        let start = Instant::now();
+        let clock = cfg.clock();
         let assembler = MapAssembler::new();
         // The autopilot's state survives a restart of the planner: a planner
         // that dies while mowing goes on mowing when it is back.
@@ -538,8 +536,7 @@ impl Planner {
             mission_pub,
             path_pub,
             beats,
-            speed,
-            start,
+            clock,
             assembler,
             autopilot_path,
             autostart,
@@ -561,15 +558,15 @@ impl Planner {
 
     /// Mission time now, milliseconds.
     fn clock(&self) -> u64 {
-        (self.start.elapsed().as_secs_f64() * 1000.0 * self.speed) as u64
+        self.clock.now_ms()
     }
 
     /// How long the loop may sleep: until the mission's next timer, in
     /// wall time (mission time runs `speed` times the wall clock).
     fn timeout(&self) -> Option<Duration> {
-        self.mission.poll_timeout().map(|t| {
-            Duration::from_secs_f64(t.saturating_sub(self.clock()) as f64 / 1000.0 / self.speed)
-        })
+        self.mission
+            .poll_timeout()
+            .map(|t| self.clock.wall_until(t))
     }
 
     /// Publishes again the requests made before the restart.
@@ -611,6 +608,10 @@ impl Planner {
             }
         }
         while let Some(p) = inputs.poses.receive().context("receiving poses")? {
+            self.mission.set_report_time(ReportTime {
+                epoch: p.epoch,
+                device_time_ms: p.device_time_ms,
+            });
             self.mission.set_pose(p.x, p.y, p.theta);
             self.mission.set_covariance(p.covariance);
             self.mission

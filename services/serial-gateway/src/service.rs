@@ -109,6 +109,7 @@ fn status_of(id: u64, r: Resolution) -> CommandStatus {
         reason,
         ticks_left,
         ticks_right,
+        ..Default::default()
     }
 }
 
@@ -283,6 +284,9 @@ struct Gateway {
     tx: [u8; MAX_FRAME],
     /// The link counters as last published, and when (mission time).
     stats_sent: Option<(u64, LinkStats)>,
+    /// The epoch and board time of the last sensor report published,
+    /// stamped on the commands' statuses.
+    last_report: (u32, u64),
     /// When they are next due, as the end of the last round found them.
     stats_due: u64,
 }
@@ -325,6 +329,7 @@ impl Gateway {
             tx: [0u8; MAX_FRAME],
             stats_sent: None,
             stats_due: 0,
+            last_report: (0, 0),
         })
     }
 
@@ -423,9 +428,15 @@ impl Gateway {
                     } else if resolution != Resolution::Accepted {
                         tracing::warn!(?resolution, "command not done");
                     }
-                    self.out.status.send_copy(status_of(id, resolution))?;
+                    let (report_epoch, report_time_ms) = self.last_report;
+                    self.out.status.send_copy(CommandStatus {
+                        report_epoch,
+                        report_time_ms,
+                        ..status_of(id, resolution)
+                    })?;
                 }
                 HostEvent::Report { epoch, report } => {
+                    self.last_report = (epoch, report.time_ms);
                     self.out.reports.send_copy(SensorReport {
                         epoch,
                         seq: report.seq,

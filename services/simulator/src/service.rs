@@ -8,11 +8,11 @@ use std::iter::Peekable;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use anyhow::Context;
 use tankerino_config::day::{read_saved_schedule, SCHEDULE_FILE};
-use tankerino_config::{MissionConfig, BODY_RADIUS_M};
+use tankerino_config::{MissionClock, MissionConfig, BODY_RADIUS_M};
 use tankerino_firmware::device::{Device, DeviceConfig, DeviceStats};
 use tankerino_firmware::link::MAX_FRAME;
 use tankerino_ipc_types::channel::{Receiver, Sender};
@@ -84,8 +84,8 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
     let node = create_node("simulator", &iox)?;
     let ports = Ports::new(&node);
     let (mut sim, poses) = Simulator::open(cfg, robot, &ports)?;
-    // Simulated time advances one control period at a time, paced at
-    // `speed` times the wall clock; between periods the loop sleeps, and
+    // Simulated time advances one control period at a time, paced by the
+    // mission's clock (`speed` times the wall clock); between periods the loop sleeps, and
     // wakes for poses (the localization error against the truth) and for
     // its heartbeat, which is in wall time whatever the speed.
     let waits = waitset()?;
@@ -412,10 +412,10 @@ struct Simulator<'w> {
     exec_log: File,
     /// [`TRUTH_PATH_FILE`].
     truth_path: BufWriter<File>,
-    /// Simulated time runs this many times the wall clock.
-    speed: f64,
-    /// When simulated time started, wall clock.
-    wall_start: Instant,
+    /// The mission's clock, which simulated time keeps to: the other
+    /// processes read the mission time from it (a simulator that starts
+    /// late makes up the time first).
+    clock: MissionClock,
     /// Simulated time, ms.
     sim_ms: u64,
     rx: [u8; 4096],
@@ -459,8 +459,7 @@ impl<'w> Simulator<'w> {
             beats,
             exec_log,
             truth_path,
-            speed: cfg.speed.max(0.01),
-            wall_start: Instant::now(),
+            clock: cfg.clock(),
             sim_ms: 0,
             rx: [0u8; 4096],
             tx: [0u8; MAX_FRAME],
@@ -477,10 +476,8 @@ impl<'w> Simulator<'w> {
     /// wake-ups meanwhile. `false` when SIGTERM or SIGINT came.
     fn next_period(&mut self, wakeups: &Wakeups, poses: &Receiver<Pose>) -> anyhow::Result<bool> {
         self.sim_ms += CONTROL_PERIOD_MS;
-        let due =
-            self.wall_start + Duration::from_secs_f64(self.sim_ms as f64 / 1000.0 / self.speed);
         loop {
-            let left = due.saturating_duration_since(Instant::now());
+            let left = self.clock.wall_until(self.sim_ms);
             let Some(fired) = wakeups.wait(left)? else {
                 return Ok(false);
             };
@@ -490,7 +487,7 @@ impl<'w> Simulator<'w> {
             if fired.poses {
                 poses.clear_wakeups();
             }
-            if left.is_zero() || Instant::now() >= due {
+            if left.is_zero() || self.clock.wall_until(self.sim_ms).is_zero() {
                 return Ok(true);
             }
         }
