@@ -1,7 +1,8 @@
 //! What every estimator takes and gives, and the choice between them by
 //! name.
 //!
-//! - `odometry`: the thesis' dead reckoning ([`crate::odometry`]).
+//! - `odometry`: the thesis' dead reckoning ([`crate::odometry`]), its
+//!   heading taken up from the magnetometer after a board reset.
 //! - `mcl`: Monte Carlo localization ([`crate::mcl`]), fusing the encoders,
 //!   the range sensors against the map and the magnetometer; the default.
 
@@ -65,7 +66,7 @@ pub struct UnknownLocalizer(pub String);
 #[derive(Clone, Debug)]
 pub enum Localizer {
     /// Dead reckoning.
-    Odometry(Odometry),
+    Odometry(Box<Odometry>),
     /// Monte Carlo localization.
     Mcl(Box<Mcl>),
 }
@@ -80,10 +81,10 @@ impl Localizer {
         seed: u64,
     ) -> Result<Self, LocalizerError> {
         match name {
-            "odometry" => Ok(Self::Odometry(Odometry::new(
+            "odometry" => Ok(Self::Odometry(Box::new(Odometry::new(
                 OdometryParams::default(),
                 initial,
-            ))),
+            )))),
             "mcl" => {
                 let field = field().ok_or(LocalizerError::NoField)?;
                 Ok(Self::Mcl(Box::new(Mcl::new(
@@ -118,7 +119,10 @@ impl Localizer {
     /// Applies one report and returns the new estimate.
     pub fn update(&mut self, m: &Measurement) -> Estimate {
         match self {
-            Self::Odometry(o) => *o.update(m.epoch, m.ticks_left, m.ticks_right, m.device_time_ms),
+            Self::Odometry(o) => {
+                o.update(m.epoch, m.ticks_left, m.ticks_right, m.device_time_ms);
+                *o.compass_reading(m.heading_mdeg)
+            }
             Self::Mcl(f) => *f.update(m),
         }
     }
@@ -127,7 +131,10 @@ impl Localizer {
     /// for odometry the same as [`Localizer::update`].
     pub fn update_motion(&mut self, m: &Measurement) -> Estimate {
         match self {
-            Self::Odometry(o) => *o.update(m.epoch, m.ticks_left, m.ticks_right, m.device_time_ms),
+            Self::Odometry(o) => {
+                o.update(m.epoch, m.ticks_left, m.ticks_right, m.device_time_ms);
+                *o.compass_reading(m.heading_mdeg)
+            }
             Self::Mcl(f) => *f.update_motion(m),
         }
     }

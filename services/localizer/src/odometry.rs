@@ -10,11 +10,34 @@
 //!
 //! The covariance grows with the distance and the turning, an error model
 //! in the spirit of Thrun et al., Probabilistic Robotics, 5.4.
+//!
+//! A board that resets (or loses its power) counts from zero again, and
+//! the wheels' travel since its last report is lost: in a turn, up to a
+//! report period of turning, some degrees, which dead reckoning would
+//! carry along every lane after. So the magnetometer is calibrated against
+//! the dead-reckoned heading while the robot drives ([`CompassCalibration`]),
+//! and after a reset the heading is taken up again from its readings: the
+//! lost turn is a variance of its own, narrowed by each reading as a
+//! one-dimensional Kalman update until it is spent. Otherwise the
+//! magnetometer changes nothing: the estimate is the encoders'.
 
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 use tankerino_model::angle::wrap;
 use tankerino_model::robot::{TICKS_PER_M, WHEEL_BASE_M};
+
+use crate::compass::CompassCalibration;
+
+/// Deviation of the heading turned in a report period and lost with a
+/// reset, radians (a report period at the fastest turn is about 0.05).
+const LOST_TURN_SIGMA: f64 = 0.05;
+/// Deviation of a magnetometer reading where its calibration holds, and
+/// where it does not yet, radians.
+const COMPASS_SIGMA: (f64, f64) = (0.04, 0.09);
+/// The heading's fix ends once its variance is under this, rad^2.
+const FIX_DONE_VAR: f64 = 1e-6;
+/// A reading this far off the calibrated heading teaches nothing, radians.
+const LEARN_GATE: f64 = 0.15;
 
 /// Parameters of the odometry model.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -96,12 +119,72 @@ impl Estimate {
 pub struct Odometry {
     params: OdometryParams,
     est: Estimate,
+    compass: CompassCalibration,
+    /// The variance of the heading lost with the last reset and not yet
+    /// taken up from the magnetometer, rad^2; 0 when none is.
+    fix_var: f64,
+    /// Whether the last report moved the wheels.
+    moved: bool,
 }
 
 impl Odometry {
     /// Starts from `est`.
     pub fn new(params: OdometryParams, est: Estimate) -> Self {
-        Self { params, est }
+        Self {
+            params,
+            est,
+            compass: CompassCalibration::default(),
+            fix_var: 0.0,
+            moved: false,
+        }
+    }
+
+    /// The magnetometer's calibration against the dead-reckoned heading.
+    pub fn compass(&self) -> &CompassCalibration {
+        &self.compass
+    }
+
+    /// Replaces the calibration (a saved one); an invalid one is ignored.
+    pub fn set_compass(&mut self, c: CompassCalibration) {
+        if c.is_valid() {
+            self.compass = c;
+        }
+    }
+
+    /// Whether the heading lost with a reset is still being taken up.
+    pub fn fixing_heading(&self) -> bool {
+        self.fix_var > 0.0
+    }
+
+    /// A magnetometer reading of the report last given to
+    /// [`Odometry::update`], millidegrees CCW from east: after a reset it
+    /// narrows the heading lost; while the wheels move it calibrates.
+    pub fn compass_reading(&mut self, heading_mdeg: i32) -> &Estimate {
+        let z = (f64::from(heading_mdeg) / 1000.0).to_radians();
+        let (offset, calibrated) = self.compass.offset_at(self.est.theta);
+        let innovation = wrap(z - offset - self.est.theta);
+        if self.fix_var > 0.0 {
+            let sigma = if calibrated {
+                COMPASS_SIGMA.0
+            } else {
+                COMPASS_SIGMA.1
+            };
+            let s = self.fix_var + sigma * sigma;
+            // A spike of the magnetometer is no heading.
+            if innovation.abs() <= 3.0 * s.sqrt() {
+                let k = self.fix_var / s;
+                self.est.theta = wrap(self.est.theta + k * innovation);
+                let spent = k * self.fix_var;
+                self.fix_var -= spent;
+                self.est.covariance[8] = (self.est.covariance[8] - spent).max(0.0);
+            }
+            if self.fix_var < FIX_DONE_VAR {
+                self.fix_var = 0.0;
+            }
+        } else if self.moved && innovation.abs() < LEARN_GATE {
+            self.compass.learn(self.est.theta, z);
+        }
+        &self.est
     }
 
     /// The current estimate.
@@ -119,12 +202,20 @@ impl Odometry {
         device_time_ms: u64,
     ) -> &Estimate {
         if epoch != self.est.epoch {
+            if self.est.epoch != 0 {
+                // A reset: the turn since the old boot's last report is lost.
+                let lost = LOST_TURN_SIGMA * LOST_TURN_SIGMA;
+                self.fix_var += lost;
+                self.est.covariance[8] += lost;
+            }
+            self.moved = false;
             self.est.epoch = epoch;
             self.est.ticks_left = ticks_left;
             self.est.ticks_right = ticks_right;
             self.est.device_time_ms = device_time_ms;
             return &self.est;
         }
+        self.moved = ticks_left != self.est.ticks_left || ticks_right != self.est.ticks_right;
         let dl = (ticks_left - self.est.ticks_left) as f64 / self.params.ticks_per_m;
         let dr = (ticks_right - self.est.ticks_right) as f64 / self.params.ticks_per_m;
         self.est.ticks_left = ticks_left;
@@ -218,6 +309,49 @@ mod tests {
             (e.x - 1.15).abs() < 0.01 && (e.y - 1.85).abs() < 0.01,
             "{e:?}"
         );
+    }
+
+    /// Calibrated on a drive, a board reset mid-turn loses some turning;
+    /// the magnetometer's readings at rest take the heading up again,
+    /// through its bias, and a spike among them changes nothing.
+    #[test]
+    fn after_a_reset_the_heading_is_taken_up_from_the_magnetometer() {
+        let bias = 0.05;
+        let mdeg = |theta: f64| ((theta + bias).to_degrees() * 1000.0).round() as i32;
+        let mut o = odo();
+        // Straight east: the calibration learns the bias at heading 0.
+        for k in 1..=40 {
+            o.update(7, 2_000 * k, 2_000 * k, 50 * k as u64);
+            o.compass_reading(mdeg(0.0));
+        }
+        assert!(!o.fixing_heading());
+        let before = o.estimate().theta;
+        // At rest the readings change nothing.
+        o.update(7, 80_000, 80_000, 2_050);
+        o.compass_reading(mdeg(0.3));
+        assert_eq!(o.estimate().theta, before);
+        // The board resets after turning 0.04 rad that no report told.
+        let truth = 0.04;
+        o.update(9, 0, 0, 0);
+        assert!(o.fixing_heading());
+        o.compass_reading(mdeg(truth) + 40_000); // a 40 degree spike
+        assert_eq!(o.estimate().theta, before);
+        for k in 1..=20 {
+            o.update(9, 0, 0, 500 * k);
+            o.compass_reading(mdeg(truth));
+        }
+        let e = o.estimate();
+        assert!((e.theta - truth).abs() < 0.004, "{e:?}");
+        assert!(o.fixing_heading(), "still narrowing");
+        // Once spent, the readings leave the heading to the encoders.
+        for k in 21..=2_000 {
+            o.update(9, 0, 0, 500 * k);
+            o.compass_reading(mdeg(truth));
+        }
+        assert!(!o.fixing_heading());
+        let spent = o.estimate().theta;
+        o.compass_reading(mdeg(truth + 0.02));
+        assert_eq!(o.estimate().theta, spent);
     }
 
     #[test]

@@ -209,8 +209,11 @@ pub fn estimator(cfg: &MissionConfig, saved: &Saved) -> anyhow::Result<Localizer
         }
         Err(e) => return Err(e.into()),
     };
-    if let (Localizer::Mcl(f), Some(c)) = (&mut loc, saved.compass.clone()) {
-        f.set_compass(c);
+    if let Some(c) = saved.compass.clone() {
+        match &mut loc {
+            Localizer::Mcl(f) => f.set_compass(c),
+            Localizer::Odometry(o) => o.set_compass(c),
+        }
     }
     Ok(loc)
 }
@@ -234,7 +237,7 @@ fn saved_of(loc: &Localizer) -> Saved {
         estimate: *loc.estimate(),
         compass: match loc {
             Localizer::Mcl(f) => Some(f.compass().clone()),
-            Localizer::Odometry(_) => None,
+            Localizer::Odometry(o) => Some(o.compass().clone()),
         },
     }
 }
@@ -526,6 +529,7 @@ mod tests {
             fixed_link_timing: false,
             mqtt: None,
             day: None,
+            epoch_unix_ms: None,
         };
         std::fs::create_dir_all(cfg.state_dir()).unwrap();
         let compass = CompassCalibration::default();
