@@ -11,7 +11,7 @@ use std::process::{Child, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
-use common::{ideal_on, two_lawns, Scratch};
+use common::{ideal_on, one_long_mission_at_a_time, two_lawns, Scratch};
 use serde_json::Value;
 
 /// A mission running in the background, and the web API it serves.
@@ -175,6 +175,7 @@ impl Drop for Live {
 /// is of what the day does, not of how fast.
 #[test]
 fn a_day_charges_resumes_waits_out_rain_and_stops_for_a_lift() {
+    let _alone = one_long_mission_at_a_time();
     let s = Scratch::new("day");
     let garden = two_lawns();
     let live = Live::start(
@@ -258,6 +259,7 @@ fn a_day_charges_resumes_waits_out_rain_and_stops_for_a_lift() {
 /// turned outside a window.
 #[test]
 fn two_days_mow_only_inside_their_windows() {
+    let _alone = one_long_mission_at_a_time();
     let s = Scratch::new("days");
     let garden = two_lawns();
     let out = s.sim(&ideal_on(
@@ -304,6 +306,7 @@ fn two_days_mow_only_inside_their_windows() {
 /// twice, and the lawns finished.
 #[test]
 fn after_a_power_cut_the_mower_goes_on_where_it_stopped() {
+    let _alone = one_long_mission_at_a_time();
     let s = Scratch::new("power");
     let garden = two_lawns();
     let out = s.sim(&ideal_on(
@@ -367,6 +370,7 @@ fn after_a_power_cut_the_mower_goes_on_where_it_stopped() {
 /// ones.
 #[test]
 fn the_owner_s_new_windows_are_saved_and_followed() {
+    let _alone = one_long_mission_at_a_time();
     let s = Scratch::new("sched");
     let garden = two_lawns();
     let live = Live::start(

@@ -41,6 +41,17 @@ pub fn ideal_on<'a>(garden: &'a str, extra: &[&'a str]) -> Vec<&'a str> {
     args
 }
 
+/// Held while a long mission of the mower's day runs, so that such missions
+/// of one test binary run one after another: each runs at 20 times the wall
+/// clock and needs the CPU it would have alone (a simulator starved of it
+/// falls behind the brain's timers, which a test must not depend on).
+pub fn one_long_mission_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    static LONG: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    // A test that failed while holding it leaves nothing to repair.
+    LONG.lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
 pub fn shared() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared")
 }
