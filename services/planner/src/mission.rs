@@ -134,6 +134,15 @@ pub struct ReportTime {
 }
 
 impl ReportTime {
+    /// The report a command's status names as the last before it; `None`
+    /// when none came before it (or the status does not say).
+    fn of_status(s: &CommandStatus) -> Option<Self> {
+        (s.report_epoch != 0 || s.report_time_ms != 0).then_some(Self {
+            epoch: s.report_epoch,
+            device_time_ms: s.report_time_ms,
+        })
+    }
+
     /// Whether a report at `self` came after one at `earlier`: later on
     /// the same boot, or of another boot (a reset ends every motion).
     fn after(self, earlier: ReportTime) -> bool {
@@ -358,6 +367,9 @@ pub struct Mission {
     /// The pose count from which reports say what the blade does after
     /// the last blade command.
     blade_settle: u32,
+    /// The blade's flag is believed from reports after this one: the last
+    /// before the status of the last blade command.
+    blade_after: Option<ReportTime>,
     next: usize,
     leg: Vec<(f64, f64)>,
     /// Where the line to `leg[0]` starts: the point last reached.
@@ -450,6 +462,7 @@ impl Mission {
             zone: Vec::new(),
             blade_on: None,
             blade_settle: 0,
+            blade_after: None,
             next: 0,
             leg: Vec::new(),
             line_from: None,
@@ -649,11 +662,16 @@ impl Mission {
     /// sent after the command's end.
     fn settled(&self) -> bool {
         let counted = self.pose_count.wrapping_sub(self.settle_until) <= u32::MAX / 2;
-        let fresh = match (self.settle_after, self.report_time) {
+        counted && self.fresh_since(self.settle_after)
+    }
+
+    /// Whether the last pose is of a report after `end` (or either is
+    /// not known).
+    fn fresh_since(&self, end: Option<ReportTime>) -> bool {
+        match (end, self.report_time) {
             (Some(end), Some(at)) => at.after(end),
             _ => true,
-        };
-        counted && fresh
+        }
     }
 
     /// A new pose estimate.
@@ -670,7 +688,8 @@ impl Mission {
         let blade_pending = self
             .outstanding
             .is_some_and(|o| o.request.kind == CommandKind::Blade as u8);
-        let settled = self.pose_count.wrapping_sub(self.blade_settle) <= u32::MAX / 2;
+        let settled = self.pose_count.wrapping_sub(self.blade_settle) <= u32::MAX / 2
+            && self.fresh_since(self.blade_after);
         if !blade_pending && settled {
             self.blade_on = Some(on);
         }
@@ -819,6 +838,7 @@ impl Mission {
                     self.blade_on = Some(o.request.value == 1);
                     // The next poses may be of reports sent before it ran.
                     self.blade_settle = self.pose_count.wrapping_add(SETTLE_POSES + 1);
+                    self.blade_after = ReportTime::of_status(s);
                 }
                 if state == CommandState::Done
                     && outcome == Some(CommandOutcome::Obstructed)
@@ -833,11 +853,7 @@ impl Mission {
                 if !blade {
                     // The blade moves nothing: no fresh pose is needed.
                     self.settle_until = self.pose_count.wrapping_add(SETTLE_POSES);
-                    self.settle_after =
-                        (s.report_epoch != 0 || s.report_time_ms != 0).then_some(ReportTime {
-                            epoch: s.report_epoch,
-                            device_time_ms: s.report_time_ms,
-                        });
+                    self.settle_after = ReportTime::of_status(s);
                 }
             } else {
                 o.accepted = true;
@@ -1486,6 +1502,45 @@ mod tests {
         let mut order = zones.to_vec();
         order.dedup();
         assert_eq!(order, [0, 1, 2], "{zones:?}");
+    }
+
+    /// However far the poses lag, the blade's flag in a report sent
+    /// before the blade's command ended is not believed; in the first
+    /// report after it, it is.
+    #[test]
+    fn the_blade_is_believed_from_the_reports_after_its_command() {
+        let (mut m, mut ids, mut pose) = on_two_lawns();
+        let mut t = 0;
+        let at = |ms: u64| ReportTime {
+            epoch: 3,
+            device_time_ms: ms,
+        };
+        let on = loop {
+            let r = next_request_any(&mut m, &mut t, &mut ids);
+            if r.kind == CommandKind::Blade as u8 && r.value == 1 {
+                break r;
+            }
+            pose = ideal_after(pose, r);
+            m.status(&done(r.id));
+            for _ in 0..SETTLE_POSES {
+                m.set_pose(pose.x, pose.y, pose.theta);
+            }
+        };
+        m.status(&CommandStatus {
+            report_epoch: 3,
+            report_time_ms: 5_000,
+            ..done(on.id)
+        });
+        for ms in [4_900, 4_950, 5_000, 5_000] {
+            m.set_report_time(at(ms));
+            m.set_pose(pose.x, pose.y, pose.theta);
+            m.blade_reported(false);
+            assert_eq!(m.blade_on(), Some(true), "believed a report of {ms} ms");
+        }
+        m.set_report_time(at(5_050));
+        m.set_pose(pose.x, pose.y, pose.theta);
+        m.blade_reported(false);
+        assert_eq!(m.blade_on(), Some(false));
     }
 
     /// A report that says the blade stopped (a dead-man trip) while the
