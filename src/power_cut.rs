@@ -11,7 +11,7 @@
 //! (the simulator stopped: the wheels stand), lets the brain take in the
 //! reports on their way, and kills it then.
 
-use tankerino_ipc_types::{GroundTruth, MissionStatus};
+use tankerino_ipc_types::{GroundTruth, MissionStatus, ReportTime};
 use tankerino_report::PowerCutFigures;
 
 /// One power cut as the supervisor saw it.
@@ -92,27 +92,23 @@ impl PowerCuts {
     }
 }
 
-/// The board's clock of a report (or of the report a pose is of): its
-/// boot and its ms since.
-pub type ReportAt = (u32, u64);
-
 /// Whether the brain took in every report the board sent: the report
 /// last published by the serial gateway against the report of the last
 /// pose the localizer published.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct Catchup {
-    report: Option<ReportAt>,
-    pose: Option<ReportAt>,
+    report: Option<ReportTime>,
+    pose: Option<ReportTime>,
 }
 
 impl Catchup {
     /// The serial gateway published a report sent at `at`.
-    pub fn report(&mut self, at: ReportAt) {
+    pub fn report(&mut self, at: ReportTime) {
         self.report = Some(at);
     }
 
     /// The localizer published a pose of the report sent at `at`.
-    pub fn pose(&mut self, at: ReportAt) {
+    pub fn pose(&mut self, at: ReportTime) {
         self.pose = Some(at);
     }
 
@@ -122,7 +118,7 @@ impl Catchup {
         match (self.report, self.pose) {
             (None, _) => true,
             (Some(_), None) => false,
-            (Some((re, rt)), Some((pe, pt))) => pe == re && pt >= rt,
+            (Some(report), Some(pose)) => !report.after(pose),
         }
     }
 }
@@ -133,19 +129,23 @@ mod tests {
 
     #[test]
     fn the_brain_has_caught_up_once_a_pose_of_the_last_report_came() {
+        let at = |epoch, device_time_ms| ReportTime {
+            epoch,
+            device_time_ms,
+        };
         let mut c = Catchup::default();
         assert!(c.caught_up(), "nothing said, nothing to take in");
-        c.report((7, 1_000));
+        c.report(at(7, 1_000));
         assert!(!c.caught_up());
-        c.pose((7, 950));
-        c.report((7, 1_050));
+        c.pose(at(7, 950));
+        c.report(at(7, 1_050));
         assert!(!c.caught_up(), "two reports behind");
-        c.pose((7, 1_050));
+        c.pose(at(7, 1_050));
         assert!(c.caught_up());
         // A pose of the boot before is not of the board's last report.
-        c.report((8, 10));
+        c.report(at(8, 10));
         assert!(!c.caught_up());
-        c.pose((8, 10));
+        c.pose(at(8, 10));
         assert!(c.caught_up());
     }
 

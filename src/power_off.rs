@@ -11,7 +11,7 @@ use nix::sys::signal::Signal;
 use tankerino_ipc_types::channel::Receiver;
 use tankerino_ipc_types::open::Ports;
 use tankerino_ipc_types::wake::{wait, waitset};
-use tankerino_ipc_types::{Pose, SensorReport};
+use tankerino_ipc_types::{Pose, ReportTime, SensorReport};
 use tankerino_supervisor::Supervisor;
 
 use crate::power_cut::Catchup;
@@ -102,12 +102,12 @@ fn take(
     let mut came = false;
     reports.clear_wakeups();
     while let Some(r) = reports.receive().context("receiving sensor reports")? {
-        catchup.report((r.epoch, r.device_time_ms));
+        catchup.report(ReportTime::of_report(&r));
         came = true;
     }
     poses.clear_wakeups();
     while let Some(p) = poses.receive().context("receiving poses")? {
-        catchup.pose((p.epoch, p.device_time_ms));
+        catchup.pose(ReportTime::of_pose(&p));
         came = true;
     }
     Ok(came)

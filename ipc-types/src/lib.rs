@@ -247,6 +247,51 @@ pub struct CommandStatus {
     pub report_time_ms: u64,
 }
 
+/// When the board sent a report: its boot and its clock. A pose is of
+/// the report it was made from; a command's status names the last report
+/// published before it ([`CommandStatus::report_epoch`] and
+/// [`CommandStatus::report_time_ms`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ReportTime {
+    /// The board's boot ([`SensorReport::epoch`]).
+    pub epoch: u32,
+    /// The board's clock, ms since that boot.
+    pub device_time_ms: u64,
+}
+
+impl ReportTime {
+    /// The report's own.
+    pub fn of_report(r: &SensorReport) -> Self {
+        Self {
+            epoch: r.epoch,
+            device_time_ms: r.device_time_ms,
+        }
+    }
+
+    /// That of the report `p` was made from.
+    pub fn of_pose(p: &Pose) -> Self {
+        Self {
+            epoch: p.epoch,
+            device_time_ms: p.device_time_ms,
+        }
+    }
+
+    /// The last report before the status `s`; `None` when none came
+    /// before it (or the status does not say).
+    pub fn of_status(s: &CommandStatus) -> Option<Self> {
+        (s.report_epoch != 0 || s.report_time_ms != 0).then_some(Self {
+            epoch: s.report_epoch,
+            device_time_ms: s.report_time_ms,
+        })
+    }
+
+    /// Whether a report at `self` came after one at `earlier`: later on
+    /// the same boot, or of another boot (a reset ends every motion).
+    pub fn after(self, earlier: ReportTime) -> bool {
+        self.epoch != earlier.epoch || self.device_time_ms > earlier.device_time_ms
+    }
+}
+
 /// How a command the robot ran came to its end: the
 /// [`CommandStatus::reason`] of a [`CommandState::Done`] status. The codes
 /// are the firmware's (`link::Outcome`); the serial gateway translates them.

@@ -131,10 +131,7 @@ impl Localizer {
     /// for odometry the same as [`Localizer::update`].
     pub fn update_motion(&mut self, m: &Measurement) -> Estimate {
         match self {
-            Self::Odometry(o) => {
-                o.update(m.epoch, m.ticks_left, m.ticks_right, m.device_time_ms);
-                *o.compass_reading(m.heading_mdeg)
-            }
+            Self::Odometry(_) => self.update(m),
             Self::Mcl(f) => *f.update_motion(m),
         }
     }

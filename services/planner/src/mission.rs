@@ -51,6 +51,7 @@ use tankerino_coverage::CoveragePlanner;
 use tankerino_garden::Garden;
 use tankerino_ipc_types::{
     CommandKind, CommandOutcome, CommandRequest, CommandState, CommandStatus, OperatorAction,
+    ReportTime,
 };
 use tankerino_map::safety::SafetyPolicy;
 use tankerino_map::GridMap;
@@ -122,33 +123,6 @@ pub const MAX_OBSTRUCTIONS: u32 = 2;
 const MAX_MOVES_CLOSE: u32 = 6;
 /// Fresh poses to wait for after a command ends before the next move.
 const SETTLE_POSES: u32 = 2;
-
-/// When the board sent the report a pose is of: its boot and its clock
-/// ([`tankerino_ipc_types::SensorReport`]'s `epoch` and `device_time_ms`).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct ReportTime {
-    /// The board's boot.
-    pub epoch: u32,
-    /// The board's clock, ms since that boot.
-    pub device_time_ms: u64,
-}
-
-impl ReportTime {
-    /// The report a command's status names as the last before it; `None`
-    /// when none came before it (or the status does not say).
-    fn of_status(s: &CommandStatus) -> Option<Self> {
-        (s.report_epoch != 0 || s.report_time_ms != 0).then_some(Self {
-            epoch: s.report_epoch,
-            device_time_ms: s.report_time_ms,
-        })
-    }
-
-    /// Whether a report at `self` came after one at `earlier`: later on
-    /// the same boot, or of another boot (a reset ends every motion).
-    fn after(self, earlier: ReportTime) -> bool {
-        self.epoch != earlier.epoch || self.device_time_ms > earlier.device_time_ms
-    }
-}
 
 /// One rung of the manual drive's ladder ([`MANUAL_STEPS`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -661,8 +635,12 @@ impl Mission {
     /// move on from: [`SETTLE_POSES`] of them, and the latest of a report
     /// sent after the command's end.
     fn settled(&self) -> bool {
-        let counted = self.pose_count.wrapping_sub(self.settle_until) <= u32::MAX / 2;
-        counted && self.fresh_since(self.settle_after)
+        self.counted_to(self.settle_until) && self.fresh_since(self.settle_after)
+    }
+
+    /// Whether the pose count reached `until` (counts wrap).
+    fn counted_to(&self, until: u32) -> bool {
+        self.pose_count.wrapping_sub(until) <= u32::MAX / 2
     }
 
     /// Whether the last pose is of a report after `end` (or either is
@@ -688,8 +666,7 @@ impl Mission {
         let blade_pending = self
             .outstanding
             .is_some_and(|o| o.request.kind == CommandKind::Blade as u8);
-        let settled = self.pose_count.wrapping_sub(self.blade_settle) <= u32::MAX / 2
-            && self.fresh_since(self.blade_after);
+        let settled = self.counted_to(self.blade_settle) && self.fresh_since(self.blade_after);
         if !blade_pending && settled {
             self.blade_on = Some(on);
         }

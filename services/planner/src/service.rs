@@ -18,15 +18,15 @@ use tankerino_ipc_types::open::{create_node, Heartbeats, Ports, HEARTBEAT_PERIOD
 use tankerino_ipc_types::wake::{wait, waitset, wake_pair, Guard, Waits, WakeUp, Waker};
 use tankerino_ipc_types::{
     CommandRequest, CommandStatus, FixedText, MissionState, MissionStatus, MowerActivity,
-    OperatorAction, OperatorCommand, PathHeader, PathPoint, Pose, SensorReport, ServiceTable,
-    TileHeader, MAX_PATH_POINTS,
+    OperatorAction, OperatorCommand, PathHeader, PathPoint, Pose, ReportTime, SensorReport,
+    ServiceTable, TileHeader, MAX_PATH_POINTS,
 };
 use tankerino_map::safety::SafetyPolicy;
 use tankerino_map::tiles::{GridAssembler, MapGeometry, TileRect};
 use tankerino_map::GridMap;
 
 use crate::day::{Day, DayCounts, DayPolicy, Order};
-use crate::mission::{IdSource, Mission, Output, Phase, Plan, PlanResult, ReportTime};
+use crate::mission::{IdSource, Mission, Output, Phase, Plan, PlanResult};
 
 /// The mission status is published when it changes, and again this often
 /// (wall time).
@@ -608,10 +608,7 @@ impl Planner {
             }
         }
         while let Some(p) = inputs.poses.receive().context("receiving poses")? {
-            self.mission.set_report_time(ReportTime {
-                epoch: p.epoch,
-                device_time_ms: p.device_time_ms,
-            });
+            self.mission.set_report_time(ReportTime::of_pose(&p));
             self.mission.set_pose(p.x, p.y, p.theta);
             self.mission.set_covariance(p.covariance);
             self.mission

@@ -16,7 +16,7 @@ use tankerino_ipc_types::channel::{Receiver, Sender};
 use tankerino_ipc_types::open::{create_node, Heartbeats, Ports, HEARTBEAT_PERIOD};
 use tankerino_ipc_types::wake::{wait, waitset, Guard, Readable, Waits};
 use tankerino_ipc_types::{
-    CommandKind, CommandRequest, CommandState, CommandStatus, LinkStats, RefusalReason,
+    CommandKind, CommandRequest, CommandState, CommandStatus, LinkStats, RefusalReason, ReportTime,
     SensorReport,
 };
 
@@ -83,7 +83,9 @@ pub fn wire_command(req: &CommandRequest, params: &RobotParams) -> Result<Comman
     })
 }
 
-fn status_of(id: u64, r: Resolution) -> CommandStatus {
+/// The status of command `id` resolved as `r`, `last_report` the last
+/// sensor report published before it.
+fn status_of(id: u64, r: Resolution, last_report: ReportTime) -> CommandStatus {
     let (state, reason, ticks_left, ticks_right) = match r {
         Resolution::Accepted => (CommandState::Accepted, 0, 0, 0),
         Resolution::Done {
@@ -109,7 +111,8 @@ fn status_of(id: u64, r: Resolution) -> CommandStatus {
         reason,
         ticks_left,
         ticks_right,
-        ..Default::default()
+        report_epoch: last_report.epoch,
+        report_time_ms: last_report.device_time_ms,
     }
 }
 
@@ -284,9 +287,9 @@ struct Gateway {
     tx: [u8; MAX_FRAME],
     /// The link counters as last published, and when (mission time).
     stats_sent: Option<(u64, LinkStats)>,
-    /// The epoch and board time of the last sensor report published,
-    /// stamped on the commands' statuses.
-    last_report: (u32, u64),
+    /// The last sensor report published, stamped on the commands'
+    /// statuses (zero before any).
+    last_report: ReportTime,
     /// When they are next due, as the end of the last round found them.
     stats_due: u64,
 }
@@ -329,7 +332,7 @@ impl Gateway {
             tx: [0u8; MAX_FRAME],
             stats_sent: None,
             stats_due: 0,
-            last_report: (0, 0),
+            last_report: ReportTime::default(),
         })
     }
 
@@ -428,16 +431,12 @@ impl Gateway {
                     } else if resolution != Resolution::Accepted {
                         tracing::warn!(?resolution, "command not done");
                     }
-                    let (report_epoch, report_time_ms) = self.last_report;
-                    self.out.status.send_copy(CommandStatus {
-                        report_epoch,
-                        report_time_ms,
-                        ..status_of(id, resolution)
-                    })?;
+                    self.out
+                        .status
+                        .send_copy(status_of(id, resolution, self.last_report))?;
                 }
                 HostEvent::Report { epoch, report } => {
-                    self.last_report = (epoch, report.time_ms);
-                    self.out.reports.send_copy(SensorReport {
+                    let published = SensorReport {
                         epoch,
                         seq: report.seq,
                         device_time_ms: report.time_ms,
@@ -453,7 +452,9 @@ impl Gateway {
                         charge_ma: report.charge_ma,
                         pitch_mdeg: report.pitch_mdeg,
                         roll_mdeg: report.roll_mdeg,
-                    })?;
+                    };
+                    self.last_report = ReportTime::of_report(&published);
+                    self.out.reports.send_copy(published)?;
                 }
                 HostEvent::Epoch { old, new } => {
                     if old.is_some() {
