@@ -176,6 +176,7 @@ fn run(garden: &Garden, noise: NoiseModel, seed: u64, trials: u32) -> Tally {
                             let frame = HostFrame::Command {
                                 id: request.id,
                                 board: 0,
+                                after: 0,
                                 command,
                             };
                             device.handle_frame(frame, now - start, &mut board);

@@ -1,10 +1,26 @@
-//! The command executor: drives the motors for one motion at a time.
+//! The command executor: drives the motors for one motion at a time, with
+//! a short queue of motions waiting behind it.
 //!
 //! Straight moves run until the mean of the two wheels' progress reaches
 //! the target in encoder ticks; a proportional loop on the difference of
 //! the two wheels' progress trims their duties so the robot goes straight.
 //! Turns spin on the spot with the wheels in opposite directions, balanced
 //! the same way. A scan steps the lidar across the front half-plane.
+//!
+//! Up to [`MOTION_QUEUE`] motions (or scans) wait behind the running one
+//! ([`Controller::enqueue`]). The control period the running one reaches
+//! its target, the next starts. A straight move followed by one in the
+//! same direction (forward after forward, backward after backward) hands
+//! over without stopping: it cruises through the slow zone while such a
+//! follower waits, the motors are not stopped between the two, and the
+//! follower counts from the handover point with the ticks the first went
+//! past its target, and the difference of the wheels' progress, carried
+//! over, so a lane of many moves ends where one long move would. Any other
+//! follower starts as [`Controller::start`] would, the motors stopped
+//! first. Whatever stops a motion otherwise (a stop, an obstacle, a stall)
+//! drops the waiting ones ([`Dropped`]): they do not run. A forward that
+//! would take over into an obstacle ahead does not start: the one before
+//! it completed, and it and those behind it are dropped as obstructed.
 
 use crate::hal::{Board, RobotParams};
 use crate::link::{Command, NakReason, Outcome};
@@ -19,6 +35,10 @@ pub const STALL_TICKS: i64 = 100;
 pub const STALL_MS: u64 = 500;
 /// Time the stepper gets to settle before a reading, milliseconds.
 pub const SCAN_SETTLE_MS: u64 = 40;
+/// Motions (or scans) that may wait behind the running one, each to start
+/// the control period the one before it reaches its target. Small, as the
+/// Mega has 8 KB of RAM: each waiting one keeps its ID and its [`Command`].
+pub const MOTION_QUEUE: usize = 2;
 
 /// A command that ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -27,17 +47,62 @@ pub struct Finished {
     pub id: u64,
     /// How it ended.
     pub outcome: Outcome,
-    /// Signed left ticks travelled.
+    /// Signed left ticks travelled since it started (a move that took
+    /// over from another without stopping: since the handover).
     pub ticks_left: i32,
-    /// Signed right ticks travelled.
+    /// Signed right ticks travelled, counted the same way.
     pub ticks_right: i32,
+}
+
+/// The waiting motions that a stop dropped, oldest first: they did not
+/// run, and each ends with the outcome of the motion they waited behind,
+/// with no ticks.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Dropped {
+    outcome: Outcome,
+    ids: [u64; MOTION_QUEUE],
+    len: u8,
+}
+
+impl Dropped {
+    const NONE: Dropped = Dropped {
+        outcome: Outcome::Stopped,
+        ids: [0; MOTION_QUEUE],
+        len: 0,
+    };
+
+    /// Whether no motion was dropped.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// The ends of the dropped motions, oldest first.
+    pub fn iter(&self) -> impl Iterator<Item = Finished> + '_ {
+        self.ids[..usize::from(self.len)]
+            .iter()
+            .map(|&id| Finished {
+                id,
+                outcome: self.outcome,
+                ticks_left: 0,
+                ticks_right: 0,
+            })
+    }
+}
+
+impl Default for Dropped {
+    fn default() -> Self {
+        Self::NONE
+    }
 }
 
 /// What one control step produced.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct StepOutput {
-    /// The running command ended in this step.
+    /// The running command ended in this step (the next waiting one, if
+    /// any, started in the same step unless it was dropped).
     pub finished: Option<Finished>,
+    /// The waiting motions dropped in this step, after `finished`.
+    pub dropped: Dropped,
     /// A scan reading was taken: (angle mdeg, range mm).
     pub scan_reading: Option<(i32, u16)>,
 }
@@ -49,8 +114,14 @@ enum Active {
         id: u64,
         sign_left: i8,
         sign_right: i8,
+        /// Mean progress at which it ends: its ticks, less the ticks the
+        /// move it follows without stopping went past its own target.
         target: i64,
+        /// The wheels' ticks its progress counts from.
         start: (i64, i64),
+        /// Left progress less right progress carried from the move it
+        /// follows without stopping, for the balance loop.
+        skew: i64,
         watch_front: bool,
         /// Best mean progress so far, and when it was reached.
         best: i64,
@@ -63,11 +134,21 @@ enum Active {
     },
 }
 
-/// Runs one command at a time on a [`Board`].
+/// A motion waiting behind the running one.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct Waiting {
+    id: u64,
+    command: Command,
+}
+
+/// Runs one command at a time on a [`Board`], with up to [`MOTION_QUEUE`]
+/// waiting behind it.
 #[derive(Clone, Debug)]
 pub struct Controller {
     params: RobotParams,
     active: Active,
+    /// Oldest first, no gaps; empty while idle.
+    waiting: [Option<Waiting>; MOTION_QUEUE],
 }
 
 impl Controller {
@@ -76,6 +157,7 @@ impl Controller {
         Self {
             params,
             active: Active::Idle,
+            waiting: [None; MOTION_QUEUE],
         }
     }
 
@@ -90,6 +172,27 @@ impl Controller {
             Active::Idle => None,
             Active::Drive { id, .. } | Active::Scan { id, .. } => Some(id),
         }
+    }
+
+    /// Number of motions waiting behind the running one.
+    pub fn waiting(&self) -> usize {
+        self.waiting.iter().flatten().count()
+    }
+
+    /// ID of the motion a new one would wait behind: the last waiting one,
+    /// else the running one; `None` when idle.
+    pub fn last_id(&self) -> Option<u64> {
+        self.waiting
+            .iter()
+            .flatten()
+            .last()
+            .map(|w| w.id)
+            .or(self.active_id())
+    }
+
+    /// Whether `id` runs or waits.
+    pub fn holds(&self, id: u64) -> bool {
+        self.active_id() == Some(id) || self.waiting.iter().flatten().any(|w| w.id == id)
     }
 
     /// Whether the wheels are being driven.
@@ -113,10 +216,26 @@ impl Controller {
     /// with [`NakReason::Busy`]. [`Command::Stop`] is handled by
     /// [`Controller::stop`], and [`Command::Blade`] by the device, not
     /// here: both are refused as [`NakReason::UnknownCommand`].
+    #[inline(always)]
     pub fn start(
         &mut self,
         id: u64,
         command: Command,
+        now_ms: u64,
+        board: &mut impl Board,
+    ) -> Result<(), NakReason> {
+        self.begin(&Waiting { id, command }, now_ms, board)
+    }
+
+    /// [`Controller::start`], with arguments that fit the AVR's 18 bytes
+    /// of argument registers. On the Mega (rustc 1.96's LLVM), an
+    /// out-of-line call of `start` itself, whose `now_ms` and `board` go
+    /// on the stack, started every motion wrong (forwards ended at once
+    /// with no ticks, scans never read): keep the functions called from
+    /// more than one place free of stack arguments.
+    fn begin(
+        &mut self,
+        &Waiting { id, command }: &Waiting,
         now_ms: u64,
         board: &mut impl Board,
     ) -> Result<(), NakReason> {
@@ -149,6 +268,7 @@ impl Controller {
             sign_right,
             target,
             start: board.ticks(),
+            skew: 0,
             watch_front,
             best: 0,
             best_ms: now_ms,
@@ -156,8 +276,48 @@ impl Controller {
         Ok(())
     }
 
-    /// Stops whatever runs, reporting it ended with `outcome`.
+    /// Queues `command` (a motion or a scan) behind the running one and
+    /// those already waiting: it starts the control period the last of
+    /// them reaches its target. Refused with [`NakReason::Busy`] when
+    /// [`MOTION_QUEUE`] already wait, with [`NakReason::Dropped`] when
+    /// nothing runs (there is nothing to follow), and as
+    /// [`Controller::start`] refuses a stop or a blade command.
+    pub fn enqueue(&mut self, id: u64, command: Command) -> Result<(), NakReason> {
+        if matches!(command, Command::Stop | Command::Blade { .. }) {
+            return Err(NakReason::UnknownCommand);
+        }
+        if self.active == Active::Idle {
+            return Err(NakReason::Dropped);
+        }
+        let slot = self
+            .waiting
+            .iter_mut()
+            .find(|w| w.is_none())
+            .ok_or(NakReason::Busy)?;
+        *slot = Some(Waiting { id, command });
+        Ok(())
+    }
+
+    /// Stops whatever runs, reporting it ended with `outcome`, and drops
+    /// the motions waiting behind it without reporting them; see
+    /// [`Controller::halt`] for their IDs.
     pub fn stop(&mut self, outcome: Outcome, board: &mut impl Board) -> Option<Finished> {
+        self.halt(outcome, board).0
+    }
+
+    /// Stops whatever runs, reporting it ended with `outcome`, and drops
+    /// the motions waiting behind it, which end with the same outcome.
+    pub fn halt(
+        &mut self,
+        outcome: Outcome,
+        board: &mut impl Board,
+    ) -> (Option<Finished>, Dropped) {
+        let finished = self.end_running(outcome, board);
+        (finished, self.drop_waiting(outcome))
+    }
+
+    /// Stops the motors and ends the running command, leaving the queue.
+    fn end_running(&mut self, outcome: Outcome, board: &mut impl Board) -> Option<Finished> {
         board.set_duty(0, 0);
         let done = match self.active {
             Active::Idle => None,
@@ -184,67 +344,61 @@ impl Controller {
         done
     }
 
+    /// Empties the queue: its motions end with `outcome`.
+    fn drop_waiting(&mut self, outcome: Outcome) -> Dropped {
+        let mut dropped = Dropped {
+            outcome,
+            ..Dropped::NONE
+        };
+        for w in self.waiting.iter_mut().filter_map(Option::take) {
+            dropped.ids[usize::from(dropped.len)] = w.id;
+            dropped.len += 1;
+        }
+        dropped
+    }
+
+    /// Takes the oldest waiting motion out of the queue.
+    fn pop_waiting(&mut self) -> Option<Waiting> {
+        let first = self.waiting[0].take();
+        self.waiting.rotate_left(1);
+        first
+    }
+
+    /// The next waiting motion, if it is a straight move in the wheel
+    /// directions `signs`, which the running move hands over to without
+    /// stopping: its ID and ticks.
+    fn follower(&self, signs: (i8, i8)) -> Option<(u64, u32)> {
+        match self.waiting[0]? {
+            Waiting {
+                id,
+                command: Command::Forward { ticks },
+            } if signs == (1, 1) => Some((id, ticks)),
+            Waiting {
+                id,
+                command: Command::Backward { ticks },
+            } if signs == (-1, -1) => Some((id, ticks)),
+            _ => None,
+        }
+    }
+
+    /// The running command reached its target: it ends, and the next
+    /// waiting one starts, the motors stopped first.
+    fn complete(&mut self, now_ms: u64, board: &mut impl Board, out: &mut StepOutput) {
+        out.finished = self.end_running(Outcome::Completed, board);
+        if let Some(next) = self.pop_waiting() {
+            // Validated when queued, and the controller is idle: it starts.
+            let _ = self.begin(&next, now_ms, board);
+        }
+    }
+
     /// One control period: balance the motors, end a move at its target or
-    /// at an obstacle, advance a scan.
+    /// at an obstacle (starting the next waiting one, or dropping them),
+    /// advance a scan.
     pub fn step(&mut self, now_ms: u64, board: &mut impl Board) -> StepOutput {
         let mut out = StepOutput::default();
         match self.active {
             Active::Idle => {}
-            Active::Drive {
-                id,
-                sign_left,
-                sign_right,
-                target,
-                start,
-                watch_front,
-                best,
-                best_ms,
-            } => {
-                let (l, r) = board.ticks();
-                let progress_left = (l - start.0) * i64::from(sign_left);
-                let progress_right = (r - start.1) * i64::from(sign_right);
-                let mean = (progress_left + progress_right) / 2;
-                if mean >= target {
-                    out.finished = self.stop(Outcome::Completed, board);
-                    return out;
-                }
-                // Wheels that stopped turning under power: the robot is
-                // stuck against something the sensors do not see.
-                if mean >= best + STALL_TICKS {
-                    self.active = Active::Drive {
-                        id,
-                        sign_left,
-                        sign_right,
-                        target,
-                        start,
-                        watch_front,
-                        best: mean,
-                        best_ms: now_ms,
-                    };
-                } else if now_ms.saturating_sub(best_ms) >= STALL_MS {
-                    out.finished = self.stop(Outcome::Obstructed, board);
-                    return out;
-                }
-                if watch_front {
-                    let front = board.ranges_mm()[2];
-                    if front != 0 && front < self.params.obstacle_stop_mm {
-                        out.finished = self.stop(Outcome::Obstructed, board);
-                        return out;
-                    }
-                }
-                let base = f32::from(if target - mean < i64::from(self.params.slow_zone_ticks) {
-                    self.params.slow_duty
-                } else {
-                    self.params.cruise_duty
-                });
-                let trim = self.params.balance_gain * (progress_left - progress_right) as f32;
-                let duty_left = (base - trim).clamp(0.0, 255.0) as i16;
-                let duty_right = (base + trim).clamp(0.0, 255.0) as i16;
-                board.set_duty(
-                    duty_left * i16::from(sign_left),
-                    duty_right * i16::from(sign_right),
-                );
-            }
+            Active::Drive { .. } => self.step_drive(now_ms, board, &mut out),
             Active::Scan {
                 id,
                 angle,
@@ -255,7 +409,7 @@ impl Controller {
                     out.scan_reading = Some((angle, range));
                     let next = angle + SCAN_STEP_MDEG;
                     if next > SCAN_HALF_SPAN_MDEG {
-                        out.finished = self.stop(Outcome::Completed, board);
+                        self.complete(now_ms, board, &mut out);
                     } else {
                         board.set_angle_mdeg(next);
                         self.active = Active::Scan {
@@ -269,12 +423,136 @@ impl Controller {
         }
         out
     }
+
+    /// Whether the front sensor sees an obstacle closer than the stop range.
+    fn blocked_ahead(&self, board: &mut impl Board) -> bool {
+        let front = board.ranges_mm()[2];
+        front != 0 && front < self.params.obstacle_stop_mm
+    }
+
+    fn step_drive(&mut self, now_ms: u64, board: &mut impl Board, out: &mut StepOutput) {
+        let Active::Drive {
+            id,
+            sign_left,
+            sign_right,
+            target,
+            start,
+            skew,
+            watch_front,
+            best,
+            best_ms,
+        } = self.active
+        else {
+            return;
+        };
+        let signs = (sign_left, sign_right);
+        let (l, r) = board.ticks();
+        let progress_left = (l - start.0) * i64::from(sign_left);
+        let progress_right = (r - start.1) * i64::from(sign_right);
+        let mean = (progress_left + progress_right) / 2;
+        let slow_zone = i64::from(self.params.slow_zone_ticks);
+        if mean >= target {
+            let Some((next, ticks)) = self.follower(signs) else {
+                return self.complete(now_ms, board, out);
+            };
+            // A straight move in the same direction follows: it takes over
+            // from here, the motors running on.
+            out.finished = Some(Finished {
+                id,
+                outcome: Outcome::Completed,
+                ticks_left: (l - start.0) as i32,
+                ticks_right: (r - start.1) as i32,
+            });
+            if watch_front && self.blocked_ahead(board) {
+                // It would start into an obstacle: it does not.
+                board.set_duty(0, 0);
+                self.active = Active::Idle;
+                out.dropped = self.drop_waiting(Outcome::Obstructed);
+                return;
+            }
+            self.pop_waiting();
+            self.active = Active::Drive {
+                id: next,
+                sign_left,
+                sign_right,
+                // The ticks this one went past its target count for the next.
+                target: i64::from(ticks) - (mean - target),
+                start: (l, r),
+                skew: skew + progress_left - progress_right,
+                watch_front,
+                best: 0,
+                best_ms: now_ms,
+            };
+            // Its first period: cruise on, or slow down if already near its
+            // target.
+            let near = i64::from(ticks) - (mean - target) < slow_zone;
+            return self.set_drive_duty(near, 0, board);
+        }
+        // Wheels that stopped turning under power: the robot is stuck
+        // against something the sensors do not see.
+        if mean >= best + STALL_TICKS {
+            self.active = Active::Drive {
+                id,
+                sign_left,
+                sign_right,
+                target,
+                start,
+                skew,
+                watch_front,
+                best: mean,
+                best_ms: now_ms,
+            };
+        } else if now_ms.saturating_sub(best_ms) >= STALL_MS {
+            return self.halt_into(Outcome::Obstructed, board, out);
+        }
+        if watch_front && self.blocked_ahead(board) {
+            return self.halt_into(Outcome::Obstructed, board, out);
+        }
+        let near = target - mean < slow_zone;
+        self.set_drive_duty(near, progress_left - progress_right, board);
+    }
+
+    fn halt_into(&mut self, outcome: Outcome, board: &mut impl Board, out: &mut StepOutput) {
+        (out.finished, out.dropped) = self.halt(outcome, board);
+    }
+
+    /// Sets the duties of the running move, `near_target` (in the slow
+    /// zone), with the wheels' progress differing by `diff` (left less
+    /// right, the carried skew not included): cruise, or slow near the
+    /// target unless a straight move in the same direction waits. (Its
+    /// arguments fit the AVR's argument registers: see
+    /// [`Controller::begin`].)
+    fn set_drive_duty(&mut self, near_target: bool, diff: i64, board: &mut impl Board) {
+        let Active::Drive {
+            sign_left,
+            sign_right,
+            skew,
+            ..
+        } = self.active
+        else {
+            return;
+        };
+        let slow = near_target && self.follower((sign_left, sign_right)).is_none();
+        let base = f32::from(if slow {
+            self.params.slow_duty
+        } else {
+            self.params.cruise_duty
+        });
+        let trim = self.params.balance_gain * (diff + skew) as f32;
+        let duty_left = (base - trim).clamp(0.0, 255.0) as i16;
+        let duty_right = (base + trim).clamp(0.0, 255.0) as i16;
+        board.set_duty(
+            duty_left * i16::from(sign_left),
+            duty_right * i16::from(sign_right),
+        );
+    }
 }
 
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
     use crate::hal::*;
+    use std::vec::Vec;
 
     /// A board whose wheels move by duty / 10 ticks per step, the right one
     /// `right_gain` times as far: a mock to test the control law.
@@ -407,6 +685,207 @@ pub(crate) mod tests {
             "unbalanced {f:?}"
         );
         assert_eq!(b.duty, (0, 0));
+    }
+
+    /// An end seen by [`run_out`]: the index of the step, the end, and
+    /// the ID running after the step.
+    type End = (usize, Finished, Option<u64>);
+
+    /// Steps `c` on `b` until nothing runs: the ends, and the duties set
+    /// at every step.
+    fn run_out(c: &mut Controller, b: &mut MockBoard) -> (Vec<End>, Vec<(i16, i16)>) {
+        let (mut ends, mut duties) = (Vec::new(), Vec::new());
+        for k in 0..10_000 {
+            let o = c.step(k as u64 * 10, b);
+            duties.push(b.duty);
+            ends.extend(o.finished.map(|f| (k, f, c.active_id())));
+            ends.extend(o.dropped.iter().map(|f| (k, f, c.active_id())));
+            if c.active_id().is_none() {
+                return (ends, duties);
+            }
+            b.physics();
+        }
+        panic!("never ends");
+    }
+
+    #[test]
+    fn a_forward_waiting_behind_a_forward_takes_over_at_cruise_without_stopping() {
+        let mut b = MockBoard::new();
+        let p = params();
+        let mut c = Controller::new(p);
+        c.start(1, Command::Forward { ticks: 1010 }, 0, &mut b)
+            .unwrap();
+        c.enqueue(2, Command::Forward { ticks: 500 }).unwrap();
+        assert_eq!((c.waiting(), c.last_id()), (1, Some(2)));
+        let (ends, duties) = run_out(&mut c, &mut b);
+        let [(k1, f1, next), (k2, f2, None)] = ends[..] else {
+            panic!("{ends:?}");
+        };
+        // The second starts in the control period the first ends.
+        assert_eq!((f1.id, f1.outcome, next), (1, Outcome::Completed, Some(2)));
+        assert_eq!((f2.id, f2.outcome), (2, Outcome::Completed));
+        // The motors ran on between them, at cruise through the first's
+        // slow zone (20 ticks a step: 1020 at its end).
+        let cruise = p.cruise_duty;
+        assert!(
+            duties[..=k1].iter().all(|&d| d == (cruise, cruise)),
+            "{:?}",
+            &duties[k1 - 5..=k1]
+        );
+        assert!(duties[..k2].iter().all(|&d| d.0 > 0 && d.1 > 0));
+        assert_eq!(b.duty, (0, 0));
+        // Each DONE counts its own ticks; together they are the wheels'.
+        assert_eq!((f1.ticks_left, f1.ticks_right), (1020, 1020));
+        assert_eq!(f1.ticks_left + f2.ticks_left, b.ticks.0 as i32);
+        assert_eq!(f1.ticks_right + f2.ticks_right, b.ticks.1 as i32);
+        // The first's overshoot counted for the second: the two end within
+        // a slow step (9 ticks) of where one move of 1510 would.
+        assert!((1510..1519).contains(&b.ticks.0), "{:?}", b.ticks);
+    }
+
+    #[test]
+    fn a_lane_of_short_moves_stays_as_straight_as_one_long_move() {
+        let lane = |steps: u32| {
+            let mut b = MockBoard::new();
+            b.right_gain = 1.3;
+            let mut c = Controller::new(params());
+            let ticks = 4000 / steps;
+            c.start(1, Command::Forward { ticks }, 0, &mut b).unwrap();
+            let mut queued = 1;
+            for k in 0..10_000u64 {
+                while queued < u64::from(steps) && c.waiting() < MOTION_QUEUE {
+                    queued += 1;
+                    c.enqueue(queued, Command::Forward { ticks }).unwrap();
+                }
+                c.step(k * 10, &mut b);
+                if c.active_id().is_none() {
+                    return b.ticks;
+                }
+                b.physics();
+            }
+            panic!("never ends");
+        };
+        let (l1, r1) = lane(1);
+        let (l10, r10) = lane(10);
+        assert!(
+            ((l10 - r10) - (l1 - r1)).abs() <= 10,
+            "one move {:?}, ten {:?}",
+            (l1, r1),
+            (l10, r10)
+        );
+        assert!(
+            ((l10 + r10) - (l1 + r1)).abs() <= 40,
+            "{l10} {r10} {l1} {r1}"
+        );
+    }
+
+    #[test]
+    fn a_turn_waiting_behind_a_forward_starts_the_period_the_forward_ends() {
+        let mut b = MockBoard::new();
+        let mut c = Controller::new(params());
+        c.start(1, Command::Forward { ticks: 1000 }, 0, &mut b)
+            .unwrap();
+        let turn = Command::Turn {
+            left: true,
+            mdeg: 90_000,
+        };
+        c.enqueue(2, turn).unwrap();
+        let (ends, duties) = run_out(&mut c, &mut b);
+        let [(k1, f1, Some(2)), (_, f2, None)] = ends[..] else {
+            panic!("{ends:?}");
+        };
+        assert_eq!(
+            (f1.id, f1.outcome, f2.id, f2.outcome),
+            (1, Outcome::Completed, 2, Outcome::Completed)
+        );
+        // The forward slowed to its end, the motors stopped, then spun.
+        assert_eq!(duties[k1 - 1], (params().slow_duty, params().slow_duty));
+        assert_eq!(duties[k1], (0, 0));
+        assert!(duties[k1 + 1].0 < 0 && duties[k1 + 1].1 > 0);
+        assert!(f2.ticks_left < 0 && f2.ticks_right > 0, "{f2:?}");
+        assert_eq!(f1.ticks_left + f2.ticks_left, b.ticks.0 as i32);
+    }
+
+    #[test]
+    fn the_queue_takes_motions_behind_a_running_one_while_it_has_room() {
+        let mut b = MockBoard::new();
+        let mut c = Controller::new(params());
+        let fwd = Command::Forward { ticks: 100 };
+        assert_eq!(c.enqueue(1, fwd), Err(NakReason::Dropped));
+        c.start(1, fwd, 0, &mut b).unwrap();
+        assert_eq!(c.enqueue(2, Command::Stop), Err(NakReason::UnknownCommand));
+        assert_eq!(
+            c.enqueue(2, Command::Blade { on: true }),
+            Err(NakReason::UnknownCommand)
+        );
+        for id in 2..2 + MOTION_QUEUE as u64 {
+            c.enqueue(id, Command::Scan).unwrap();
+        }
+        assert_eq!(c.enqueue(9, fwd), Err(NakReason::Busy));
+        assert_eq!(c.start(9, fwd, 0, &mut b), Err(NakReason::Busy));
+        assert!(c.holds(1) && c.holds(2) && !c.holds(9));
+        assert_eq!(c.last_id(), Some(1 + MOTION_QUEUE as u64));
+        // A halt ends the running one and drops the rest, in order.
+        let (f, dropped) = c.halt(Outcome::Stopped, &mut b);
+        assert_eq!(f.map(|f| (f.id, f.outcome)), Some((1, Outcome::Stopped)));
+        let ids: Vec<_> = dropped
+            .iter()
+            .map(|f| (f.id, f.outcome, f.ticks_left))
+            .collect();
+        assert_eq!(ids, [(2, Outcome::Stopped, 0), (3, Outcome::Stopped, 0)]);
+        assert_eq!((c.active_id(), c.waiting(), c.last_id()), (None, 0, None));
+        // Nothing of the old queue starts after the next motion.
+        c.start(4, fwd, 0, &mut b).unwrap();
+        let (ends, _) = run_out(&mut c, &mut b);
+        assert_eq!(ends.len(), 1, "{ends:?}");
+    }
+
+    #[test]
+    fn a_stall_or_an_obstacle_drops_the_waiting_motions() {
+        // Stalled wheels end the running forward; an obstacle ahead at the
+        // handover keeps the waiting forward from starting into it.
+        for at_handover in [false, true] {
+            let mut b = MockBoard::new();
+            let mut c = Controller::new(params());
+            c.start(1, Command::Forward { ticks: 400 }, 0, &mut b)
+                .unwrap();
+            c.enqueue(2, Command::Forward { ticks: 400 }).unwrap();
+            c.enqueue(3, Command::Scan).unwrap();
+            let mut ends = Vec::new();
+            for k in 0..1000u64 {
+                if at_handover && b.ticks.0 >= 400 {
+                    b.front_mm = 20;
+                }
+                let o = c.step(k * 10, &mut b);
+                ends.extend(o.finished.map(|f| (f.id, f.outcome, f.ticks_left > 0)));
+                ends.extend(
+                    o.dropped
+                        .iter()
+                        .map(|f| (f.id, f.outcome, f.ticks_left > 0)),
+                );
+                if c.active_id().is_none() {
+                    break;
+                }
+                if at_handover || k < 10 {
+                    b.physics();
+                }
+            }
+            let first = if at_handover {
+                Outcome::Completed
+            } else {
+                Outcome::Obstructed
+            };
+            assert_eq!(
+                ends,
+                [
+                    (1, first, true),
+                    (2, Outcome::Obstructed, false),
+                    (3, Outcome::Obstructed, false)
+                ],
+                "at handover: {at_handover}"
+            );
+            assert_eq!(b.duty, (0, 0));
+        }
     }
 
     #[test]

@@ -11,9 +11,38 @@
 //! refused (`OtherBoard`), a stop included; its memory of what ran was lost
 //! with the reset, and the epoch is what tells the copies apart.
 //!
+//! One motion (or scan) runs at a time, and up to [`MOTION_QUEUE`] more
+//! wait behind it, so that a lane of many moves is driven at cruise speed
+//! from end to end (the controller hands over between them without
+//! stopping; see [`crate::control`]). A command names the motion it is to
+//! follow (`after` in [`HostFrame::Command`]), after the same checks as any
+//! other (a duplicate is answered from the cache, then the stale, arming and
+//! lift rules; a stop and a blade command run at once and ignore it):
+//!
+//! - none (0): it starts if nothing runs, else it is refused (`Busy`);
+//! - the last motion in line (the running one, or the last one waiting):
+//!   it waits, and is accepted at once (ACK, cached, logged as executed) if
+//!   the queue has room, else refused (`Busy`); naming one with another
+//!   already waiting behind it is refused `Busy` too;
+//! - one cached as completed: its predecessor reached its target before it
+//!   came, so it starts if nothing runs (else `Busy`);
+//! - any other (one that ended short of its target, or one not known): it is
+//!   refused (`Dropped`) and does not run.
+//!
+//! Whatever stops the wheels drops the queue: a stop, an obstacle or a
+//! stall (`Obstructed`), the dead-man switch, a lift or tilt, the dock's
+//! contacts. The running motion's DONE comes first, then one for each
+//! waiting motion in order, with the same outcome and no ticks; the cache
+//! keeps them, so a copy of a dropped command gets its DONE again. A queued
+//! move that follows a move in the same direction reports the ticks from
+//! the handover, so the DONEs of a lane add up to the wheels' travel.
+//! Reports name the running motion (`active_id`).
+//!
 //! A dead-man switch stops the motors when no valid host frame came for
-//! [`DeviceConfig::deadman_ms`]; motion is refused (`NotArmed`) until the
-//! host sends [`HostFrame::Arm`]. The board boots disarmed.
+//! [`DeviceConfig::deadman_ms`] (a scan alone goes on: it moves no wheel,
+//! but one with motions waiting behind it stops); motion is refused
+//! (`NotArmed`) until the host sends [`HostFrame::Arm`]. The board boots
+//! disarmed.
 //!
 //! The device keeps the cutting motor's state and reports it
 //! ([`report_flags::BLADE`]). [`Command::Blade`] runs at once, beside a
@@ -38,12 +67,14 @@
 //! [`Device::poll_transmit`] and the execution log with
 //! [`Device::poll_executed`].
 
-use crate::control::{Controller, Finished};
+use crate::control::{Controller, Dropped, Finished};
 use crate::hal::{Attitude, Board, RobotParams};
 use crate::link::{
     encode_frame, report_flags, Command, DeviceFrame, DeviceMsg, FrameDecoder, HostFrame,
     NakReason, Outcome, Report,
 };
+
+pub use crate::control::MOTION_QUEUE;
 
 /// Number of executed commands whose answers are kept for duplicates.
 pub const ANSWER_CACHE: usize = 16;
@@ -296,12 +327,13 @@ impl Device {
             HostFrame::Command {
                 id,
                 board: epoch,
+                after,
                 command,
             } => {
                 if epoch != 0 && epoch != self.config.epoch {
                     self.refuse_other_board(id, command, board);
                 } else {
-                    self.handle_command(id, command, now_ms, board);
+                    self.handle_command(id, after, command, now_ms, board);
                 }
             }
         }
@@ -322,12 +354,28 @@ impl Device {
     }
 
     /// Stops the whole mower: the motion in progress (reported ended with
-    /// `outcome`) and the blade.
+    /// `outcome`), those waiting behind it, and the blade.
     fn stop_all(&mut self, outcome: Outcome, board: &mut impl Board) {
-        if let Some(f) = self.controller.stop(outcome, board) {
+        self.halt(outcome, board);
+        self.set_blade(false, board);
+    }
+
+    /// Stops the wheels: the motion in progress ends with `outcome`, and
+    /// so do those waiting behind it, after it.
+    fn halt(&mut self, outcome: Outcome, board: &mut impl Board) {
+        let (finished, dropped) = self.controller.halt(outcome, board);
+        self.ended(finished, dropped);
+    }
+
+    /// Reports the end of the motion that ran, then those of the motions
+    /// dropped from the queue behind it.
+    fn ended(&mut self, finished: Option<Finished>, dropped: Dropped) {
+        if let Some(f) = finished {
             self.finish(f);
         }
-        self.set_blade(false, board);
+        for f in dropped.iter() {
+            self.finish(f);
+        }
     }
 
     /// A command meant for the board of another boot: it was sent before
@@ -347,7 +395,18 @@ impl Device {
         });
     }
 
-    fn handle_command(&mut self, id: u64, command: Command, now_ms: u64, board: &mut impl Board) {
+    // Inlined: its arguments do not fit the AVR's argument registers, and
+    // out-of-line calls with stack arguments were miscompiled on the Mega
+    // (see `Controller::begin`).
+    #[inline(always)]
+    fn handle_command(
+        &mut self,
+        id: u64,
+        after: u64,
+        command: Command,
+        now_ms: u64,
+        board: &mut impl Board,
+    ) {
         self.last_active_ms = now_ms;
         if id == 0 {
             return self.send(DeviceMsg::Nak {
@@ -406,7 +465,23 @@ impl Device {
             });
             return;
         }
-        match self.controller.start(id, command, now_ms, board) {
+        let started = if after == 0 {
+            self.controller.start(id, command, now_ms, board)
+        } else if self.controller.last_id() == Some(after) {
+            // It follows the last motion in line: it waits behind it.
+            self.controller.enqueue(id, command)
+        } else if self.controller.holds(after) {
+            // Another motion already waits behind the one it names.
+            Err(NakReason::Busy)
+        } else if self.completed(after) {
+            // Its predecessor reached its target before it came: it starts
+            // now if nothing else runs.
+            self.controller.start(id, command, now_ms, board)
+        } else {
+            // Its predecessor ended short of its target, or is not known.
+            Err(NakReason::Dropped)
+        };
+        match started {
             Ok(()) => {
                 self.obstacle_stop = false;
                 self.accept(id);
@@ -441,6 +516,20 @@ impl Device {
         self.send(done.msg(f.id));
     }
 
+    /// Whether command `id` is cached as having completed.
+    fn completed(&self, id: u64) -> bool {
+        self.cache.iter().any(|&(i, a)| {
+            i == id
+                && matches!(
+                    a,
+                    Answer::Done {
+                        outcome: Outcome::Completed,
+                        ..
+                    }
+                )
+        })
+    }
+
     fn cached(&self, id: u64) -> Option<DeviceMsg> {
         self.cache
             .iter()
@@ -468,28 +557,24 @@ impl Device {
         if self.armed && now_ms.saturating_sub(self.last_host_ms) > self.config.deadman_ms {
             self.armed = false;
             self.stats.deadman_trips += 1;
-            if self.controller.is_moving() {
-                if let Some(f) = self.controller.stop(Outcome::DeadMan, board) {
-                    self.finish(f);
-                }
+            // A scan alone goes on: it moves no wheel. One with motions
+            // waiting behind it stops too, and they are dropped.
+            if self.controller.is_moving() || self.controller.waiting() > 0 {
+                self.halt(Outcome::DeadMan, board);
             }
             // The blade stops with the wheels.
             self.set_blade(false, board);
         }
         let contacts = board.on_contacts();
         if contacts && !self.on_contacts && self.controller.is_driving_forward() {
-            if let Some(f) = self.controller.stop(Outcome::Docked, board) {
-                self.finish(f);
-            }
+            self.halt(Outcome::Docked, board);
         }
         self.on_contacts = contacts;
         let out = self.controller.step(now_ms, board);
         if self.controller.is_moving() || out.finished.is_some() {
             self.last_active_ms = now_ms;
         }
-        if let Some(f) = out.finished {
-            self.finish(f);
-        }
+        self.ended(out.finished, out.dropped);
         if let Some(reading) = out.scan_reading {
             self.last_scan = Some(reading);
             self.report(now_ms, board);
@@ -607,6 +692,7 @@ mod tests {
         HostFrame::Command {
             id,
             board: 0,
+            after: 0,
             command,
         }
     }
@@ -626,6 +712,393 @@ mod tests {
             t += 10;
         }
         times
+    }
+
+    /// A command to follow motion `after`.
+    fn follow(id: u64, after: u64, command: Command) -> HostFrame {
+        HostFrame::Command {
+            id,
+            board: 0,
+            after,
+            command,
+        }
+    }
+
+    /// One control period of [`drive`].
+    struct Period {
+        /// The messages it sent, but the reports.
+        msgs: Vec<DeviceMsg>,
+        /// The duties it left.
+        duty: (i16, i16),
+        /// The motion running after it.
+        active: Option<u64>,
+    }
+
+    /// Control periods every 10 ms from `from`, with heartbeats and the
+    /// wheels moving, until nothing runs (at most `n` of them).
+    fn drive(d: &mut Device, b: &mut MockBoard, from: u64, n: usize) -> Vec<Period> {
+        let mut periods = Vec::new();
+        for k in 0..n {
+            let t = from + 10 * k as u64;
+            d.handle_frame(HostFrame::Heartbeat { seq: k as u32 }, t, b);
+            d.tick(t, b);
+            let msgs = drain(d)
+                .into_iter()
+                .filter(|m| !matches!(m, DeviceMsg::Report(_)))
+                .collect();
+            let active = d.controller.active_id();
+            periods.push(Period {
+                msgs,
+                duty: b.duty,
+                active,
+            });
+            if active.is_none() {
+                break;
+            }
+            b.physics();
+        }
+        periods
+    }
+
+    /// The DONEs among `msgs`: (id, outcome, left ticks, right ticks).
+    fn dones<'a>(msgs: impl IntoIterator<Item = &'a DeviceMsg>) -> Vec<(u64, Outcome, i32, i32)> {
+        msgs.into_iter()
+            .filter_map(|m| match *m {
+                DeviceMsg::Done {
+                    id,
+                    outcome,
+                    ticks_left,
+                    ticks_right,
+                } => Some((id, outcome, ticks_left, ticks_right)),
+                _ => None,
+            })
+            .collect()
+    }
+
+    /// The index of the period that sent the DONE of `id`.
+    fn done_at(periods: &[Period], id: u64) -> usize {
+        periods
+            .iter()
+            .position(|p| dones(&p.msgs).iter().any(|e| e.0 == id))
+            .expect("a DONE")
+    }
+
+    #[test]
+    fn a_forward_sent_after_a_forward_is_acked_at_once_and_takes_over_at_cruise() {
+        let mut b = MockBoard::new();
+        let mut d = Device::new(DeviceConfig::new(7));
+        d.handle_frame(HostFrame::Arm, 0, &mut b);
+        d.handle_frame(cmd(1, Command::Forward { ticks: 5_010 }), 0, &mut b);
+        d.handle_frame(follow(2, 1, Command::Forward { ticks: 5_000 }), 0, &mut b);
+        assert_eq!(
+            drain(&mut d),
+            [DeviceMsg::Ack { id: 1 }, DeviceMsg::Ack { id: 2 }]
+        );
+        assert_eq!(d.poll_executed(), Some(1));
+        assert_eq!(d.poll_executed(), Some(2));
+        assert_eq!(d.poll_executed(), None);
+        let periods = drive(&mut d, &mut b, 0, 1_000);
+        let (k1, k2) = (done_at(&periods, 1), done_at(&periods, 2));
+        // The second runs from the control period the first ended in.
+        assert_eq!(periods[k1].active, Some(2));
+        assert_eq!(periods[k1 - 1].active, Some(1));
+        // The first ran at cruise to its very end (no slow zone), and the
+        // motors never stopped between the two.
+        let cruise = d.config.params.cruise_duty;
+        assert!(periods[..=k1].iter().all(|p| p.duty == (cruise, cruise)));
+        assert!(periods[..k2].iter().all(|p| p.duty.0 > 0 && p.duty.1 > 0));
+        assert_eq!(b.duty, (0, 0));
+        let ends = dones(periods.iter().flat_map(|p| &p.msgs));
+        let [(1, Outcome::Completed, l1, r1), (2, Outcome::Completed, l2, r2)] = ends[..] else {
+            panic!("{ends:?}");
+        };
+        // Each DONE counts its own ticks (20 a period: the first went 10
+        // past its target); together they are the wheels' travel.
+        assert_eq!((l1, r1), (5_020, 5_020));
+        assert_eq!((l1 + l2, r1 + r2), (b.ticks.0 as i32, b.ticks.1 as i32));
+        assert!((10_010..10_020).contains(&b.ticks.0), "{:?}", b.ticks);
+    }
+
+    #[test]
+    fn a_turn_sent_after_a_forward_starts_the_period_the_forward_ends() {
+        let mut b = MockBoard::new();
+        let mut d = Device::new(DeviceConfig::new(7));
+        d.handle_frame(HostFrame::Arm, 0, &mut b);
+        d.handle_frame(cmd(1, Command::Forward { ticks: 4_000 }), 0, &mut b);
+        let turn = Command::Turn {
+            left: false,
+            mdeg: 30_000,
+        };
+        d.handle_frame(follow(2, 1, turn), 0, &mut b);
+        assert_eq!(
+            drain(&mut d),
+            [DeviceMsg::Ack { id: 1 }, DeviceMsg::Ack { id: 2 }]
+        );
+        let periods = drive(&mut d, &mut b, 0, 1_000);
+        let k1 = done_at(&periods, 1);
+        assert_eq!(periods[k1].active, Some(2));
+        // The forward slowed down to its end and the motors stopped before
+        // the turn.
+        let slow = d.config.params.slow_duty;
+        assert_eq!(periods[k1 - 1].duty, (slow, slow));
+        assert_eq!(periods[k1].duty, (0, 0));
+        let spin = periods[k1 + 1].duty;
+        assert!(spin.0 > 0 && spin.1 < 0, "{spin:?}");
+        let ends = dones(periods.iter().flat_map(|p| &p.msgs));
+        assert_eq!(
+            ends.iter().map(|e| (e.0, e.1)).collect::<Vec<_>>(),
+            [(1, Outcome::Completed), (2, Outcome::Completed)]
+        );
+    }
+
+    #[test]
+    fn whatever_stops_the_robot_drops_the_waiting_motions_after_the_running_one() {
+        use crate::hal::Attitude;
+        let stoppers = [
+            ("stop", Outcome::Stopped),
+            ("obstacle", Outcome::Obstructed),
+            ("dead-man", Outcome::DeadMan),
+            ("lift", Outcome::Lifted),
+            ("dock", Outcome::Docked),
+        ];
+        for (what, outcome) in stoppers {
+            let mut b = MockBoard::new();
+            let mut d = Device::new(DeviceConfig::new(7));
+            d.handle_frame(HostFrame::Arm, 0, &mut b);
+            d.handle_frame(cmd(1, Command::Blade { on: true }), 0, &mut b);
+            d.handle_frame(cmd(2, Command::Forward { ticks: 50_000 }), 0, &mut b);
+            d.handle_frame(follow(3, 2, Command::Forward { ticks: 500 }), 0, &mut b);
+            let turn = Command::Turn {
+                left: true,
+                mdeg: 90_000,
+            };
+            d.handle_frame(follow(4, 3, turn), 0, &mut b);
+            drive(&mut d, &mut b, 0, 10);
+            drain(&mut d);
+            let mut t = 100;
+            match what {
+                "stop" => d.handle_frame(cmd(5, Command::Stop), t, &mut b),
+                "obstacle" => b.front_mm = 20,
+                "lift" => {
+                    b.attitude = Attitude {
+                        lifted: true,
+                        ..Attitude::default()
+                    }
+                }
+                "dock" => b.contacts = true,
+                _ => {}
+            }
+            let mut msgs = drain(&mut d);
+            while d.controller.active_id().is_some() {
+                d.tick(t, &mut b);
+                msgs.extend(drain(&mut d));
+                b.physics();
+                t += 10;
+                assert!(t < 2_000, "{what}: never stops");
+            }
+            let ends = dones(&msgs);
+            assert_eq!(
+                ends.len(),
+                3 + usize::from(what == "stop"),
+                "{what}: {ends:?}"
+            );
+            // The running one first, with its ticks, then the waiting ones
+            // in order, with the same outcome and none.
+            assert_eq!((ends[0].0, ends[0].1), (2, outcome), "{what}");
+            assert!(ends[0].2 > 0, "{what}: {ends:?}");
+            assert_eq!(
+                ends[1..3],
+                [(3, outcome, 0, 0), (4, outcome, 0, 0)],
+                "{what}"
+            );
+            if what == "stop" {
+                assert_eq!(ends[3], (5, Outcome::Completed, 0, 0));
+            }
+            assert_eq!(b.duty, (0, 0), "{what}");
+            assert_eq!(d.controller.waiting(), 0, "{what}");
+            // A copy of a dropped one gets its DONE again, and does not run.
+            d.handle_frame(follow(3, 2, Command::Forward { ticks: 500 }), t, &mut b);
+            assert_eq!(drain(&mut d), [done(3, outcome)], "{what}");
+            d.tick(t + 10, &mut b);
+            assert_eq!((b.duty, d.controller.active_id()), ((0, 0), None), "{what}");
+            // Nor does one sent after a dropped one.
+            d.handle_frame(HostFrame::Arm, t + 20, &mut b);
+            b.attitude = Attitude::default();
+            d.tick(t + 20, &mut b);
+            drain(&mut d);
+            d.handle_frame(follow(6, 4, Command::Scan), t + 20, &mut b);
+            assert_eq!(
+                drain(&mut d),
+                [DeviceMsg::Nak {
+                    id: 6,
+                    reason: NakReason::Dropped
+                }],
+                "{what}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_deadman_trip_during_a_scan_with_a_move_waiting_ends_both() {
+        let mut b = MockBoard::new();
+        let mut d = Device::new(DeviceConfig::new(9));
+        d.handle_frame(HostFrame::Arm, 0, &mut b);
+        d.handle_frame(cmd(1, Command::Scan), 0, &mut b);
+        d.handle_frame(follow(2, 1, Command::Forward { ticks: 1_000 }), 0, &mut b);
+        drain(&mut d);
+        // The host falls silent before the scan (about 600 ms) ends: the
+        // forward must not start on a disarmed board.
+        let mut msgs = Vec::new();
+        for t in (0..2_000).step_by(10) {
+            d.tick(t, &mut b);
+            msgs.extend(drain(&mut d));
+            assert_eq!(b.duty, (0, 0), "at {t}");
+            b.physics();
+        }
+        assert!(!d.is_armed());
+        assert_eq!(
+            dones(&msgs),
+            [(1, Outcome::DeadMan, 0, 0), (2, Outcome::DeadMan, 0, 0)]
+        );
+    }
+
+    #[test]
+    fn a_motion_after_one_that_ended_short_of_its_target_is_refused_and_does_not_run() {
+        let mut b = MockBoard::new();
+        let mut d = Device::new(DeviceConfig::new(7));
+        d.handle_frame(HostFrame::Arm, 0, &mut b);
+        // 1 is stopped, 3 runs into an obstacle.
+        d.handle_frame(cmd(1, Command::Forward { ticks: 50_000 }), 0, &mut b);
+        drive(&mut d, &mut b, 0, 5);
+        d.handle_frame(cmd(2, Command::Stop), 50, &mut b);
+        d.handle_frame(cmd(3, Command::Forward { ticks: 50_000 }), 50, &mut b);
+        b.front_mm = 20;
+        drive(&mut d, &mut b, 60, 5);
+        b.front_mm = 0;
+        let msgs = drain(&mut d);
+        assert!(msgs.is_empty(), "{msgs:?}");
+        while d.poll_executed().is_some() {}
+        // After the stopped one, the obstructed one, or one never heard of.
+        for (id, after) in [(10, 1), (11, 3), (12, 99)] {
+            d.handle_frame(
+                follow(id, after, Command::Forward { ticks: 100 }),
+                100,
+                &mut b,
+            );
+            assert_eq!(
+                drain(&mut d),
+                [DeviceMsg::Nak {
+                    id,
+                    reason: NakReason::Dropped
+                }],
+                "after {after}"
+            );
+            d.tick(110, &mut b);
+            drain(&mut d);
+            assert_eq!((b.duty, d.controller.active_id()), ((0, 0), None));
+        }
+        assert_eq!(d.poll_executed(), None);
+        // Refused, not remembered: it may come again without `after`.
+        d.handle_frame(cmd(10, Command::Forward { ticks: 100 }), 120, &mut b);
+        assert_eq!(drain(&mut d), [DeviceMsg::Ack { id: 10 }]);
+    }
+
+    #[test]
+    fn a_motion_after_one_that_completed_before_it_came_runs_at_once() {
+        let mut b = MockBoard::new();
+        let mut d = Device::new(DeviceConfig::new(7));
+        d.handle_frame(HostFrame::Arm, 0, &mut b);
+        d.handle_frame(cmd(1, Command::Forward { ticks: 200 }), 0, &mut b);
+        let periods = drive(&mut d, &mut b, 0, 100);
+        assert_eq!(
+            dones(periods.iter().flat_map(|p| &p.msgs))
+                .iter()
+                .map(|e| (e.0, e.1))
+                .collect::<Vec<_>>(),
+            [(1, Outcome::Completed)]
+        );
+        d.handle_frame(
+            follow(2, 1, Command::Backward { ticks: 200 }),
+            1_000,
+            &mut b,
+        );
+        assert_eq!(drain(&mut d), [DeviceMsg::Ack { id: 2 }]);
+        assert_eq!(d.controller.active_id(), Some(2));
+        d.tick(1_000, &mut b);
+        drain(&mut d);
+        assert!(b.duty.0 < 0 && b.duty.1 < 0, "{:?}", b.duty);
+        // While another motion runs, a completed predecessor does not make
+        // room: busy, as without `after`.
+        d.handle_frame(follow(3, 1, Command::Scan), 1_010, &mut b);
+        assert_eq!(
+            drain(&mut d),
+            [DeviceMsg::Nak {
+                id: 3,
+                reason: NakReason::Busy
+            }]
+        );
+    }
+
+    #[test]
+    fn a_full_queue_is_busy() {
+        let mut b = MockBoard::new();
+        let mut d = Device::new(DeviceConfig::new(7));
+        d.handle_frame(HostFrame::Arm, 0, &mut b);
+        d.handle_frame(cmd(1, Command::Forward { ticks: 50_000 }), 0, &mut b);
+        for id in 2..2 + MOTION_QUEUE as u64 {
+            d.handle_frame(follow(id, id - 1, Command::Scan), 0, &mut b);
+        }
+        let last = 1 + MOTION_QUEUE as u64;
+        assert_eq!(drain(&mut d).len(), 1 + MOTION_QUEUE);
+        let busy = |id| DeviceMsg::Nak {
+            id,
+            reason: NakReason::Busy,
+        };
+        d.handle_frame(follow(10, last, Command::Scan), 1, &mut b);
+        assert_eq!(drain(&mut d), [busy(10)]);
+        // Naming the running one while another waits behind it: that
+        // place is taken.
+        d.handle_frame(follow(11, 1, Command::Scan), 1, &mut b);
+        assert_eq!(drain(&mut d), [busy(11)]);
+        assert_eq!(d.controller.waiting(), MOTION_QUEUE);
+        assert_eq!(d.stats().executed, 1 + MOTION_QUEUE as u32);
+    }
+
+    #[test]
+    fn a_copy_of_a_waiting_command_is_answered_from_the_cache_and_not_queued_again() {
+        let mut b = MockBoard::new();
+        let mut d = Device::new(DeviceConfig::new(7));
+        d.handle_frame(HostFrame::Arm, 0, &mut b);
+        d.handle_frame(cmd(1, Command::Forward { ticks: 1_000 }), 0, &mut b);
+        d.handle_frame(follow(2, 1, Command::Forward { ticks: 1_000 }), 0, &mut b);
+        d.handle_frame(follow(2, 1, Command::Forward { ticks: 1_000 }), 1, &mut b);
+        assert_eq!(
+            drain(&mut d),
+            [
+                DeviceMsg::Ack { id: 1 },
+                DeviceMsg::Ack { id: 2 },
+                DeviceMsg::Ack { id: 2 }
+            ]
+        );
+        assert_eq!(d.stats().duplicates, 1);
+        assert_eq!(d.controller.waiting(), 1);
+        // A stale one naming the running motion stays stale.
+        d.handle_frame(follow(1, 1, Command::Scan), 2, &mut b);
+        assert_eq!(drain(&mut d), [DeviceMsg::Ack { id: 1 }]);
+        d.handle_frame(follow(3, 2, Command::Scan), 2, &mut b);
+        d.handle_frame(cmd(0, Command::Scan), 2, &mut b);
+        drain(&mut d);
+        let periods = drive(&mut d, &mut b, 10, 1_000);
+        let ends = dones(periods.iter().flat_map(|p| &p.msgs));
+        assert_eq!(
+            ends.iter().map(|e| e.0).collect::<Vec<_>>(),
+            [1, 2, 3],
+            "{ends:?}"
+        );
+        assert_eq!(d.poll_executed(), Some(1));
+        assert_eq!(d.poll_executed(), Some(2));
+        assert_eq!(d.poll_executed(), Some(3));
+        assert_eq!(d.poll_executed(), None);
     }
 
     #[test]
@@ -807,7 +1280,12 @@ mod tests {
     fn a_command_meant_for_another_boot_is_refused_and_not_run() {
         let mut b = MockBoard::new();
         let mut d = Device::new(DeviceConfig::new(7));
-        let for_board = |id, board, command| HostFrame::Command { id, board, command };
+        let for_board = |id, board, command| HostFrame::Command {
+            id,
+            board,
+            after: 0,
+            command,
+        };
         d.handle_frame(HostFrame::Arm, 0, &mut b);
         d.handle_frame(for_board(1, 7, Command::Forward { ticks: 500 }), 0, &mut b);
         assert_eq!(drain(&mut d), [DeviceMsg::Ack { id: 1 }]);
@@ -1175,7 +1653,12 @@ mod tests {
     fn a_blade_off_or_a_stop_meant_for_another_board_still_turns_the_blade_off() {
         let mut b = MockBoard::new();
         let mut d = Device::new(DeviceConfig::new(7));
-        let for_board = |id, board, command| HostFrame::Command { id, board, command };
+        let for_board = |id, board, command| HostFrame::Command {
+            id,
+            board,
+            after: 0,
+            command,
+        };
         let other_board = |id| DeviceMsg::Nak {
             id,
             reason: NakReason::OtherBoard,

@@ -8,9 +8,11 @@
 //!   payloads) and the messages both sides speak. It is the only definition
 //!   of what crosses the serial line; the gateway uses it too.
 //! - [`device`]: the device side of the protocol: idempotent receiver with
-//!   cached answers, boot epoch, dead-man switch, periodic reports.
+//!   cached answers, boot epoch, dead-man switch, the rules of the motion
+//!   queue, periodic reports.
 //! - [`control`]: the command executor: straight moves by encoder ticks with
-//!   a loop that balances the two motors, turns on the spot, lidar scans.
+//!   a loop that balances the two motors, turns on the spot, lidar scans,
+//!   and a short queue of motions that follow one another without stopping.
 //! - [`hal`]: the hardware traits and the robot's physical parameters.
 //!
 //! Nothing here reads a clock: the current time comes in as a value.

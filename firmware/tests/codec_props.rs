@@ -18,8 +18,14 @@ fn command() -> impl Strategy<Value = Command> {
 
 fn host_frame() -> impl Strategy<Value = HostFrame> {
     prop_oneof![
-        (any::<u64>(), any::<u32>(), command())
-            .prop_map(|(id, board, command)| HostFrame::Command { id, board, command }),
+        (any::<u64>(), any::<u32>(), command()).prop_map(|(id, board, command)| {
+            HostFrame::Command {
+                id,
+                board,
+                after: id.saturating_sub(1),
+                command,
+            }
+        }),
         any::<u32>().prop_map(|seq| HostFrame::Heartbeat { seq }),
         Just(HostFrame::Arm),
     ]

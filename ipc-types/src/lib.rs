@@ -349,6 +349,9 @@ pub enum RefusalReason {
     OtherBoard = 6,
     /// The mower is lifted or tilted: no wheels, no blade.
     Lifted = 7,
+    /// The motion it was to follow did not reach its target (an obstacle,
+    /// a stop, the dead-man switch, a lift, the dock): it did not run.
+    Dropped = 8,
 }
 
 impl RefusalReason {
@@ -362,6 +365,7 @@ impl RefusalReason {
             5 => Self::NotArmed,
             6 => Self::OtherBoard,
             7 => Self::Lifted,
+            8 => Self::Dropped,
             _ => return None,
         })
     }
@@ -1055,6 +1059,7 @@ mod tests {
             RefusalReason::NotArmed,
             RefusalReason::OtherBoard,
             RefusalReason::Lifted,
+            RefusalReason::Dropped,
         ] {
             assert_eq!(RefusalReason::from_u8(r as u8), Some(r));
         }
@@ -1062,7 +1067,7 @@ mod tests {
         for v in [0, 7, 255] {
             assert_eq!(CommandOutcome::from_u8(v), None);
         }
-        for v in [0, 8, 255] {
+        for v in [0, 9, 255] {
             assert_eq!(RefusalReason::from_u8(v), None);
         }
     }

@@ -113,6 +113,7 @@ mod tests {
             HostFrame::Command {
                 id: 7,
                 board: 3,
+                after: 6,
                 command: Command::Forward { ticks: 27_200 },
             },
             HostFrame::Heartbeat { seq: 9 },

@@ -14,6 +14,15 @@ pub enum HostFrame {
         /// ([`NakReason::OtherBoard`]): a command sent before a reset and
         /// sent again after it does not run a second time on the new board.
         board: u32,
+        /// The motion this one is to follow without stopping, 0 for none.
+        /// A motion that names the one running (or the last one waiting
+        /// behind it) waits in the board's short queue and starts the
+        /// control period that one ends at its target; one whose
+        /// predecessor ended otherwise (an obstacle, a stop, the dead-man
+        /// switch, a lift, the dock) is refused ([`NakReason::Dropped`]),
+        /// and one whose predecessor completed before it came starts at
+        /// once.
+        after: u64,
         /// What to do.
         command: Command,
     },
@@ -137,6 +146,10 @@ pub enum NakReason {
     /// The mower is lifted or tilted past its limit: nothing that moves
     /// the wheels or turns the blade on runs until it stands again.
     Lifted = 7,
+    /// The motion it was to follow (`after`) did not reach its target: an
+    /// obstacle, a stop, the dead-man switch, a lift or the dock ended it
+    /// and dropped what waited behind it. It did not run.
+    Dropped = 8,
 }
 
 /// How a command ended.

@@ -113,11 +113,13 @@ fn main() {
     let command = HostFrame::Command {
         id: 1_000_000,
         board: 3_000_000_000,
+        after: 0,
         command: Command::Forward { ticks: 27_200 },
     };
     let turn = HostFrame::Command {
         id: 1_000_001,
         board: 3_000_000_000,
+        after: 0,
         command: Command::Turn {
             left: true,
             mdeg: 90_000,

@@ -55,6 +55,7 @@ pub fn refusal(r: NakReason) -> RefusalReason {
         NakReason::NotArmed => RefusalReason::NotArmed,
         NakReason::OtherBoard => RefusalReason::OtherBoard,
         NakReason::Lifted => RefusalReason::Lifted,
+        NakReason::Dropped => RefusalReason::Dropped,
     }
 }
 
@@ -83,6 +84,7 @@ mod tests {
             NakReason::NotArmed,
             NakReason::OtherBoard,
             NakReason::Lifted,
+            NakReason::Dropped,
         ] {
             assert_eq!(refusal(r) as u8, r as u8, "{r:?}");
             assert_eq!(RefusalReason::from_u8(r as u8), Some(refusal(r)));

@@ -7,13 +7,19 @@
 //! - every command is executed at most once;
 //! - every command reported DONE was executed exactly once;
 //! - no command is lost: each gets exactly one final outcome;
-//! - a command is indeterminate only when the board reset.
+//! - a command is indeterminate only when the board reset;
+//! - the planner keeps up to three motions in flight (the board's queue):
+//!   the motions run in the order they were submitted, and one is refused
+//!   as `Dropped` (the motion before it did not reach its target) only
+//!   when a stop, a reset or the dead-man switch ended the one before.
 
 use std::collections::HashMap;
 
 use proptest::prelude::*;
 use tankerino_firmware::device::{Device, DeviceConfig};
-use tankerino_firmware::link::{encode_frame, Command, DeviceFrame, FrameDecoder, MAX_FRAME};
+use tankerino_firmware::link::{
+    encode_frame, Command, DeviceFrame, FrameDecoder, NakReason, MAX_FRAME,
+};
 use tankerino_firmware::testing::IdealBoard;
 use tankerino_model::line_faults::{FaultyLine, LineFaults};
 use tankerino_serial_gateway::host::{HostConfig, HostEvent, HostLink, Resolution};
@@ -56,6 +62,8 @@ struct Case {
     to_host: LineFaults,
     reset_at: Option<u64>,
     seed: u64,
+    /// Commands the planner keeps in flight at most (1: one at a time).
+    window: usize,
 }
 
 fn case() -> impl Strategy<Value = Case> {
@@ -65,14 +73,18 @@ fn case() -> impl Strategy<Value = Case> {
         faults(),
         proptest::option::of(0u64..5_000),
         any::<u64>(),
+        1usize..=3,
     )
-        .prop_map(|(commands, to_robot, to_host, reset_at, seed)| Case {
-            commands,
-            to_robot,
-            to_host,
-            reset_at,
-            seed,
-        })
+        .prop_map(
+            |(commands, to_robot, to_host, reset_at, seed, window)| Case {
+                commands,
+                to_robot,
+                to_host,
+                reset_at,
+                seed,
+                window,
+            },
+        )
 }
 
 struct Outcome {
@@ -80,6 +92,9 @@ struct Outcome {
     executions: HashMap<u64, u32>,
     submitted: Vec<u64>,
     resets: u32,
+    /// IDs in the order the board ran them.
+    order: Vec<u64>,
+    deadman_trips: u32,
 }
 
 fn run(case: &Case) -> Outcome {
@@ -94,7 +109,9 @@ fn run(case: &Case) -> Outcome {
     let mut executions: HashMap<u64, u32> = HashMap::new();
     let mut submitted = Vec::new();
     let mut next = 0usize;
-    let mut waiting: Option<u64> = None;
+    let mut waiting: Vec<u64> = Vec::new();
+    let mut order = Vec::new();
+    let mut deadman_trips = 0;
     let mut resets = 0;
     let mut boot = 0u64;
     let mut now = 0u64;
@@ -102,18 +119,20 @@ fn run(case: &Case) -> Outcome {
     while now < 600_000 {
         now += 10;
         if case.reset_at.is_some_and(|t| t + 200 == now) {
+            deadman_trips += device.stats().deadman_trips;
             epoch += 1;
             device = Device::new(DeviceConfig::new(epoch));
             board = IdealBoard::default();
             boot = now;
             resets += 1;
         }
-        // The planner: one command at a time, the next when the last ended.
-        if waiting.is_none() && next < case.commands.len() && now >= 200 {
+        // The planner: up to `window` commands in flight, the next when
+        // one ended.
+        while waiting.len() < case.window && next < case.commands.len() && now >= 200 {
             let id = 1_000 + next as u64;
             host.submit(id, case.commands[next], now);
             submitted.push(id);
-            waiting = Some(id);
+            waiting.push(id);
             next += 1;
         }
         host.poll(now);
@@ -127,6 +146,7 @@ fn run(case: &Case) -> Outcome {
         board.advance(10);
         while let Some(id) = device.poll_executed() {
             *executions.entry(id).or_insert(0) += 1;
+            order.push(id);
         }
         while let Some(n) = device.poll_transmit(&mut buf) {
             to_host.push(&buf[..n], now);
@@ -142,21 +162,22 @@ fn run(case: &Case) -> Outcome {
             if let HostEvent::Command { id, resolution } = ev {
                 if resolution.is_final() {
                     finals.entry(id).or_default().push(resolution);
-                    if waiting == Some(id) {
-                        waiting = None;
-                    }
+                    waiting.retain(|&w| w != id);
                 }
             }
         }
-        if next == case.commands.len() && waiting.is_none() && host.outstanding() == 0 {
+        if next == case.commands.len() && waiting.is_empty() && host.outstanding() == 0 {
             break;
         }
     }
+    deadman_trips += device.stats().deadman_trips;
     Outcome {
         finals,
         executions,
         submitted,
         resets,
+        order,
+        deadman_trips,
     }
 }
 
@@ -174,11 +195,27 @@ proptest! {
             match finals[0] {
                 Resolution::Done { .. } => prop_assert_eq!(executed, 1, "command {} done but executed {} times", id, executed),
                 Resolution::Indeterminate { .. } => prop_assert!(o.resets > 0, "indeterminate without a reset"),
+                Resolution::Refused(NakReason::Dropped) => {
+                    let stopped = case.commands.contains(&Command::Stop);
+                    prop_assert!(
+                        stopped || o.resets > 0 || o.deadman_trips > 0,
+                        "command {} dropped with no stop, reset or dead-man trip", id
+                    );
+                    prop_assert_eq!(executed, 0);
+                }
                 Resolution::Refused(r) => prop_assert!(false, "command {} refused: {:?}", id, r),
                 Resolution::Undelivered => prop_assert_eq!(executed, 0, "undelivered {} but executed", id),
                 Resolution::Accepted => unreachable!("not final"),
             }
         }
+        // The motions ran in the order they were submitted (a stop runs
+        // at once, whatever waits).
+        let stop = |id: u64| case.commands[(id - 1_000) as usize] == Command::Stop;
+        let motions: Vec<u64> = o.order.iter().copied().filter(|&id| !stop(id)).collect();
+        prop_assert!(
+            motions.windows(2).all(|w| w[0] < w[1]),
+            "run out of order: {:?}", o.order
+        );
         // Nothing ran that was not asked for.
         for id in o.executions.keys() {
             prop_assert!(o.submitted.contains(id));

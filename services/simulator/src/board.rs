@@ -215,6 +215,7 @@ mod tests {
         let cmd = |id, command| HostFrame::Command {
             id,
             board: 0,
+            after: 0,
             command,
         };
         let mut device = Device::new(DeviceConfig::new(5));

@@ -498,7 +498,12 @@ pub mod frames {
 
     /// A command frame.
     pub fn command(id: u64, board: u32, command: Command) -> Vec<u8> {
-        host(&HostFrame::Command { id, board, command })
+        host(&HostFrame::Command {
+            id,
+            board,
+            after: 0,
+            command,
+        })
     }
 
     /// Device frames out of the bytes the board sent, `Err` for a block

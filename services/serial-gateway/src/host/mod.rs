@@ -6,9 +6,14 @@
 //! [`HostLink::poll_transmit`] and outcomes from [`HostLink::poll_event`].
 //! Time is a value in milliseconds of the mission clock.
 //!
-//! One command is in flight at a time (the firmware runs one motion or
-//! scan at a time; a blade command waits its turn too, so it keeps its
-//! place between the moves); a stop is sent at once. An unanswered command is sent again with
+//! Motions follow one another on the board without stopping: once the
+//! motion sent last is ACKed, the next one goes out naming it (`after`),
+//! and waits in the firmware's short queue ([`MOTION_WINDOW`] motions in
+//! flight at most: the running one and those waiting behind it). Only one
+//! command is unACKed at a time, so the board gets them in the order of
+//! their IDs and its stale rule holds. A blade command waits until no
+//! motion is in flight, so it keeps its place between the moves; a stop
+//! is sent at once. An unanswered command is sent again with
 //! the same ID after a timeout that doubles up to a cap, a bounded number
 //! of times. The first timeout comes from the round trips measured
 //! ([`pace`]: RFC 6298's smoothed round trip and its variation, no sample
@@ -158,6 +163,9 @@ enum Phase {
 struct Pending {
     id: u64,
     command: Command,
+    /// The motion it follows on the board (`HostFrame::Command::after`),
+    /// chosen when it is first sent.
+    after: u64,
     phase: Phase,
     /// Cumulative ticks of the last report before the ACK.
     ticks_at_ack: Option<(i64, i64)>,
@@ -165,6 +173,10 @@ struct Pending {
 
 /// Final outcomes kept to answer a repeated submission.
 const RECENT: usize = 64;
+
+/// Motions in flight at most: the one the board runs and those waiting
+/// in its queue behind it.
+pub const MOTION_WINDOW: usize = 1 + tankerino_firmware::control::MOTION_QUEUE;
 
 /// The board a gateway sent commands to, and the highest ID it sent there:
 /// what a gateway started again must know, so that it never sends an ID
@@ -181,7 +193,8 @@ pub struct SentRecord {
 pub struct HostLink {
     config: HostConfig,
     queue: VecDeque<Pending>,
-    inflight: Option<Pending>,
+    /// Sent and not yet final, oldest first: the board runs the first.
+    inflight: VecDeque<Pending>,
     stops: Vec<Pending>,
     recent: VecDeque<(u64, Resolution)>,
     epoch: Option<u32>,
@@ -210,7 +223,7 @@ impl HostLink {
         Self {
             config,
             queue: VecDeque::new(),
-            inflight: None,
+            inflight: VecDeque::new(),
             stops: Vec::new(),
             recent: VecDeque::new(),
             epoch: None,
@@ -306,7 +319,7 @@ impl HostLink {
 
     /// Commands not yet resolved.
     pub fn outstanding(&self) -> usize {
-        self.queue.len() + usize::from(self.inflight.is_some()) + self.stops.len()
+        self.queue.len() + self.inflight.len() + self.stops.len()
     }
 
     /// Submits a command. A repeated ID is not sent twice: a pending one is
@@ -329,6 +342,7 @@ impl HostLink {
         let mut p = Pending {
             id,
             command,
+            after: 0,
             phase: Phase::Queued,
             ticks_at_ack: None,
         };
@@ -372,6 +386,7 @@ impl HostLink {
         self.send(HostFrame::Command {
             id: p.id,
             board: self.epoch.unwrap_or(0),
+            after: p.after,
             command: p.command,
         });
     }
@@ -387,7 +402,10 @@ impl HostLink {
         if self.epoch.is_none() {
             return;
         }
-        while self.inflight.is_none() {
+        while let Some(&next) = self.queue.front() {
+            let Some(after) = self.may_send(&next) else {
+                break;
+            };
             let Some(mut p) = self.queue.pop_front() else {
                 break;
             };
@@ -402,9 +420,41 @@ impl HostLink {
                 );
                 continue;
             }
+            p.after = after;
             self.transmit_command(&mut p, now, 1);
-            self.inflight = Some(p);
+            self.inflight.push_back(p);
         }
+    }
+
+    /// Whether `next` may go out now, and then the motion it follows on
+    /// the board (0 for none): anything when nothing is in flight; a
+    /// motion behind motions that were all ACKed, while the board's queue
+    /// has room.
+    fn may_send(&self, next: &Pending) -> Option<u64> {
+        let Some(last) = self.inflight.back() else {
+            return Some(0);
+        };
+        let queueable = |c: &Command| c.is_motion() || *c == Command::Scan;
+        let all_acked = self
+            .inflight
+            .iter()
+            .all(|p| matches!(p.phase, Phase::Acked { .. }));
+        (queueable(&next.command)
+            && queueable(&last.command)
+            && all_acked
+            && self.inflight.len() < MOTION_WINDOW)
+            .then_some(last.id)
+    }
+
+    /// The in-flight command `id`, if it is one.
+    fn inflight_mut(&mut self, id: u64) -> Option<&mut Pending> {
+        self.inflight.iter_mut().find(|p| p.id == id)
+    }
+
+    /// Takes the in-flight command `id` out, if it is one.
+    fn take_inflight(&mut self, id: u64) -> Option<Pending> {
+        let i = self.inflight.iter().position(|p| p.id == id)?;
+        self.inflight.remove(i)
     }
 
     fn resolve(&mut self, id: u64, resolution: Resolution) {
@@ -447,16 +497,18 @@ impl HostLink {
                     epoch: frame.epoch,
                     report,
                 });
-                // An ACKed command the board no longer runs, with no DONE
-                // seen: its DONE was lost; ask again, the cache answers.
-                if let Some(p) = self.inflight {
+                // The oldest ACKed motion, which the board no longer runs,
+                // with no DONE seen: its DONE was lost; ask again, the
+                // cache answers. (Those behind it wait in the board's
+                // queue, not running yet.)
+                if let Some(&p) = self.inflight.front() {
                     if let Phase::Acked { at, asked } = p.phase {
                         if report.active_id != p.id
                             && report.time_ms > 0
                             && now > at
                             && now.saturating_sub(asked) >= self.rto_ms()
                         {
-                            self.reask(now);
+                            self.reask(p.id, now);
                         }
                     }
                 }
@@ -465,7 +517,8 @@ impl HostLink {
                 self.stats.acks += 1;
                 let ticks = self.last_ticks;
                 let mut sample = None;
-                if let Some(p) = self.inflight.as_mut().filter(|p| p.id == id) {
+                let mut accepted = false;
+                if let Some(p) = self.inflight_mut(id) {
                     if let Phase::Sent { at, tries, .. } = p.phase {
                         // Karn's rule: only a command sent once times the trip.
                         if tries == 1 {
@@ -476,25 +529,35 @@ impl HostLink {
                             asked: now,
                         };
                         p.ticks_at_ack = ticks;
-                        self.resolve(id, Resolution::Accepted);
+                        accepted = true;
                     }
                 }
                 if let Some(rtt) = sample {
                     self.rtt.sample(rtt);
+                }
+                if accepted {
+                    self.resolve(id, Resolution::Accepted);
+                    // The next motion may follow it on the board now.
+                    self.advance(now);
                 }
             }
             DeviceMsg::Nak { id: 0, .. } => {
                 self.stats.naks += 1;
                 self.stats.bad_frames += 1;
                 // The board saw a garbled frame: resend what it may have been.
+                // Only the one sent last can be unACKed.
                 if let Some(mut p) = self
                     .inflight
+                    .back()
+                    .copied()
                     .filter(|p| matches!(p.phase, Phase::Sent { .. }))
                 {
                     if let Phase::Sent { tries, .. } = p.phase {
                         self.stats.retransmits += 1;
                         self.transmit_command(&mut p, now, tries + 1);
-                        self.inflight = Some(p);
+                        if let Some(last) = self.inflight.back_mut() {
+                            *last = p;
+                        }
                     }
                 }
             }
@@ -514,8 +577,7 @@ impl HostLink {
                     ticks_left,
                     ticks_right,
                 };
-                if self.inflight.is_some_and(|p| p.id == id) {
-                    self.inflight = None;
+                if self.take_inflight(id).is_some() {
                     self.resolve(id, done);
                     self.advance(now);
                 } else if let Some(i) = self.stops.iter().position(|p| p.id == id) {
@@ -533,7 +595,7 @@ impl HostLink {
             reason,
             NakReason::NotArmed | NakReason::Busy | NakReason::OtherBoard
         );
-        if self.inflight.is_some_and(|p| p.id == id) {
+        if self.inflight.iter().any(|p| p.id == id) {
             if retry_later {
                 if reason == NakReason::NotArmed {
                     self.arm_sent_at = Some(now);
@@ -542,7 +604,7 @@ impl HostLink {
                 // Leave it in flight; the retransmission timer sends it again.
                 return;
             }
-            self.inflight = None;
+            self.take_inflight(id);
             self.resolve(id, Resolution::Refused(reason));
             self.advance(now);
         } else if let Some(i) = self.stops.iter().position(|p| p.id == id) {
@@ -551,19 +613,21 @@ impl HostLink {
         }
     }
 
-    fn reask(&mut self, now: u64) {
-        if let Some(mut p) = self.inflight {
+    fn reask(&mut self, id: u64, now: u64) {
+        let board = self.epoch.unwrap_or(0);
+        if let Some(p) = self.inflight_mut(id) {
             p.phase = match p.phase {
                 Phase::Acked { at, .. } => Phase::Acked { at, asked: now },
                 other => other,
             };
-            self.inflight = Some(p);
-            self.stats.retransmits += 1;
-            self.send(HostFrame::Command {
+            let frame = HostFrame::Command {
                 id: p.id,
-                board: self.epoch.unwrap_or(0),
+                board,
+                after: p.after,
                 command: p.command,
-            });
+            };
+            self.stats.retransmits += 1;
+            self.send(frame);
         }
     }
 
@@ -589,13 +653,16 @@ impl HostLink {
             },
         };
         let last = self.last_ticks.take();
-        if let Some(p) = self.inflight.take() {
-            if matches!(p.phase, Phase::Queued) {
-                self.queue.push_front(p);
+        // The board ran the first of them; the ones waiting behind it had
+        // not started as far as the reports showed.
+        for (i, p) in std::mem::take(&mut self.inflight).into_iter().enumerate() {
+            self.stats.indeterminate += 1;
+            let resolution = if i == 0 {
+                seen(&p, last)
             } else {
-                self.stats.indeterminate += 1;
-                self.resolve(p.id, seen(&p, last));
-            }
+                seen(&p, None)
+            };
+            self.resolve(p.id, resolution);
         }
         for p in std::mem::take(&mut self.stops) {
             self.stats.indeterminate += 1;
@@ -624,24 +691,27 @@ impl HostLink {
             }
             self.stats.keep_alives += 1;
         }
-        if let Some(mut p) = self.inflight {
+        let due: Vec<Pending> = self.inflight.iter().copied().collect();
+        for mut p in due {
             match p.phase {
                 Phase::Sent { at, tries, timeout } if now.saturating_sub(at) >= timeout => {
                     if tries >= self.config.max_tries {
-                        self.inflight = None;
+                        self.take_inflight(p.id);
                         self.stats.undelivered += 1;
                         self.resolve(p.id, Resolution::Undelivered);
                         self.advance(now);
                     } else {
                         self.stats.retransmits += 1;
                         self.transmit_command(&mut p, now, tries + 1);
-                        self.inflight = Some(p);
+                        if let Some(slot) = self.inflight_mut(p.id) {
+                            *slot = p;
+                        }
                     }
                 }
                 Phase::Acked { asked, .. }
                     if now.saturating_sub(asked) >= self.config.done_timeout_ms =>
                 {
-                    self.reask(now);
+                    self.reask(p.id, now);
                 }
                 _ => {}
             }
@@ -676,7 +746,7 @@ impl HostLink {
             Phase::Acked { asked, .. } => next = next.min(asked + self.config.done_timeout_ms),
             Phase::Queued => {}
         };
-        if let Some(p) = &self.inflight {
+        for p in &self.inflight {
             due(p);
         }
         for p in &self.stops {

@@ -15,6 +15,8 @@ struct Rig {
     drop_to_host: Vec<bool>,
     events: Vec<HostEvent>,
     executed: Vec<u64>,
+    /// The commands the host sent, with the time, in order.
+    sent: Vec<(u64, HostFrame)>,
 }
 
 impl Rig {
@@ -28,6 +30,7 @@ impl Rig {
             drop_to_host: Vec::new(),
             events: Vec::new(),
             executed: Vec::new(),
+            sent: Vec::new(),
         }
     }
 
@@ -38,6 +41,9 @@ impl Rig {
             self.now += 10;
             self.host.poll(self.now);
             while let Some(f) = self.host.poll_transmit() {
+                if matches!(f, HostFrame::Command { .. }) {
+                    self.sent.push((self.now, f));
+                }
                 let drop = !self.drop_to_device.is_empty() && self.drop_to_device.remove(0);
                 if drop {
                     continue;
@@ -122,7 +128,8 @@ fn reset_makes_inflight_indeterminate_and_it_is_not_replayed() {
     r.run(200);
     r.host
         .submit(3, Command::Forward { ticks: 1_000_000 }, r.now);
-    r.host.submit(4, Command::Forward { ticks: 1_000 }, r.now);
+    // A blade command waits until no motion is in flight.
+    r.host.submit(4, Command::Blade { on: true }, r.now);
     r.run(500);
     assert_eq!(r.executed, [3]);
     // The board resets: a new device with a new epoch.
@@ -372,4 +379,154 @@ fn heartbeats_come_faster_when_the_boards_reports_go_missing() {
         (19..=21).contains(&baseline),
         "the fixed timing: {baseline}"
     );
+}
+
+/// The ACK of command `id` came by `now`.
+fn acked_by(r: &Rig, id: u64) -> bool {
+    r.events.iter().any(
+        |e| matches!(e, HostEvent::Command { id: i, resolution: Resolution::Accepted } if *i == id),
+    )
+}
+
+#[test]
+fn motions_follow_each_other_on_the_board_each_sent_after_the_one_before_was_acked() {
+    let mut r = Rig::new();
+    r.run(200);
+    for id in 1..=4 {
+        r.host.submit(id, Command::Forward { ticks: 3_000 }, r.now);
+    }
+    r.run(10);
+    // Only the first went out before its ACK: the board gets them in order.
+    let first: Vec<u64> = r
+        .sent
+        .iter()
+        .map(|(_, f)| match f {
+            HostFrame::Command { id, .. } => *id,
+            _ => 0,
+        })
+        .collect();
+    assert_eq!(first, [1]);
+    assert!(acked_by(&r, 1));
+    r.run(20);
+    // The second followed the first, the third the second; the fourth
+    // waited for room in the board's queue.
+    let afters: Vec<(u64, u64)> = r
+        .sent
+        .iter()
+        .filter_map(|(_, f)| match *f {
+            HostFrame::Command { id, after, .. } => Some((id, after)),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(afters, [(1, 0), (2, 1), (3, 2)]);
+    assert_eq!(MOTION_WINDOW, 3);
+    r.run(3_000);
+    assert_eq!(r.executed, [1, 2, 3, 4]);
+    for id in 1..=4 {
+        assert!(
+            matches!(
+                r.finals(id)[..],
+                [Resolution::Done {
+                    outcome: Outcome::Completed,
+                    ..
+                }]
+            ),
+            "{id}: {:?}",
+            r.finals(id)
+        );
+    }
+    let fourth_after = r.sent.iter().find_map(|(_, f)| match *f {
+        HostFrame::Command { id: 4, after, .. } => Some(after),
+        _ => None,
+    });
+    assert_eq!(fourth_after, Some(3), "it followed the third");
+    assert_eq!(r.host.outstanding(), 0);
+}
+
+#[test]
+fn a_blade_command_waits_until_no_motion_is_in_flight_and_keeps_its_place() {
+    let mut r = Rig::new();
+    r.run(200);
+    r.host.submit(1, Command::Forward { ticks: 3_000 }, r.now);
+    r.host.submit(2, Command::Blade { on: true }, r.now);
+    r.host.submit(3, Command::Forward { ticks: 3_000 }, r.now);
+    r.run(3_000);
+    let order: Vec<(u64, u64)> = r
+        .sent
+        .iter()
+        .filter_map(|(_, f)| match *f {
+            HostFrame::Command { id, after, .. } => Some((id, after)),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(
+        order,
+        [(1, 0), (2, 0), (3, 0)],
+        "none followed across the blade"
+    );
+    let done_1 = r
+        .events
+        .iter()
+        .position(
+            |e| matches!(e, HostEvent::Command { id: 1, resolution } if resolution.is_final()),
+        )
+        .unwrap();
+    let accepted_2 = r
+        .events
+        .iter()
+        .position(|e| matches!(e, HostEvent::Command { id: 2, .. }))
+        .unwrap();
+    assert!(
+        done_1 < accepted_2,
+        "the blade switched after the move ended"
+    );
+    assert_eq!(r.executed, [1, 2, 3]);
+}
+
+#[test]
+fn a_stop_ends_the_running_motion_and_drops_the_ones_waiting() {
+    let mut r = Rig::new();
+    r.run(200);
+    for id in 1..=3 {
+        r.host.submit(id, Command::Forward { ticks: 50_000 }, r.now);
+    }
+    r.run(100);
+    assert!(acked_by(&r, 3), "all three on the board");
+    r.host.submit(10, Command::Stop, r.now);
+    r.run(500);
+    assert!(
+        matches!(r.finals(1)[..], [Resolution::Done { outcome: Outcome::Stopped, ticks_left, .. }] if ticks_left > 0),
+        "{:?}",
+        r.finals(1)
+    );
+    for id in [2, 3] {
+        assert_eq!(
+            r.finals(id),
+            [Resolution::Done {
+                outcome: Outcome::Stopped,
+                ticks_left: 0,
+                ticks_right: 0
+            }],
+            "{id}"
+        );
+    }
+    assert_eq!(r.wheels.duty, (0, 0));
+    assert_eq!(r.host.outstanding(), 0);
+}
+
+#[test]
+fn a_motion_whose_predecessor_was_stopped_before_it_came_is_refused() {
+    let mut r = Rig::new();
+    r.run(200);
+    r.host.submit(1, Command::Forward { ticks: 50_000 }, r.now);
+    r.host.submit(2, Command::Forward { ticks: 3_000 }, r.now);
+    r.run(10);
+    assert!(acked_by(&r, 1));
+    // The second is on its way behind the first when a stop overtakes it.
+    r.drop_to_device = vec![true];
+    r.run(10);
+    r.host.submit(10, Command::Stop, r.now);
+    r.run(1_000);
+    assert_eq!(r.finals(2), [Resolution::Refused(NakReason::Dropped)]);
+    assert_eq!(r.executed, [1, 10]);
 }
