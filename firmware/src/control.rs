@@ -149,6 +149,9 @@ pub struct Controller {
     active: Active,
     /// Oldest first, no gaps; empty while idle.
     waiting: [Option<Waiting>; MOTION_QUEUE],
+    /// The running drive's mean progress at the last control period, and
+    /// its time: the wheels' speed, for where they will coast to.
+    pace: (i64, u64),
 }
 
 impl Controller {
@@ -158,6 +161,7 @@ impl Controller {
             params,
             active: Active::Idle,
             waiting: [None; MOTION_QUEUE],
+            pace: (0, 0),
         }
     }
 
@@ -262,6 +266,7 @@ impl Controller {
             }
             Command::Stop | Command::Blade { .. } => return Err(NakReason::UnknownCommand),
         };
+        self.pace = (0, now_ms);
         self.active = Active::Drive {
             id,
             sign_left,
@@ -451,7 +456,19 @@ impl Controller {
         let progress_right = (r - start.1) * i64::from(sign_right);
         let mean = (progress_left + progress_right) / 2;
         let slow_zone = i64::from(self.params.slow_zone_ticks);
-        if mean >= target {
+        // Where the wheels would coast to if the motors stopped now: their
+        // speed over the last period times the motors' time constant.
+        let (last_mean, last_ms) = self.pace;
+        let coast = if now_ms > last_ms {
+            (mean - last_mean).max(0) * i64::from(self.params.coast_ms) / (now_ms - last_ms) as i64
+        } else {
+            0
+        };
+        self.pace = (mean, now_ms);
+        let follows = self.follower(signs).is_some();
+        // A move that stops ends where its coasting reaches the target; one
+        // a straight move follows runs on to the target itself.
+        if mean >= target || (!follows && mean + coast >= target) {
             let Some((next, ticks)) = self.follower(signs) else {
                 return self.complete(now_ms, board, out);
             };
@@ -471,6 +488,7 @@ impl Controller {
                 return;
             }
             self.pop_waiting();
+            self.pace = (0, now_ms);
             self.active = Active::Drive {
                 id: next,
                 sign_left,
@@ -656,6 +674,7 @@ pub(crate) mod tests {
         RobotParams {
             balance_gain: 0.5,
             slow_zone_ticks: 40,
+            coast_ms: 0,
             ..RobotParams::THESIS
         }
     }
@@ -685,6 +704,40 @@ pub(crate) mod tests {
             "unbalanced {f:?}"
         );
         assert_eq!(b.duty, (0, 0));
+    }
+
+    /// The motors run on after they are cut: a move that stops ends where
+    /// its wheels' speed times the motors' time constant reaches the
+    /// target, not at the target.
+    #[test]
+    fn a_stopping_move_ends_its_coasting_before_the_target() {
+        let mut b = MockBoard::new();
+        let mut c = Controller::new(RobotParams {
+            coast_ms: 50,
+            ..params()
+        });
+        c.start(1, Command::Forward { ticks: 10_000 }, 0, &mut b)
+            .unwrap();
+        let mut finished = None;
+        for t in 0..1000 {
+            let o = c.step(t * 10, &mut b);
+            if o.finished.is_some() {
+                finished = o.finished;
+                break;
+            }
+            b.physics();
+        }
+        let f = finished.expect("move ends");
+        assert_eq!(f.outcome, Outcome::Completed);
+        // The mock's wheels make duty / 10 ticks a 10 ms period: at
+        // cruise (200: the slow zone of 40 ticks comes after the coasting
+        // starts) 2 a millisecond, 100 ticks of coasting in 50 ms.
+        let mean = (f.ticks_left + f.ticks_right) / 2;
+        let step = i32::from(params().cruise_duty) / 10;
+        assert!(
+            (10_000 - 100 - step..=10_000 - 100 + step).contains(&mean),
+            "{f:?}"
+        );
     }
 
     /// An end seen by [`run_out`]: the index of the step, the end, and

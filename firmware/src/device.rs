@@ -786,7 +786,14 @@ mod tests {
     #[test]
     fn a_forward_sent_after_a_forward_is_acked_at_once_and_takes_over_at_cruise() {
         let mut b = MockBoard::new();
-        let mut d = Device::new(DeviceConfig::new(7));
+        // The mock's wheels stop with their duty: nothing coasts.
+        let mut d = Device::new(DeviceConfig {
+            params: RobotParams {
+                coast_ms: 0,
+                ..RobotParams::THESIS
+            },
+            ..DeviceConfig::new(7)
+        });
         d.handle_frame(HostFrame::Arm, 0, &mut b);
         d.handle_frame(cmd(1, Command::Forward { ticks: 5_010 }), 0, &mut b);
         d.handle_frame(follow(2, 1, Command::Forward { ticks: 5_000 }), 0, &mut b);

@@ -100,6 +100,10 @@ pub struct RobotParams {
     pub slow_duty: i16,
     /// Ticks before the target at which the motors slow down.
     pub slow_zone_ticks: i32,
+    /// The motors' time constant, ms: with no duty the wheels run on
+    /// about their speed times this, so a move that stops ends that far
+    /// before its target.
+    pub coast_ms: u16,
     /// Proportional gain of the balance loop, duty per tick of difference.
     pub balance_gain: f32,
     /// A front ultrasonic range under this stops a forward move.
@@ -113,7 +117,8 @@ impl RobotParams {
         wheel_base_m: tankerino_model::robot::WHEEL_BASE_M,
         cruise_duty: tankerino_model::robot::CRUISE_DUTY,
         slow_duty: 90,
-        slow_zone_ticks: 3_400,
+        slow_zone_ticks: 1_400,
+        coast_ms: tankerino_model::robot::MOTOR_TAU_MS,
         balance_gain: 0.05,
         obstacle_stop_mm: 30,
     };

@@ -14,6 +14,11 @@ pub const CRUISE_DUTY: i16 = 200;
 /// simulator's chassis).
 pub const MAX_WHEEL_SPEED_MPS: f32 = 0.30;
 
+/// The motors' time constant, milliseconds: cut to no duty, a wheel runs
+/// on for about its speed times this (the simulator's chassis; the
+/// firmware ends a move that far before its target).
+pub const MOTOR_TAU_MS: u16 = 50;
+
 /// The ground speed at [`CRUISE_DUTY`], metres per second.
 pub fn cruise_mps() -> f32 {
     f32::from(CRUISE_DUTY) / 255.0 * MAX_WHEEL_SPEED_MPS

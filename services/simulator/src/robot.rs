@@ -24,7 +24,7 @@ impl Chassis {
     pub fn thesis(body_radius: f64) -> Self {
         Self {
             max_wheel_speed: f64::from(tankerino_model::robot::MAX_WHEEL_SPEED_MPS),
-            motor_tau: 0.05,
+            motor_tau: f64::from(tankerino_model::robot::MOTOR_TAU_MS) / 1000.0,
             wheel_base: 0.30,
             body_radius,
         }
