@@ -1,14 +1,16 @@
 #!/usr/bin/env bash
-# Benchmark (not a test): how fast a mission goes, with the serial link's
-# measured timing (retransmission timeout from the round trips, RFC 6298;
-# heartbeats paced by the loss of the board's reports) side by side with
-# the fixed timing (150 ms, 100 ms) in the same run. For each garden, a calm
-# line and a faulty one (drop 0.25, corrupt 0.03, dup 0.1, reorder 0.1 both
-# ways), ideal noise, release build, --speed 20, at most 120 simulated
-# minutes. Prints one line per mission from report.json.
+# Benchmark (not a test): how fast a mission goes, with the queued
+# executor (a lane's next step follows the running one on the board without
+# stopping) side by side with the one-move-at-a-time executor (the thesis')
+# in the same run. For each garden, a calm line and a faulty one (drop 0.25,
+# corrupt 0.03, dup 0.1, reorder 0.1 both ways), ideal noise (NOISE=realistic
+# for the other), release build, --speed 20, at most 120 simulated minutes.
+# The link's timing is the measured one (TIMING=fixed for the 150 ms / 100 ms
+# baseline). Prints one line per mission from report.json.
 #
 #   bench/throughput.sh [GARDEN ...]    (names in ../shared/maps/gardens;
 #                                        default: the five public gardens)
+#   LINES="calm"                        (the lines to run; default: calm faulty)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bin=target/release/tankerino
@@ -19,18 +21,21 @@ gardens=("$@")
 faults="drop=0.25,corrupt=0.03,dup=0.1,reorder=0.1"
 root=$(mktemp -d /tmp/tankerino-throughput.XXXXXX)
 trap 'rm -rf "$root"' EXIT
-printf '%-24s %-6s %-8s %8s %7s %6s %6s %7s %6s %6s %6s %5s %5s %5s\n' garden line timing sim_s path_m ratio m2_h cover% trips trip/h retx lost infl twice
+noise=${NOISE:-ideal}
+timing=${TIMING:-measured}
+lines=${LINES:-calm faulty}
+printf '%-24s %-6s %-8s %8s %7s %6s %6s %7s %6s %6s %6s %5s %5s %5s\n' garden line executor sim_s path_m ratio m2_h cover% trips trip/h retx lost infl twice
 for g in "${gardens[@]}"; do
-    for line in calm faulty; do
-        for timing in measured fixed; do
-            dir="$root/$g-$line-$timing"
+    for line in $lines; do
+        for executor in queued one-move; do
+            dir="$root/$g-$line-$executor"
             spec=""
             [ "$line" = faulty ] && spec=$faults
             "$bin" sim --instance "tp$$" --data-dir "$dir" --report-dir "$dir" --listen 127.0.0.1:0 \
-                --map "../shared/maps/gardens/$g.yaml" --noise ideal --speed 20 \
-                --max-sim-minutes 120 --until-done --link-timing "$timing" \
+                --map "../shared/maps/gardens/$g.yaml" --noise "$noise" --speed 20 \
+                --max-sim-minutes 120 --until-done --link-timing "$timing" --executor "$executor" \
                 ${spec:+--faults "$spec"} >/dev/null 2>&1 || true
-            python3 - "$dir/report.json" "$g" "$line" "$timing" <<'PY'
+            python3 - "$dir/report.json" "$g" "$line" "$executor" <<'PY'
 import json, sys
 r = json.load(open(sys.argv[1]))
 l, t = r["link"], r["throughput"]

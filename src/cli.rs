@@ -68,6 +68,16 @@ pub enum LinkTiming {
     Fixed,
 }
 
+/// How the planner hands the plan's moves to the board.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum Executor {
+    /// A lane's next straight step is sent while the running one drives,
+    /// and follows it on the board without stopping.
+    Queued,
+    /// One move at a time, each sent when the last ended (the thesis').
+    OneMove,
+}
+
 /// `tankerino sim`.
 #[derive(Args, Debug, Clone)]
 pub struct SimArgs {
@@ -137,6 +147,12 @@ pub struct SimArgs {
     /// `fixed` (150 ms and 100 ms, the baseline for benchmarks).
     #[arg(long, value_enum, default_value_t = LinkTiming::Measured)]
     pub link_timing: LinkTiming,
+    /// How the plan's moves go to the board: `queued` (a lane's steps
+    /// follow each other without stopping) or `one-move` (one move at a
+    /// time, stopping after each: the thesis' executor, the baseline for
+    /// benchmarks).
+    #[arg(long, value_enum, default_value_t = Executor::Queued)]
+    pub executor: Executor,
     /// Connect the MQTT gateway to this broker,
     /// `mqtt://USER:PASSWORD@HOST:PORT` (`mqtts://` for TLS): Home
     /// Assistant discovery, the mower's state and its commands.

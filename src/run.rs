@@ -225,6 +225,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
             ..d
         }),
         fixed_link_timing: false,
+        one_move_at_a_time: false,
         mqtt: robot.mqtt.clone(),
         // The start of the minute `start_minute` names, so that the day's
         // minute of the week is the local clock's.

@@ -29,7 +29,7 @@ use tankerino_supervisor::{
     ChildSpec, Deadlines, RestartPolicy, RestartType, Strategy, Supervisor,
 };
 
-use crate::cli::{LinkTiming, Noise, SimArgs};
+use crate::cli::{Executor, LinkTiming, Noise, SimArgs};
 use crate::history;
 use crate::kill::{KillSchedule, KillSpec, POWER};
 use crate::mower_day::{self, DayLog};
@@ -241,6 +241,7 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
         safety_guard: args.safety_guard,
         zones: args.zones.clone(),
         fixed_link_timing: args.link_timing == LinkTiming::Fixed,
+        one_move_at_a_time: args.executor == Executor::OneMove,
         mqtt: args.mqtt.as_ref().map(|url| MqttConfig {
             url: url.clone(),
             mower_id: args.mower_id.clone(),

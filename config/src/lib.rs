@@ -102,6 +102,12 @@ pub struct MissionConfig {
     /// (the baseline of the throughput benchmark).
     #[serde(default)]
     pub fixed_link_timing: bool,
+    /// Whether the planner drives one move at a time, waiting for each to
+    /// end before it sends the next (the thesis' executor, the baseline of
+    /// the throughput benchmark), instead of sending a lane's next
+    /// straight step to follow the running one on the board.
+    #[serde(default)]
+    pub one_move_at_a_time: bool,
     /// The MQTT gateway's broker and mower ID; no MQTT gateway runs
     /// without it.
     #[serde(default)]
@@ -439,6 +445,7 @@ mod tests {
             safety_guard: true,
             zones: Vec::new(),
             fixed_link_timing: false,
+            one_move_at_a_time: false,
             mqtt: None,
             day: None,
             epoch_unix_ms: Some(1_765_000_000_000),

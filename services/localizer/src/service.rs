@@ -527,6 +527,7 @@ mod tests {
             safety_guard: false,
             zones: Vec::new(),
             fixed_link_timing: false,
+            one_move_at_a_time: false,
             mqtt: None,
             day: None,
             epoch_unix_ms: None,

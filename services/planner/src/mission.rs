@@ -59,6 +59,7 @@ use tankerino_model::angle::wrap;
 
 use crate::guard::{Guard, Verdict};
 
+mod ahead;
 mod errand;
 pub use errand::{DockPlace, Errand, ErrandEvent, DOCK_APPROACH_M, DOCK_TRIES};
 
@@ -218,6 +219,9 @@ struct Outstanding {
     request: CommandRequest,
     sent_at: u64,
     accepted: bool,
+    /// A straight step of a lane: where it will end, for the step after
+    /// to follow it without stopping ([`ahead`]).
+    lane: Option<ahead::LaneStep>,
 }
 
 /// One thing the shell must do.
@@ -360,6 +364,11 @@ pub struct Mission {
     /// short of where it stopped).
     settle_after: Option<ReportTime>,
     outstanding: Option<Outstanding>,
+    /// The lane's next step, requested to follow the outstanding one on
+    /// the board without stopping ([`ahead`]).
+    ahead: Option<ahead::Ahead>,
+    /// Whether a lane's next step is sent while the current one runs.
+    queued: bool,
     requested: u32,
     last_request: Option<CommandRequest>,
     map: Option<GridMap>,
@@ -446,6 +455,8 @@ impl Mission {
             report_time: None,
             settle_after: None,
             outstanding: None,
+            ahead: None,
+            queued: true,
             requested: 0,
             last_request: None,
             map: None,
@@ -475,6 +486,14 @@ impl Mission {
             mark_resume: false,
             held: false,
         }
+    }
+
+    /// Sends a lane's next straight step while the current one runs, to
+    /// follow it on the board without stopping (`true`, the default), or
+    /// one move at a time, each when the last ended (`false`: the
+    /// thesis' executor).
+    pub fn set_queued(&mut self, queued: bool) {
+        self.queued = queued;
     }
 
     /// Checks every straight move with `policy` before it is driven
@@ -755,6 +774,7 @@ impl Mission {
                 request,
                 sent_at: now,
                 accepted: false,
+                lane: None,
             });
         }
         out.push(Output::Request {
@@ -798,6 +818,9 @@ impl Mission {
         if state.is_final() {
             out.push(Output::Final { id: s.id, state });
         }
+        if self.ahead_status(s.id, state) {
+            return out;
+        }
         if let Some(o) = self.outstanding.as_mut().filter(|o| o.request.id == s.id) {
             if state.is_final() {
                 let blade = o.request.kind == CommandKind::Blade as u8;
@@ -827,6 +850,12 @@ impl Mission {
                     self.docked_outcome = true;
                 }
                 self.outstanding = None;
+                let completed =
+                    state == CommandState::Done && outcome == Some(CommandOutcome::Completed);
+                if self.promote_ahead(completed) {
+                    // The lane's next step runs on: no stop to wait out.
+                    return out;
+                }
                 if !blade {
                     // The blade moves nothing: no fresh pose is needed.
                     self.settle_until = self.pose_count.wrapping_add(SETTLE_POSES);
@@ -854,23 +883,34 @@ impl Mission {
     /// move the mission on. The shell sleeps until then or until an input
     /// comes, and calls `poll` after either.
     pub fn poll_timeout(&self) -> Option<u64> {
+        let ahead = self.ahead.as_ref().filter(|a| !a.ended);
         self.outstanding
-            .as_ref()
+            .iter()
+            .chain(ahead.map(|a| &a.outstanding))
             .map(|o| o.sent_at + Self::patience(o))
+            .min()
     }
 
     /// Lets time pass: plan, drive, repeat unanswered requests.
     pub fn poll(&mut self, now: u64, ids: &mut dyn IdSource) -> Vec<Output> {
         let mut out = Vec::new();
-        if let Some(o) = self.outstanding.as_mut() {
-            let patience = Self::patience(o);
-            if now.saturating_sub(o.sent_at) >= patience {
-                o.sent_at = now;
-                out.push(Output::Request {
-                    request: o.request,
-                    first: false,
-                });
+        if self.outstanding.is_some() {
+            let ahead = self
+                .ahead
+                .as_mut()
+                .filter(|a| !a.ended)
+                .map(|a| &mut a.outstanding);
+            for o in self.outstanding.iter_mut().chain(ahead) {
+                let patience = Self::patience(o);
+                if now.saturating_sub(o.sent_at) >= patience {
+                    o.sent_at = now;
+                    out.push(Output::Request {
+                        request: o.request,
+                        first: false,
+                    });
+                }
             }
+            self.look_ahead(now, ids, &mut out);
             return out;
         }
         if self.held {
@@ -1015,7 +1055,18 @@ impl Mission {
                 self.moves_to_target += 1;
             }
             match first {
-                Some(m) => self.request_move(m, now, ids, out),
+                Some(m) => {
+                    self.request_move(m, now, ids, out);
+                    // A straight step the step after may follow.
+                    if let Some(o) = self
+                        .outstanding
+                        .as_mut()
+                        .filter(|o| o.request.kind == CommandKind::Forward as u8)
+                    {
+                        let length = f64::from(o.request.value) / 1000.0;
+                        o.lane = Some(ahead::LaneStep::new(from, target, pose, length));
+                    }
+                }
                 None => {
                     self.leg.remove(0);
                     self.moves_to_target = 0;
@@ -1181,7 +1232,7 @@ mod tests {
     use tankerino_coverage::planner_by_name;
     use tankerino_map::Cell;
 
-    struct Counter(u64);
+    pub(super) struct Counter(pub(super) u64);
     impl IdSource for Counter {
         fn next_id(&mut self) -> u64 {
             self.0 += 1;
@@ -1231,13 +1282,13 @@ mod tests {
         );
     }
 
-    fn m_poll(m: &mut Mission, t: u64, ids: &mut Counter) -> Vec<Output> {
+    pub(super) fn m_poll(m: &mut Mission, t: u64, ids: &mut Counter) -> Vec<Output> {
         m.poll(t, ids)
     }
 
     /// Runs the plan jobs in `outs` as the shell would, and returns the
     /// outputs with the plans' own.
-    fn run_plans(m: &mut Mission, mut outs: Vec<Output>) -> Vec<Output> {
+    pub(super) fn run_plans(m: &mut Mission, mut outs: Vec<Output>) -> Vec<Output> {
         let jobs: Vec<PlanJob> = outs
             .iter()
             .filter_map(|o| match o {
@@ -1251,7 +1302,7 @@ mod tests {
         outs
     }
 
-    fn done(id: u64) -> CommandStatus {
+    pub(super) fn done(id: u64) -> CommandStatus {
         CommandStatus {
             id,
             state: CommandState::Done as u8,
@@ -1260,7 +1311,7 @@ mod tests {
     }
 
     /// Where an ideal robot at `pose` is after doing exactly `request`.
-    fn ideal_after(pose: Pose, request: CommandRequest) -> Pose {
+    pub(super) fn ideal_after(pose: Pose, request: CommandRequest) -> Pose {
         let v = f64::from(request.value) / 1000.0;
         match CommandKind::from_u8(request.kind).unwrap() {
             CommandKind::Forward => pose.after(Move::Forward { distance_m: v }),

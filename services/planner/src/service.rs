@@ -244,6 +244,7 @@ fn load(cfg: &MissionConfig) -> anyhow::Result<Loaded> {
     let planner = mission_planner_by_name(&cfg.planner)
         .with_context(|| format!("unknown planner `{}`", cfg.planner))?;
     let mut mission = Mission::new(planner, cfg.cut_width_m);
+    mission.set_queued(!cfg.one_move_at_a_time);
     mission.set_safety(
         cfg.safety_guard.then(|| {
             SafetyPolicy::for_mower(cfg.cut_width_m, tankerino_config::CONTACT_TOLERANCE_M)
