@@ -108,16 +108,25 @@ fn encoder_pulses_on_the_interrupt_pins_are_the_done_ticks() {
     for _ in 0..500 {
         mega.pulse(1, 1, 50);
     }
-    let got = answers(&collect(&mut mega, &mut reader, 30));
-    assert_eq!(
-        got,
-        [DeviceMsg::Done {
-            id: 1,
-            outcome: Outcome::Completed,
-            ticks_left: 500,
-            ticks_right: 500
-        }]
+    let frames = collect(&mut mega, &mut reader, 30);
+    // The move ends where its coasting (the pulses' rate times the
+    // motors' time constant) reaches the target: its DONE counts the
+    // pulses up to then, the reports every pulse.
+    let got = answers(&frames);
+    assert!(
+        matches!(
+            got[..],
+            [DeviceMsg::Done {
+                id: 1,
+                outcome: Outcome::Completed,
+                ticks_left,
+                ticks_right,
+            }] if ticks_left == ticks_right && (100..=500).contains(&ticks_left)
+        ),
+        "{got:?}"
     );
+    let last = *reports(&frames).last().expect("reports");
+    assert_eq!((last.ticks_left, last.ticks_right), (500, 500));
     assert!(!mega.motor_pins().driving());
     // Backward: channel B high at each edge counts down.
     mega.write(&frames::command(2, epoch, Command::Backward { ticks: 300 }));
@@ -128,14 +137,18 @@ fn encoder_pulses_on_the_interrupt_pins_are_the_done_ticks() {
         mega.pulse(-1, -1, 50);
     }
     let frames = collect(&mut mega, &mut reader, 100);
-    assert_eq!(
-        answers(&frames),
-        [DeviceMsg::Done {
-            id: 2,
-            outcome: Outcome::Completed,
-            ticks_left: -300,
-            ticks_right: -300
-        }]
+    let got = answers(&frames);
+    assert!(
+        matches!(
+            got[..],
+            [DeviceMsg::Done {
+                id: 2,
+                outcome: Outcome::Completed,
+                ticks_left,
+                ticks_right,
+            }] if ticks_left == ticks_right && (-300..=-60).contains(&ticks_left)
+        ),
+        "{got:?}"
     );
     // The reports' cumulative counts: 500 forward, 300 back.
     let last = *reports(&frames).last().expect("reports");
