@@ -75,10 +75,11 @@ fn frames_corrupted() {
 
 #[test]
 fn board_reset_in_the_middle_of_a_move() {
-    // At 60 s the robot is mid-mission: a move is running or about to.
+    // At 60 s the robot is mid-mission: a move is running or about to,
+    // and on a lane the next step may wait behind it on the board.
     let r = chaos("reset@60s");
     assert_eq!(r["link"]["board_resets"], 1, "{r}");
-    assert!(r["link"]["indeterminate"].as_u64().unwrap() <= 1, "{r}");
+    assert!(r["link"]["indeterminate"].as_u64().unwrap() <= 2, "{r}");
 }
 
 #[test]

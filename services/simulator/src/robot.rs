@@ -355,9 +355,10 @@ mod tests {
         assert!(s.x < 6.05 - 0.125 + MAX_PENETRATION_M + 0.01, "{}", s.x);
     }
 
-    /// Runs one firmware command on a simulated board until it ends and
-    /// the wheels stand still; returns (ticks counted, true distance,
-    /// true heading change).
+    /// Runs one command of the thesis' firmware (no coasting anticipated,
+    /// a 5 cm slow zone: what the thesis measured) on a simulated board
+    /// until it ends and the wheels stand still; returns (ticks counted,
+    /// true distance, true heading change).
     fn run_command(
         noise: NoiseModel,
         seed: u64,
@@ -366,7 +367,11 @@ mod tests {
         use tankerino_firmware::control::Controller;
         use tankerino_firmware::hal::RobotParams;
         let w = open_world();
-        let params = RobotParams::THESIS;
+        let params = RobotParams {
+            coast_ms: 0,
+            slow_zone_ticks: 3_400,
+            ..RobotParams::THESIS
+        };
         let mut board = crate::board::SimBoard {
             state: RobotState {
                 x: 5.0,
