@@ -9,8 +9,8 @@
 //!   and what it is doing (sans-IO).
 //! - [`guard`]: the safety rule on the mission's straight moves (sans-IO).
 //! - [`mission`]: the mission executor: manual and automatic mode, the
-//!   plan driven one move at a time, the errands to and from the dock
-//!   (sans-IO).
+//!   plan driven move by move (a lane's straight steps following each
+//!   other on the board), the errands to and from the dock (sans-IO).
 //! - [`service`]: the planner service's process shell.
 
 pub mod day;

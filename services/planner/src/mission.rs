@@ -1,5 +1,5 @@
 //! The mission executor: manual and automatic mode, and the coverage plan
-//! turned into robot commands one move at a time (sans-IO).
+//! turned into robot commands move by move (sans-IO).
 //!
 //! In automatic mode it plans coverage from the current map and pose with
 //! the chosen [`CoveragePlanner`], then drives the plan's waypoints in
@@ -8,7 +8,10 @@
 //! ahead of the robot, or a straight step of at most 40 cm, taken without a
 //! turn while it keeps the robot within 2 cm of the line. After a
 //! command ends it waits for fresh poses and computes the next move from
-//! the new estimate, so errors of one move are corrected by the next. A leg
+//! the new estimate, so errors of one move are corrected by the next; along
+//! a straight lane it asks for the next step before the running one ends,
+//! from where that one will end, so that the board drives the lane without
+//! stopping (`ahead`, off with [`Mission::set_queued`]). A leg
 //! that the map now shows blocked is driven around with A*; a waypoint that
 //! no longer has clearance is skipped.
 //!
