@@ -679,6 +679,18 @@ pub(crate) mod tests {
         }
     }
 
+    /// Steps `c` on `b` in 10 ms periods until its motion ends (at most
+    /// 10 s), and returns how.
+    fn step_to_end(c: &mut Controller, b: &mut MockBoard) -> Finished {
+        for t in 0..1000 {
+            if let Some(f) = c.step(t * 10, b).finished {
+                return f;
+            }
+            b.physics();
+        }
+        panic!("the move does not end");
+    }
+
     #[test]
     fn forward_reaches_target_and_balances_an_uneven_motor() {
         let mut b = MockBoard::new();
@@ -686,16 +698,7 @@ pub(crate) mod tests {
         let mut c = Controller::new(params());
         c.start(1, Command::Forward { ticks: 2000 }, 0, &mut b)
             .unwrap();
-        let mut finished = None;
-        for t in 0..1000 {
-            let o = c.step(t * 10, &mut b);
-            if o.finished.is_some() {
-                finished = o.finished;
-                break;
-            }
-            b.physics();
-        }
-        let f = finished.expect("move ends");
+        let f = step_to_end(&mut c, &mut b);
         assert_eq!(f.outcome, Outcome::Completed);
         let mean = (f.ticks_left + f.ticks_right) / 2;
         assert!((2000..2100).contains(&mean), "{f:?}");
@@ -718,16 +721,7 @@ pub(crate) mod tests {
         });
         c.start(1, Command::Forward { ticks: 10_000 }, 0, &mut b)
             .unwrap();
-        let mut finished = None;
-        for t in 0..1000 {
-            let o = c.step(t * 10, &mut b);
-            if o.finished.is_some() {
-                finished = o.finished;
-                break;
-            }
-            b.physics();
-        }
-        let f = finished.expect("move ends");
+        let f = step_to_end(&mut c, &mut b);
         assert_eq!(f.outcome, Outcome::Completed);
         // The mock's wheels make duty / 10 ticks a 10 ms period: at
         // cruise (200: the slow zone of 40 ticks comes after the coasting

@@ -74,6 +74,17 @@ impl Rig {
         }
     }
 
+    /// The commands sent so far, in order: (ID, the motion it follows).
+    fn sent_commands(&self) -> Vec<(u64, u64)> {
+        self.sent
+            .iter()
+            .filter_map(|(_, f)| match *f {
+                HostFrame::Command { id, after, .. } => Some((id, after)),
+                _ => None,
+            })
+            .collect()
+    }
+
     fn finals(&self, id: u64) -> Vec<Resolution> {
         self.events
             .iter()
@@ -397,27 +408,12 @@ fn motions_follow_each_other_on_the_board_each_sent_after_the_one_before_was_ack
     }
     r.run(10);
     // Only the first went out before its ACK: the board gets them in order.
-    let first: Vec<u64> = r
-        .sent
-        .iter()
-        .map(|(_, f)| match f {
-            HostFrame::Command { id, .. } => *id,
-            _ => 0,
-        })
-        .collect();
-    assert_eq!(first, [1]);
+    assert_eq!(r.sent_commands(), [(1, 0)]);
     assert!(acked_by(&r, 1));
     r.run(20);
     // The second followed the first, the third the second; the fourth
     // waited for room in the board's queue.
-    let afters: Vec<(u64, u64)> = r
-        .sent
-        .iter()
-        .filter_map(|(_, f)| match *f {
-            HostFrame::Command { id, after, .. } => Some((id, after)),
-            _ => None,
-        })
-        .collect();
+    let afters = r.sent_commands();
     assert_eq!(afters, [(1, 0), (2, 1), (3, 2)]);
     assert_eq!(MOTION_WINDOW, 3);
     r.run(3_000);
@@ -435,11 +431,8 @@ fn motions_follow_each_other_on_the_board_each_sent_after_the_one_before_was_ack
             r.finals(id)
         );
     }
-    let fourth_after = r.sent.iter().find_map(|(_, f)| match *f {
-        HostFrame::Command { id: 4, after, .. } => Some(after),
-        _ => None,
-    });
-    assert_eq!(fourth_after, Some(3), "it followed the third");
+    let fourth = r.sent_commands().into_iter().find(|&(id, _)| id == 4);
+    assert_eq!(fourth, Some((4, 3)), "it followed the third");
     assert_eq!(r.host.outstanding(), 0);
 }
 
@@ -451,14 +444,7 @@ fn a_blade_command_waits_until_no_motion_is_in_flight_and_keeps_its_place() {
     r.host.submit(2, Command::Blade { on: true }, r.now);
     r.host.submit(3, Command::Forward { ticks: 3_000 }, r.now);
     r.run(3_000);
-    let order: Vec<(u64, u64)> = r
-        .sent
-        .iter()
-        .filter_map(|(_, f)| match *f {
-            HostFrame::Command { id, after, .. } => Some((id, after)),
-            _ => None,
-        })
-        .collect();
+    let order = r.sent_commands();
     assert_eq!(
         order,
         [(1, 0), (2, 0), (3, 0)],
