@@ -465,11 +465,11 @@ impl Controller {
             0
         };
         self.pace = (mean, now_ms);
-        let follows = self.follower(signs).is_some();
+        let follower = self.follower(signs);
         // A move that stops ends where its coasting reaches the target; one
         // a straight move follows runs on to the target itself.
-        if mean >= target || (!follows && mean + coast >= target) {
-            let Some((next, ticks)) = self.follower(signs) else {
+        if mean >= target || (follower.is_none() && mean + coast >= target) {
+            let Some((next, ticks)) = follower else {
                 return self.complete(now_ms, board, out);
             };
             // A straight move in the same direction follows: it takes over
@@ -489,12 +489,13 @@ impl Controller {
             }
             self.pop_waiting();
             self.pace = (0, now_ms);
+            // The ticks this one went past its target count for the next.
+            let next_target = i64::from(ticks) - (mean - target);
             self.active = Active::Drive {
                 id: next,
                 sign_left,
                 sign_right,
-                // The ticks this one went past its target count for the next.
-                target: i64::from(ticks) - (mean - target),
+                target: next_target,
                 start: (l, r),
                 skew: skew + progress_left - progress_right,
                 watch_front,
@@ -503,8 +504,7 @@ impl Controller {
             };
             // Its first period: cruise on, or slow down if already near its
             // target.
-            let near = i64::from(ticks) - (mean - target) < slow_zone;
-            return self.set_drive_duty(near, 0, board);
+            return self.set_drive_duty(next_target < slow_zone, 0, board);
         }
         // Wheels that stopped turning under power: the robot is stuck
         // against something the sensors do not see.

@@ -518,16 +518,13 @@ impl Device {
 
     /// Whether command `id` is cached as having completed.
     fn completed(&self, id: u64) -> bool {
-        self.cache.iter().any(|&(i, a)| {
-            i == id
-                && matches!(
-                    a,
-                    Answer::Done {
-                        outcome: Outcome::Completed,
-                        ..
-                    }
-                )
-        })
+        matches!(
+            self.cached(id),
+            Some(DeviceMsg::Done {
+                outcome: Outcome::Completed,
+                ..
+            })
+        )
     }
 
     fn cached(&self, id: u64) -> Option<DeviceMsg> {

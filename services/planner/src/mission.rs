@@ -762,13 +762,7 @@ impl Mission {
             self.obstructed = true;
             return;
         };
-        let request = CommandRequest {
-            id: ids.next_id(),
-            kind: kind as u8,
-            value,
-        };
-        self.requested += 1;
-        self.last_request = Some(request);
+        let request = self.publish(kind, value, ids, out);
         if kind == CommandKind::Stop {
             // A stop stops the blade too; the next leg sets it again.
             self.blade_on = None;
@@ -780,10 +774,29 @@ impl Mission {
                 lane: None,
             });
         }
+    }
+
+    /// A new request of `kind` with `value`, under an ID of its own:
+    /// counted, kept as the last, and published.
+    fn publish(
+        &mut self,
+        kind: CommandKind,
+        value: u32,
+        ids: &mut dyn IdSource,
+        out: &mut Vec<Output>,
+    ) -> CommandRequest {
+        let request = CommandRequest {
+            id: ids.next_id(),
+            kind: kind as u8,
+            value,
+        };
+        self.requested += 1;
+        self.last_request = Some(request);
         out.push(Output::Request {
             request,
             first: true,
         });
+        request
     }
 
     /// The move to drive instead of `kind` with `value` under the safety

@@ -24,7 +24,7 @@
 //! `Dropped`) before it decides what comes next.
 
 use tankerino_coverage::moves::{Move, Pose};
-use tankerino_ipc_types::{CommandKind, CommandRequest, CommandState};
+use tankerino_ipc_types::{CommandKind, CommandState};
 
 use super::{line_step, IdSource, Mission, Output, Outstanding, Phase};
 use crate::guard::Verdict;
@@ -136,13 +136,7 @@ impl Mission {
                 return;
             }
         }
-        let request = CommandRequest {
-            id: ids.next_id(),
-            kind: CommandKind::Forward as u8,
-            value: mm,
-        };
-        self.requested += 1;
-        self.last_request = Some(request);
+        let request = self.publish(CommandKind::Forward, mm, ids, out);
         self.ahead = Some(Ahead {
             outstanding: Outstanding {
                 request,
@@ -151,10 +145,6 @@ impl Mission {
                 lane: Some(LaneStep::new(lane.from, target, start, distance_m)),
             },
             ended: false,
-        });
-        out.push(Output::Request {
-            request,
-            first: true,
         });
     }
 
@@ -204,7 +194,7 @@ mod tests {
     use super::*;
     use crate::mission::tests::{done, ideal_after, m_poll, run_plans, Counter};
     use tankerino_coverage::planner_by_name;
-    use tankerino_ipc_types::{CommandOutcome, CommandStatus, OperatorAction};
+    use tankerino_ipc_types::{CommandOutcome, CommandRequest, CommandStatus, OperatorAction};
     use tankerino_map::{Cell, GridMap};
 
     #[test]

@@ -383,12 +383,17 @@ impl HostLink {
             tries,
             timeout,
         };
-        self.send(HostFrame::Command {
+        self.send(self.command_frame(p));
+    }
+
+    /// The frame that sends `p` to the board heard last.
+    fn command_frame(&self, p: &Pending) -> HostFrame {
+        HostFrame::Command {
             id: p.id,
             board: self.epoch.unwrap_or(0),
             after: p.after,
             command: p.command,
-        });
+        }
     }
 
     fn send(&mut self, f: HostFrame) {
@@ -614,21 +619,16 @@ impl HostLink {
     }
 
     fn reask(&mut self, id: u64, now: u64) {
-        let board = self.epoch.unwrap_or(0);
-        if let Some(p) = self.inflight_mut(id) {
-            p.phase = match p.phase {
-                Phase::Acked { at, .. } => Phase::Acked { at, asked: now },
-                other => other,
-            };
-            let frame = HostFrame::Command {
-                id: p.id,
-                board,
-                after: p.after,
-                command: p.command,
-            };
-            self.stats.retransmits += 1;
-            self.send(frame);
+        let Some(p) = self.inflight_mut(id) else {
+            return;
+        };
+        if let Phase::Acked { at, .. } = p.phase {
+            p.phase = Phase::Acked { at, asked: now };
         }
+        let p = *p;
+        let frame = self.command_frame(&p);
+        self.stats.retransmits += 1;
+        self.send(frame);
     }
 
     fn new_epoch(&mut self, new: u32, now: u64) {
@@ -691,22 +691,21 @@ impl HostLink {
             }
             self.stats.keep_alives += 1;
         }
-        let due: Vec<Pending> = self.inflight.iter().copied().collect();
-        for mut p in due {
+        let mut i = 0;
+        while i < self.inflight.len() {
+            let mut p = self.inflight[i];
             match p.phase {
                 Phase::Sent { at, tries, timeout } if now.saturating_sub(at) >= timeout => {
                     if tries >= self.config.max_tries {
-                        self.take_inflight(p.id);
+                        self.inflight.remove(i);
                         self.stats.undelivered += 1;
                         self.resolve(p.id, Resolution::Undelivered);
                         self.advance(now);
-                    } else {
-                        self.stats.retransmits += 1;
-                        self.transmit_command(&mut p, now, tries + 1);
-                        if let Some(slot) = self.inflight_mut(p.id) {
-                            *slot = p;
-                        }
+                        continue;
                     }
+                    self.stats.retransmits += 1;
+                    self.transmit_command(&mut p, now, tries + 1);
+                    self.inflight[i] = p;
                 }
                 Phase::Acked { asked, .. }
                     if now.saturating_sub(asked) >= self.config.done_timeout_ms =>
@@ -715,6 +714,7 @@ impl HostLink {
                 }
                 _ => {}
             }
+            i += 1;
         }
         let mut i = 0;
         while i < self.stops.len() {
