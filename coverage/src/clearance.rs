@@ -1,33 +1,87 @@
 //! The clearance grid: which cells the mower's centre may occupy.
 //!
 //! The mower is a disk of diameter `cut_width`. Its centre may be in a cell
-//! when that cell's centre is at least `cut_width / 2` from the centre of
-//! every blocked cell, where blocked means anything but [`Cell::Free`]
-//! (unknown counts as blocked) and the ring of cells just outside the map
-//! counts as blocked too ([`distance_to_blocked`]). The one test is
-//! [`passes_clearance`]; every planner, the metrics and the service use it.
+//! when that cell's centre is at least `cut_width / 2` from every blocked
+//! cell's *square* (its nearest edge or corner, not its centre), where
+//! blocked means anything but [`Cell::Free`] (unknown counts as blocked)
+//! and everything outside the map counts as blocked too. A disk on a clear
+//! cell's centre then touches no blocked cell at all: a blocked cell says
+//! something is somewhere in it, so the margin is to its edge. The one test
+//! is [`passes_clearance`]; every planner, the metrics and the service use
+//! it.
 //!
-//! A path segment is clear when every cell it passes through is clear,
-//! corners included (a supercover walk, see [`ClearanceGrid::segment_is_clear`]).
+//! A path segment is clear when the mower's disk keeps off every blocked
+//! square all along it: the exact distance of [`RasterField`], so that a
+//! straight segment between two clear cells does not graze a blocked
+//! corner beside it ([`ClearanceGrid::segment_is_clear`]).
 
 use std::collections::VecDeque;
+use std::sync::Arc;
 
-use tankerino_map::{distance_to_blocked, Cell, GridMap};
+use tankerino_map::{distance_to_mask, Cell, GridMap};
 
+use crate::field::{segment_is_clear, RasterField};
 use crate::geom;
 
 /// The clearance test: a cell whose centre is `d` metres from the nearest
-/// blocked cell centre may hold the centre of a mower of width `cut_width`.
+/// blocked cell's square may hold the centre of a mower of width
+/// `cut_width`.
 pub fn passes_clearance(d: f64, cut_width: f64) -> bool {
     d >= cut_width / 2.0
 }
 
+/// Distance in metres from the centre of a cell to the square of a cell
+/// `(dx, dy)` cells away from it.
+fn to_square(dx: i64, dy: i64, resolution: f64) -> f64 {
+    let gap = |d: i64| (d.unsigned_abs() as f64 - 0.5).max(0.0) * resolution;
+    gap(dx).hypot(gap(dy))
+}
+
 /// For every cell of `map` (row by row like [`GridMap::cells`]), whether the
 /// mower's centre may be there ([`passes_clearance`]).
+///
+/// The distance transform gives every cell's distance to the nearest
+/// blocked cell *centre*, `c`; the distance to the nearest blocked *square*
+/// lies between `c - resolution / sqrt 2` and `c`. Only the cells where
+/// that band straddles half the cut width (a thin rim round every
+/// obstacle) look at their neighbourhood cell by cell.
 pub fn clearance_mask(map: &GridMap, cut_width: f64) -> Vec<bool> {
-    distance_to_blocked(map, |c| c != Cell::Free)
-        .into_iter()
-        .map(|d| passes_clearance(d, cut_width))
+    let (w, h, res) = (map.width(), map.height(), map.resolution());
+    let blocked: Vec<bool> = map.cells().iter().map(|&c| c != Cell::Free).collect();
+    let centre = distance_to_mask(&blocked, w, h, true);
+    let half = cut_width / 2.0;
+    if !(half.is_finite() && half >= 0.0 && res.is_finite() && res > 0.0) {
+        return vec![false; w * h];
+    }
+    // The offsets whose squares come closer than half the cut; beyond the
+    // map's own size every cell fails on its distance to the edge first.
+    let reach = (half / res + 1.0).ceil().min((w + h + 2) as f64) as i64;
+    let mut near = Vec::new();
+    for dy in -reach..=reach {
+        for dx in -reach..=reach {
+            if !passes_clearance(to_square(dx, dy, res), cut_width) {
+                near.push((dx, dy));
+            }
+        }
+    }
+    let blocked_at = |x: i64, y: i64| {
+        x < 0 || y < 0 || x >= w as i64 || y >= h as i64 || blocked[y as usize * w + x as usize]
+    };
+    let rim = res * std::f64::consts::FRAC_1_SQRT_2;
+    centre
+        .iter()
+        .enumerate()
+        .map(|(i, &c)| {
+            let c = c * res;
+            if !passes_clearance(c, cut_width) {
+                false
+            } else if passes_clearance(c - rim, cut_width) {
+                true
+            } else {
+                let (x, y) = ((i % w) as i64, (i / w) as i64);
+                !near.iter().any(|&(dx, dy)| blocked_at(x + dx, y + dy))
+            }
+        })
         .collect()
 }
 
@@ -41,6 +95,8 @@ pub struct ClearanceGrid {
     origin: (f64, f64),
     cut_width: f64,
     clear: Vec<bool>,
+    /// The blocked squares, for the exact segment test.
+    field: Arc<RasterField>,
 }
 
 impl ClearanceGrid {
@@ -53,6 +109,7 @@ impl ClearanceGrid {
             origin: map.origin(),
             cut_width,
             clear: clearance_mask(map, cut_width),
+            field: Arc::new(RasterField::new(map, cut_width)),
         }
     }
 
@@ -119,21 +176,16 @@ impl ClearanceGrid {
     }
 
     /// Whether the mower's centre may travel the straight world segment
-    /// `a`-`b`: every cell the segment passes through, including both cells
-    /// beside a corner it passes exactly through, is clear.
+    /// `a`-`b`: every point of it keeps `cut_width / 2` from every blocked
+    /// square and from the map's edge (to [`crate::field::TRACE_STEP_M`]).
     pub fn segment_is_clear(&self, a: (f64, f64), b: (f64, f64)) -> bool {
-        self.cells_segment_is_clear(self.to_cells(a), self.to_cells(b))
+        segment_is_clear(self.field.as_ref(), a, b, self.cut_width / 2.0)
     }
 
     /// [`ClearanceGrid::segment_is_clear`] for the segment between the
     /// centres of cells `a` and `b`.
     pub fn cell_segment_is_clear(&self, a: (usize, usize), b: (usize, usize)) -> bool {
-        self.cells_segment_is_clear(geom::centre(a), geom::centre(b))
-    }
-
-    /// [`ClearanceGrid::segment_is_clear`] in cell units.
-    pub(crate) fn cells_segment_is_clear(&self, a: (f64, f64), b: (f64, f64)) -> bool {
-        geom::supercover(a, b, |x, y| self.is_clear(x, y))
+        self.segment_is_clear(self.center(a), self.center(b))
     }
 
     /// The clear cell whose centre is nearest to world point `p` and at most
@@ -245,18 +297,48 @@ mod tests {
     fn clearance_keeps_half_the_cut_from_walls_and_edges() {
         let m = walled();
         let g = ClearanceGrid::new(&m, 0.25);
-        // Edge cells are 0.1 m from the ring outside the map.
+        // Edge cells' centres are 0.05 m from the ring outside the map.
         assert!(!g.is_clear(0, 3));
         assert!(!g.is_clear(3, 0));
-        // 0.2 m from the edge and the wall.
+        assert!(g.is_clear(1, 3), "0.15 m from the edge");
+        // 0.25 m from the edge, 0.25 m and 0.15 m from the wall's squares.
         assert!(g.is_clear(2, 2));
         assert!(g.is_clear(3, 3));
         assert!(!g.is_clear(4, 3));
         assert!(!g.is_clear(5, 3));
         assert!(!g.is_clear(-1, 3) && !g.is_clear(3, 99));
         // Clearance of exactly half the cut passes.
-        let g2 = ClearanceGrid::new(&m, 0.2);
+        let g2 = ClearanceGrid::new(&m, 0.1);
         assert!(g2.is_clear(0, 3) && g2.is_clear(4, 3));
+        assert!(!ClearanceGrid::new(&m, 0.11).is_clear(0, 3));
+    }
+
+    #[test]
+    fn the_margin_is_to_the_blocked_square_not_its_centre() {
+        let mut m = GridMap::new(9, 9, 0.1, (0.0, 0.0), Cell::Free);
+        m.set(4, 4, Cell::Occupied);
+        let g = ClearanceGrid::new(&m, 0.25);
+        // The diagonal neighbour's centre is 0.141 m from the blocked
+        // centre but 0.071 m from the blocked square's corner.
+        assert!(!g.is_clear(5, 5) && !g.is_clear(3, 3) && !g.is_clear(5, 3));
+        assert!(!g.is_clear(5, 4) && !g.is_clear(4, 3));
+        // 0.15 m and 0.158 m from the square.
+        assert!(g.is_clear(6, 4) && g.is_clear(4, 2) && g.is_clear(6, 5));
+        assert!(g.is_clear(2, 6) && g.is_clear(6, 6));
+        // The same grid through the slow path: a wider mower, finer cells.
+        let mut fine = GridMap::new(40, 40, 0.025, (0.0, 0.0), Cell::Free);
+        fine.set(20, 20, Cell::Occupied);
+        let g = ClearanceGrid::new(&fine, 0.25);
+        for y in 0..40i64 {
+            for x in 0..40i64 {
+                let d = to_square(x - 20, y - 20, 0.025)
+                    .min((x as f64 + 0.5) * 0.025)
+                    .min((y as f64 + 0.5) * 0.025)
+                    .min((40.0 - x as f64 - 0.5) * 0.025)
+                    .min((40.0 - y as f64 - 0.5) * 0.025);
+                assert_eq!(g.is_clear(x, y), d >= 0.125, "({x}, {y})");
+            }
+        }
     }
 
     #[test]
@@ -264,8 +346,8 @@ mod tests {
         let mut m = GridMap::new(9, 9, 0.1, (0.0, 0.0), Cell::Free);
         m.set(4, 4, Cell::Unknown);
         let g = ClearanceGrid::new(&m, 0.25);
-        assert!(!g.is_clear(4, 5) && !g.is_clear(3, 4));
-        assert!(g.is_clear(3, 3));
+        assert!(!g.is_clear(4, 5) && !g.is_clear(3, 4) && !g.is_clear(3, 3));
+        assert!(g.is_clear(2, 3));
     }
 
     #[test]

@@ -624,7 +624,9 @@ impl EstarSession {
         let mut etm = Etm::new(map, self.cut_width, s, swept);
         etm.run();
         let mut points = Vec::with_capacity(etm.cells.len() + 1);
-        if grid.cell_of(start) == (s.0 as i64, s.1 as i64) {
+        if grid.cell_of(start) == (s.0 as i64, s.1 as i64)
+            && grid.segment_is_clear(start, grid.center(s))
+        {
             points.push(start);
         }
         points.extend(etm.cells.iter().map(|&c| grid.center(c)));

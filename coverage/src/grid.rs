@@ -37,8 +37,10 @@
 //!    drives to the nearest clear cell whose disk sweeps one.
 //! 6. Collinear points are removed.
 //!
-//! Every segment is checked with a supercover walk before it is emitted, so
-//! the path never passes through a cell that fails clearance.
+//! Every step goes between the centres of clear cells, and every straight
+//! segment that skips cells is checked exactly before it is emitted
+//! ([`ClearanceGrid::segment_is_clear`]), so the mower's disk never touches
+//! a blocked cell.
 
 use tankerino_map::{Cell, GridMap};
 
@@ -149,7 +151,9 @@ impl GridPlanner {
             plan.clean_up(map, mowed);
         }
         let mut points = Vec::with_capacity(plan.cells.len() + 1);
-        if grid.cell_of(start) == (s.0 as i64, s.1 as i64) {
+        if grid.cell_of(start) == (s.0 as i64, s.1 as i64)
+            && grid.segment_is_clear(start, grid.center(s))
+        {
             points.push(start);
         }
         points.extend(plan.cells.iter().map(|&c| grid.center(c)));

@@ -112,8 +112,9 @@ pub trait CoveragePlanner: Send + Sync {
     /// Plans the path of the mower's centre that sweeps every free cell it
     /// can reach from `start` (world metres), for a mower of width
     /// `cut_width` metres. Every point in order, transits included; the
-    /// first point is `start` when its cell has clearance, else the centre of
-    /// the nearest clear cell within [`start_snap_radius`].
+    /// first point is `start` when it keeps the clearance (and, for the
+    /// grid planners, so does the way to its cell's centre), else the
+    /// centre of the nearest clear cell within [`start_snap_radius`].
     fn plan(
         &self,
         map: &GridMap,
@@ -281,11 +282,12 @@ mod tests {
     #[test]
     fn default_start_is_the_clear_cell_nearest_the_origin() {
         let mut map = GridMap::new(10, 10, 0.1, (1.0, 2.0), Cell::Free);
-        // (1, 1) would be nearest, but the blocked (1, 2) is 0.1 m from it.
+        // (1, 1) and (2, 1) would be nearer, but the blocked (1, 2)'s
+        // square is 0.05 m and 0.07 m from their centres.
         map.set(1, 2, Cell::Occupied);
         let s = default_start(&map, 0.25).unwrap();
         assert!(
-            (s.0 - 1.25).abs() < 1e-9 && (s.1 - 2.15).abs() < 1e-9,
+            (s.0 - 1.35).abs() < 1e-9 && (s.1 - 2.15).abs() < 1e-9,
             "{s:?}"
         );
         assert_eq!(

@@ -33,6 +33,7 @@
 use tankerino_map::{Cell, GridMap};
 
 use crate::clearance::ClearanceGrid;
+use crate::field::{segment_is_clear, RasterField};
 use crate::geom;
 use crate::start_snap_radius;
 
@@ -133,18 +134,19 @@ pub fn swept_mask(map: &GridMap, path: &[(f64, f64)], cut_width: f64) -> Vec<boo
     swept
 }
 
-/// How many segments of `path` (or its lone point) pass through a cell that
-/// fails clearance for `cut_width` on `map`, corners included; 0 for a path
-/// a planner may emit.
+/// How many segments of `path` (or its lone point) bring the mower's disk
+/// onto a blocked cell of `map`: their centre line comes closer than
+/// `cut_width / 2` to a blocked square or the map's edge, by more than
+/// [`crate::field::TRACE_STEP_M`] (the exact distance of
+/// [`crate::field::RasterField`], not the cells the centre passes); 0 for a
+/// path a planner may emit.
 pub fn clearance_violations(map: &GridMap, path: &[(f64, f64)], cut_width: f64) -> usize {
-    let grid = ClearanceGrid::new(map, cut_width);
+    let field = RasterField::new(map, cut_width);
+    let clear = |a, b| segment_is_clear(&field, a, b, cut_width / 2.0);
     match path {
         [] => 0,
-        [p] => usize::from(!grid.segment_is_clear(*p, *p)),
-        _ => path
-            .windows(2)
-            .filter(|w| !grid.segment_is_clear(w[0], w[1]))
-            .count(),
+        [p] => usize::from(!clear(*p, *p)),
+        _ => path.windows(2).filter(|w| !clear(w[0], w[1])).count(),
     }
 }
 

@@ -470,8 +470,7 @@ impl CoveragePlanner for SwathPlanner {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::clearance::ClearanceGrid;
-    use crate::metrics::score_path;
+    use crate::metrics::{clearance_violations, score_path};
     use tankerino_map::Cell;
 
     fn lawn(w: usize, h: usize) -> GridMap {
@@ -479,10 +478,9 @@ mod tests {
     }
 
     fn check(map: &GridMap, path: &[(f64, f64)], cut: f64) {
-        let grid = ClearanceGrid::new(map, cut);
         let field = RasterField::new(map, 1.0);
+        assert_eq!(clearance_violations(map, path, cut), 0);
         for w in path.windows(2) {
-            assert!(grid.segment_is_clear(w[0], w[1]), "{w:?}");
             assert!(
                 super::super::field::segment_is_clear(&field, w[0], w[1], cut / 2.0),
                 "{w:?}"
