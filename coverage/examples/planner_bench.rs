@@ -12,8 +12,9 @@
 //!   compute time and clearance violations, as a Markdown table. With
 //!   `--out`, every path goes there as `MAP_PLANNER.csv`, and for every map
 //!   with a vector garden (`MAP.json`) beside it, the `swath` plan of the
-//!   polygons as `MAP_swath-polygons.csv`: what `bench/side_by_side.py`
-//!   scores against the CaSSAndRA planner.
+//!   polygons as `MAP_swath-polygons.csv`, each with its compute time
+//!   beside it (`.ms`): what `bench/planners_side_by_side.py` scores
+//!   against the CaSSAndRA planner.
 //! - `scale`: the 300 m x 200 m lawn with 60 trees at 10 cm (6 million
 //!   cells), written to `DIR/scale_300x200.json` for the peer; one planner
 //!   plans it (the raster, or with `--polygons` the polygons), and the line
@@ -121,6 +122,10 @@ fn table(dirs: &[PathBuf], out: Option<PathBuf>, cut: f64) -> anyhow::Result<()>
                 if let Some(o) = &out {
                     let f = std::fs::File::create(o.join(format!("{name}_{}.csv", r.planner)))?;
                     write_path_csv(&path, std::io::BufWriter::new(f))?;
+                    std::fs::write(
+                        o.join(format!("{name}_{}.ms", r.planner)),
+                        format!("{:.1}\n", r.compute_ms),
+                    )?;
                 }
             }
             // The vector garden beside the raster, planned exactly.

@@ -25,8 +25,10 @@
 //!    driving distance; laps are spliced in where the path passes nearest
 //!    ([`tour`]).
 //! 6. **Angle.** Steps 3 to 5 run for the lawn's dominant edge directions
-//!    and for twelve angles 15 degrees apart (fewer on huge lawns); the path
-//!    with the least length plus [`TURN_COST_M`] per turn wins.
+//!    and for twelve angles 15 degrees apart (fewer on huge lawns), on as
+//!    many threads as the machine has cores (at most [`MAX_THREADS`]); the
+//!    path with the least length plus [`TURN_COST_M`] per turn wins, the
+//!    earliest angle on a tie.
 //!
 //! Every segment of the result keeps the clearance all along (checked by
 //! sphere tracing, [`crate::field::segment_is_clear`]).
@@ -56,6 +58,13 @@ pub const DEFAULT_MARGIN_M: f64 = 0.0;
 /// lies inside it (a 24-gon of a 1.2 m tree, by a centimetre), and so does
 /// a raster's staircase.
 pub const DEFAULT_CURVE_MARGIN_M: f64 = 0.02;
+
+/// A plan for one angle: its cost, the angle's index, the path.
+type Candidate = (f64, usize, Vec<(f64, f64)>);
+
+/// At most this many threads plan the angles at once (fewer when the
+/// machine has fewer cores or there are fewer angles).
+const MAX_THREADS: usize = 4;
 
 /// How much a turn weighs against length when choosing the angle, metres.
 pub const TURN_COST_M: f64 = 0.5;
@@ -264,25 +273,53 @@ impl SwathPlanner {
             level,
             r,
         };
-        let mut scratch = Scratch::default();
-        let mut best: Option<(f64, Vec<(f64, f64)>)> = None;
-        for theta in angles {
-            let path = plan_angle(
-                &ground,
-                &mut scratch,
-                &curves,
-                theta,
-                (r, self.spacing(cut_width)),
-                origin,
-                huge,
-            );
-
-            let cost = path_length(&path) + TURN_COST_M * quick_turns(&path) as f64;
-            if best.as_ref().is_none_or(|(c, _)| cost < *c) {
-                best = Some((cost, path));
+        let spacing = self.spacing(cut_width);
+        // Each thread plans every `threads`-th angle and keeps its best;
+        // the best of those, the earliest angle on a tie, is the plan, the
+        // same as planning the angles one after the other.
+        let best_of = |first: usize, step: usize| {
+            let mut scratch = Scratch::default();
+            let mut best: Option<Candidate> = None;
+            for (k, &theta) in angles.iter().enumerate().skip(first).step_by(step) {
+                let path = plan_angle(
+                    &ground,
+                    &mut scratch,
+                    &curves,
+                    theta,
+                    (r, spacing),
+                    origin,
+                    huge,
+                );
+                let cost = path_length(&path) + TURN_COST_M * quick_turns(&path) as f64;
+                if best.as_ref().is_none_or(|(c, _, _)| cost < *c) {
+                    best = Some((cost, k, path));
+                }
             }
-        }
-        let path = best.map_or_else(|| vec![origin], |(_, p)| p);
+            best
+        };
+        let threads = std::thread::available_parallelism()
+            .map_or(1, std::num::NonZero::get)
+            .min(MAX_THREADS)
+            .min(angles.len())
+            .max(1);
+        let bests: Vec<_> = if threads == 1 {
+            vec![best_of(0, 1)]
+        } else {
+            std::thread::scope(|s| {
+                let workers: Vec<_> = (0..threads)
+                    .map(|t| s.spawn(move || best_of(t, threads)))
+                    .collect();
+                workers
+                    .into_iter()
+                    .map(|w| w.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
+                    .collect()
+            })
+        };
+        let path = bests
+            .into_iter()
+            .flatten()
+            .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)))
+            .map_or_else(|| vec![origin], |(_, _, p)| p);
         Ok(crate::astar::remove_collinear(&path))
     }
 }

@@ -8,6 +8,8 @@
 //! straightened with [`segment_is_clear`].
 
 use crate::field::{segment_is_clear, ClearanceField};
+use std::sync::atomic::{AtomicU32, Ordering};
+
 use crate::scratch::{Entry, SearchScratch};
 
 /// A point this little below the level still has it (a line exactly on a
@@ -44,7 +46,9 @@ pub(crate) struct Samples {
     pub reach: Vec<bool>,
     /// Which of the 8 edges of each sample keep the level (bits 0 to 7)
     /// and the safe clearance (bits 8 to 15), once known (bits 16, 17).
-    edges: Vec<std::cell::Cell<u32>>,
+    /// Atomic so that the angles can be planned on several threads at once;
+    /// bits are only ever added, each the same whoever works it out.
+    edges: Vec<AtomicU32>,
 }
 
 /// Whether a transit may run straight from `a` to `b`: keeping `level`
@@ -111,7 +115,7 @@ impl Samples {
             level,
             safe: safe.max(level),
             reach: Vec::new(),
-            edges: (0..nx * ny).map(|_| std::cell::Cell::new(0)).collect(),
+            edges: (0..nx * ny).map(|_| AtomicU32::new(0)).collect(),
         }
     }
 
@@ -139,7 +143,7 @@ impl Samples {
             level: self.level,
             safe: self.safe,
             reach,
-            edges: (0..nx * ny).map(|_| std::cell::Cell::new(0)).collect(),
+            edges: (0..nx * ny).map(|_| AtomicU32::new(0)).collect(),
         }
     }
 
@@ -208,7 +212,7 @@ impl Samples {
         } else {
             (32, 0)
         };
-        let cached = self.edges[i].get();
+        let cached = self.edges[i].load(Ordering::Relaxed);
         let mask = if shift < 32 && cached & known != 0 {
             (cached >> shift) & 0xff
         } else {
@@ -226,7 +230,7 @@ impl Samples {
                 }
             }
             if shift < 32 {
-                self.edges[i].set(cached | known | (mask << shift));
+                self.edges[i].fetch_or(known | (mask << shift), Ordering::Relaxed);
             }
             mask
         };
