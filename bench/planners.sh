@@ -35,7 +35,28 @@ echo
 for p in swath grid estar; do "$BIN" scale --out "$OUT" --planner "$p"; done | tee "$OUT/scale.md"
 "$BIN" scale --out "$OUT" --planner swath --polygons | tee -a "$OUT/scale.md"
 "$VENV/bin/python" bench/planners_scale_peer.py "$OUT/scale_300x200.json" | tee -a "$OUT/scale.md"
+# The park's targets: swath (raster and polygons) within the peer's time for
+# one angle, every planner under 1 GB.
+awk '
+    /^scale peer/ { for (i = 1; i <= NF; i++) if ($i == "plan") peer = $(i + 1) }
+    /^scale [a-z]+ \(/ && $2 != "peer" {
+        for (i = 1; i <= NF; i++) {
+            if ($i == "plan") ms[NR] = $(i + 1)
+            if ($i == "memory") mb[NR] = $(i + 1)
+        }
+        what[NR] = $2 (($3 ~ /polygons/) ? ", polygons" : ", raster")
+    }
+    END {
+        for (n in what) {
+            verdict = (mb[n] < 1024) ? "memory met" : "memory missed"
+            if (what[n] ~ /^swath/)
+                verdict = verdict "; time " sprintf("%.2f", ms[n] / peer) " x the peer'"'"'s one angle, " ((ms[n] <= peer) ? "met" : "missed")
+            print "park target, " what[n] ": " verdict
+        }
+    }' "$OUT/scale.md" | sort | tee -a "$OUT/scale.md"
 echo
 echo "## Repair after a new obstacle"
 echo
 "$BIN" repair --map "$SHARED/maps/gardens/bush_and_wall_12x16.yaml" | tee "$OUT/repair.md"
+awk -F'|' '/^\| (swath|grid|estar) / { printf "repair target (under 20 ms), %s: %s\n", $2, ($3 + 0 < 20 ? "met" : "missed") }' "$OUT/repair.md" \
+    | sed 's/,  */, /; s/ :/:/' | tee -a "$OUT/repair.md"

@@ -4,8 +4,10 @@
     planners_side_by_side.py PATHS_DIR GARDENS_DIR [--cut 0.25]
 
 For every vector garden GARDENS_DIR/NAME.json, scores PATHS_DIR/NAME_swath-polygons.csv
-(the swath planner on the polygons), PATHS_DIR/NAME_swath.csv, NAME_grid.csv and
-NAME_estar.csv (on the 10 cm raster) with ../shared/bench/coverage_eval.py, beside
+(the swath planner on the polygons), NAME_grid-polygons.csv and NAME_estar-polygons.csv
+(the thesis planners on the garden's conservative raster at a fifth of the cut),
+PATHS_DIR/NAME_swath.csv, NAME_grid.csv and NAME_estar.csv (on the 10 cm raster)
+with ../shared/bench/coverage_eval.py, beside
 the peer (CaSSAndRA, all 12 angles, the best kept by coverage_eval's own rule),
 and prints one Markdown table with every target judged and, where one is
 missed, by how much:
@@ -14,7 +16,8 @@ missed, by how much:
   most the peer's, no violation;
 - swath on the raster: no violation, coverage within 0.5 points of the peer's
   (which plans on the exact geometry), length at most the peer's;
-- grid and estar on the raster: at least 99 % coverage, no violation;
+- grid and estar, from the polygons and from the raster: at least 99 %
+  coverage, no violation;
 - every planner: compute time (NAME_PLANNER.ms, written by planner_bench) at
   most the peer's time for its search of 12 angles.
 
@@ -27,7 +30,8 @@ sys.path.insert(0, os.path.join(HERE, "..", "..", "shared", "bench"))
 import coverage_eval as ce  # noqa: E402
 
 KINDS = (("swath, polygons", "_swath-polygons"), ("swath, raster", "_swath"),
-         ("grid, raster", "_grid"), ("estar, raster", "_estar"))
+         ("grid, polygons", "_grid-polygons"), ("grid, raster", "_grid"),
+         ("estar, polygons", "_estar-polygons"), ("estar, raster", "_estar"))
 
 
 def peer_search(gd, cut):

@@ -209,7 +209,8 @@ pub struct PlanArgs {
     #[arg(long, value_delimiter = ',')]
     pub zones: Vec<String>,
     /// Metres per pixel of a PNG map, and the raster a garden `.json` is
-    /// scored on.
+    /// scored on (`grid` and `estar` plan and are scored on one at most a
+    /// fifth of the cut width).
     #[arg(long, default_value_t = 0.10)]
     pub resolution: f64,
     /// Coverage planner; the project's best when absent.

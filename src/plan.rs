@@ -148,13 +148,17 @@ pub fn run(args: PlanArgs) -> anyhow::Result<ExitCode> {
         return Err(UsageError("--zones needs a .geojson garden".into()).into());
     }
     let planned = if map_path.extension().is_some_and(|e| e == "json") {
-        let (garden, map) = load_garden(&map_path, args.resolution)
-            .map_err(|e| UsageError(format!("{shown}: {e}")))?;
-        if planner.name() == "swath" {
-            plan_garden_report(&garden, &map, &shown, cut, start)
+        // swath plans the polygons exactly and is scored on the raster; the
+        // grid planners plan (with laps round the curved edges) and are
+        // scored on a finer conservative raster.
+        let resolution = if planner.name() == "swath" {
+            args.resolution
         } else {
-            plan_report(&map, &shown, planner.as_ref(), cut, start.or(garden.start))
-        }
+            Garden::grid_planner_resolution(args.resolution, cut)
+        };
+        let (garden, map) =
+            load_garden(&map_path, resolution).map_err(|e| UsageError(format!("{shown}: {e}")))?;
+        plan_garden_report(&garden, &map, &shown, planner.as_ref(), cut, start)
     } else {
         let map = load_map(&map_path, args.resolution, &LoadLimits::default())
             .map_err(|e| UsageError(format!("{shown}: {e}")))?;

@@ -255,6 +255,57 @@ fn plan_takes_a_polygon_garden_and_refuses_a_broken_one() {
     assert_eq!(j["resolution_m"], 0.1, "{j}");
     // Planned on the polygons, scored on their 10 cm raster.
     assert!(j["coverage_pct"].as_f64().unwrap() > 99.0, "{j}");
+    // The thesis planner plans the garden's 5 cm raster, with laps round
+    // the trees: its path comes within 1.5 cm of the lap round the first
+    // tree (0.33 m in radius at (0.79, 1.19)) all the way round.
+    let csv = s.dir.join("grid.csv");
+    let out = Command::new(bin())
+        .args([
+            "plan",
+            "--map",
+            garden.to_str().unwrap(),
+            "--planner",
+            "grid",
+            "--json",
+        ])
+        .args(["--path-out", csv.to_str().unwrap()])
+        .output()
+        .unwrap();
+    ok(&out);
+    let j: Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+    assert_eq!(j["planner"], "grid", "{j}");
+    assert_eq!(j["resolution_m"], 0.05, "{j}");
+    let path: Vec<(f64, f64)> = std::fs::read_to_string(&csv)
+        .unwrap()
+        .lines()
+        .filter_map(|l| {
+            let mut f = l.split(',').map(|v| v.trim().parse::<f64>());
+            Some((f.next()?.ok()?, f.next()?.ok()?))
+        })
+        .collect();
+    // The lap keeps half the cut and the 2 cm curve margin from the tree's
+    // 24-gon: 0.475 m from its centre. Without the lap the path passes up
+    // to 7 cm from that ring.
+    let tree = (0.7905, 1.1943);
+    let to_segment = |p: (f64, f64), a: (f64, f64), b: (f64, f64)| {
+        let (dx, dy) = (b.0 - a.0, b.1 - a.1);
+        let len2 = dx * dx + dy * dy;
+        let t = if len2 > 0.0 {
+            (((p.0 - a.0) * dx + (p.1 - a.1) * dy) / len2).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        (p.0 - a.0 - t * dx).hypot(p.1 - a.1 - t * dy)
+    };
+    for k in 0..12 {
+        let a = f64::from(k) * std::f64::consts::TAU / 12.0;
+        let p = (tree.0 + 0.475 * a.cos(), tree.1 + 0.475 * a.sin());
+        let near = path
+            .windows(2)
+            .map(|w| to_segment(p, w[0], w[1]))
+            .fold(f64::INFINITY, f64::min);
+        assert!(near < 0.015, "{k}: the path passes {near} m from the lap");
+    }
     let bad = s.dir.join("bad.json");
     std::fs::write(&bad, br#"{"perimeter": [[0, 0], [1, 0]]}"#).unwrap();
     let out = Command::new(bin())

@@ -12,7 +12,10 @@
 //!   compute time and clearance violations, as a Markdown table. With
 //!   `--out`, every path goes there as `MAP_PLANNER.csv`, and for every map
 //!   with a vector garden (`MAP.json`) beside it, the `swath` plan of the
-//!   polygons as `MAP_swath-polygons.csv`, each with its compute time
+//!   polygons as `MAP_swath-polygons.csv` and the `grid` and `estar` plans
+//!   of its conservative raster at a fifth of the cut with laps round the
+//!   curved edges
+//!   (`MAP_grid-polygons.csv`, `MAP_estar-polygons.csv`), each with its compute time
 //!   beside it (`.ms`): what `bench/planners_side_by_side.py` scores
 //!   against the CaSSAndRA planner.
 //! - `scale`: the 300 m x 200 m lawn with 60 trees at 10 cm (6 million
@@ -31,7 +34,7 @@ use std::time::Instant;
 use anyhow::{bail, Context};
 use tankerino_coverage::garden::Garden;
 use tankerino_coverage::metrics::{clearance_violations, reachable_mask, score_path, swept_mask};
-use tankerino_coverage::report::{plan_report, write_path_csv};
+use tankerino_coverage::report::{plan_garden_report, plan_report, write_path_csv};
 use tankerino_coverage::{default_start, SwathPlanner};
 use tankerino_coverage::{planner_by_name, PLANNER_NAMES};
 use tankerino_map::{load_map, Cell, GridMap, LoadLimits};
@@ -153,6 +156,39 @@ fn table(dirs: &[PathBuf], out: Option<PathBuf>, cut: f64) -> anyhow::Result<()>
                     o.join(format!("{name}_swath-polygons.ms")),
                     format!("{ms:.1}\n"),
                 )?;
+                // The grid planners on the garden's finer conservative
+                // raster, with laps round the curved edges.
+                let res = Garden::grid_planner_resolution(map.resolution(), cut);
+                let fine = garden.rasterize(res, 50_000_000)?;
+                for planner in ["grid", "estar"].into_iter().filter_map(planner_by_name) {
+                    let (r, path) = plan_garden_report(
+                        &garden,
+                        &fine,
+                        name,
+                        planner.as_ref(),
+                        cut,
+                        Some(start),
+                    )?;
+                    println!(
+                        "| {name} | polygons, {res} | {} | {} | {} | {:.2} | {:.1} | {} | {:.0} | {:.0} | {} |",
+                        r.planner,
+                        r.free_cells,
+                        r.reachable_cells,
+                        r.coverage_pct,
+                        r.length_m,
+                        r.turns,
+                        r.turning_deg,
+                        r.compute_ms,
+                        clearance_violations(&fine, &path, cut)
+                    );
+                    let stem = format!("{name}_{}-polygons", r.planner);
+                    let f = std::fs::File::create(o.join(format!("{stem}.csv")))?;
+                    write_path_csv(&path, std::io::BufWriter::new(f))?;
+                    std::fs::write(
+                        o.join(format!("{stem}.ms")),
+                        format!("{:.1}\n", r.compute_ms),
+                    )?;
+                }
             }
         }
     }

@@ -179,7 +179,14 @@ impl ClearanceGrid {
     /// `a`-`b`: every point of it keeps `cut_width / 2` from every blocked
     /// square and from the map's edge (to [`crate::field::TRACE_STEP_M`]).
     pub fn segment_is_clear(&self, a: (f64, f64), b: (f64, f64)) -> bool {
-        segment_is_clear(self.field.as_ref(), a, b, self.cut_width / 2.0)
+        self.segment_keeps(a, b, self.cut_width / 2.0)
+    }
+
+    /// Whether every point of the world segment `a`-`b` keeps `clearance`
+    /// metres from every blocked square and the map's edge (exact up to
+    /// the cut width; to [`crate::field::TRACE_STEP_M`]).
+    pub fn segment_keeps(&self, a: (f64, f64), b: (f64, f64), clearance: f64) -> bool {
+        segment_is_clear(self.field.as_ref(), a, b, clearance)
     }
 
     /// [`ClearanceGrid::segment_is_clear`] for the segment between the

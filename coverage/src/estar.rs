@@ -37,8 +37,8 @@
 //!   the shortest way ([`crate::astar`]).
 //! - **Dubins.** Last, the corners of the path of middle points become
 //!   Dubins arcs of radius `k` cells / 2 (a U-turn between two columns is a
-//!   half circle) wherever the arc keeps clearance
-//!   ([`crate::moves::fillet`]).
+//!   half circle) wherever the arc keeps clearance and the swath laps'
+//!   curve margin besides ([`crate::moves::fillet`]).
 //!
 //! *Online*: an [`EstarSession`] keeps the ETM's state. When the map
 //! changes (an obstacle found), [`EstarSession::repair`] updates the tiling
@@ -53,6 +53,7 @@ use crate::astar::{remove_collinear, Search};
 use crate::clearance::ClearanceGrid;
 use crate::geom;
 use crate::moves::fillet;
+use crate::swath::DEFAULT_CURVE_MARGIN_M;
 
 /// The e-star planner (see the module documentation).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -574,17 +575,21 @@ impl Etm {
 }
 
 /// A path of 8-neighbouring cells with its corners skipped while a clear
-/// straight segment reaches past them.
+/// straight segment reaches past them. A shortcut cuts across cells,
+/// often past an obstacle's corner, so it keeps the curve margin the swath
+/// laps keep besides the clearance.
 fn straighten(grid: &ClearanceGrid, path: &[(usize, usize)]) -> Vec<(usize, usize)> {
     let n = path.len();
     if n <= 2 {
         return path.to_vec();
     }
+    let clearance = grid.cut_width() / 2.0 + DEFAULT_CURVE_MARGIN_M;
+    let shortcut = |a, b| grid.segment_keeps(grid.center(a), grid.center(b), clearance);
     let mut out = vec![path[0]];
     let mut i = 0;
     while i + 1 < n {
         let mut j = i + 1;
-        while j + 1 < n && grid.cell_segment_is_clear(path[i], path[j + 1]) {
+        while j + 1 < n && shortcut(path[i], path[j + 1]) {
             j += 1;
         }
         out.push(path[j]);
@@ -631,8 +636,11 @@ impl EstarSession {
         }
         points.extend(etm.cells.iter().map(|&c| grid.center(c)));
         let radius = etm.k as f64 * map.resolution() / 2.0;
+        // An arc cuts the corner of its cells, often beside an obstacle's
+        // corner: it keeps the curve margin the swath laps keep too.
+        let arc_clearance = self.cut_width / 2.0 + DEFAULT_CURVE_MARGIN_M;
         self.remaining = fillet(&remove_collinear(&points), radius, |a, b| {
-            grid.segment_is_clear(a, b)
+            grid.segment_keeps(a, b, arc_clearance)
         });
         Ok(())
     }

@@ -52,6 +52,10 @@ pub enum GardenError {
     },
 }
 
+/// How many cells across a cut width the grid planners plan a polygon
+/// garden with ([`Garden::grid_planner_resolution`]).
+pub const GRID_CELLS_PER_CUT: f64 = 5.0;
+
 /// A lawn as polygons, metres in the world frame.
 #[derive(Clone, Debug, PartialEq, Deserialize)]
 pub struct Garden {
@@ -109,6 +113,16 @@ impl Garden {
     /// The exact clearance field of the lawn, exact below `exact_below` m.
     pub fn field(&self, exact_below: f64) -> PolygonField {
         PolygonField::new(self, exact_below)
+    }
+
+    /// The cell size the grid planners (`grid`, `estar`) plan a polygon
+    /// garden on: at most `resolution`, and at most a fifth of the cut
+    /// width ([`GRID_CELLS_PER_CUT`]). On the conservative raster
+    /// ([`Garden::rasterize`]) the cells blocked round an edge and the
+    /// cell the centre keeps to cost up to a cell each of the lawn beside
+    /// every edge, so the cells must be small beside the cut.
+    pub fn grid_planner_resolution(resolution: f64, cut_width: f64) -> f64 {
+        resolution.min(cut_width / GRID_CELLS_PER_CUT)
     }
 
     /// The lawn as a grid of `resolution`-metre cells aligned with the

@@ -10,16 +10,19 @@
 //! A planner turns a known map, a start point and a cut width into the path
 //! of the mower's centre: every point in order, transits included. The
 //! mower is a disk of diameter `cut_width`; every segment of the path keeps
-//! its centre on cells that pass clearance ([`crate::clearance`]), unknown
-//! cells counting as blocked. Planners are pure: no clock, no I/O, no
-//! threads; the same input gives the same path.
+//! its disk off every blocked cell ([`crate::clearance`]), unknown cells
+//! counting as blocked. Planners are pure: no clock, no I/O; the same input
+//! gives the same path (`swath` plans its angles on several threads and
+//! picks among them as if one after the other).
 //!
 //! - The crate root: the [`CoveragePlanner`] trait, its errors, the registry
 //!   of planners by name and the checks every planner shares.
 //! - [`swath`] (the default: cells with a swath angle each, wall laps, a
 //!   short tour; on a raster or exactly on a polygon [`garden`] through the
 //!   clearance [`field`]), [`grid`] (the thesis planner), [`estar`] (e-star
-//!   on multiscale potential surfaces).
+//!   on multiscale potential surfaces); [`laps`]: the thesis planners on a
+//!   polygon garden, their rows on its fine raster and `swath`'s laps round
+//!   the curved edges.
 //! - [`online`]: sessions that repair a plan when an obstacle appears.
 //! - [`clearance`]: where the mower's centre may be (the one clearance test).
 //! - [`astar`]: shortest paths on the clearance grid, for transits.
@@ -39,6 +42,7 @@ pub mod field;
 pub mod garden;
 mod geom;
 pub mod grid;
+pub mod laps;
 pub mod metrics;
 pub mod moves;
 pub mod online;

@@ -70,25 +70,34 @@ pub fn plan_report(
     })
 }
 
-/// Plans the polygon lawn `garden` exactly with the swath planner
-/// ([`SwathPlanner::plan_garden`]), from `start`, or the garden's own start,
-/// or [`default_start`] on `map`, and scores the path on `map`, the garden's
-/// rasterization (so the figures compare with those of the raster plans).
+/// Plans the polygon lawn `garden` with `planner`, from `start`, or the
+/// garden's own start, or [`default_start`] on `map`, and scores the path on
+/// `map`, the garden's rasterization (so the figures compare with those of
+/// the raster plans). `swath` plans the polygons exactly
+/// ([`SwathPlanner::plan_garden`]); the thesis planners plan `map` and get
+/// laps round the curved edges ([`crate::laps::plan_garden_with_laps`]),
+/// so `map` should be at [`Garden::grid_planner_resolution`] for them.
 pub fn plan_garden_report(
     garden: &Garden,
     map: &GridMap,
     map_name: &str,
+    planner: &dyn CoveragePlanner,
     cut_width: f64,
     start: Option<(f64, f64)>,
 ) -> Result<(PlanReport, Vec<(f64, f64)>), PlanError> {
-    let planner = SwathPlanner::new();
     timed_plan(
         map,
         map_name,
         planner.name(),
         cut_width,
         start.or(garden.start),
-        |s| planner.plan_garden(garden, s, cut_width),
+        |s| {
+            if planner.name() == SwathPlanner::new().name() {
+                SwathPlanner::new().plan_garden(garden, s, cut_width)
+            } else {
+                crate::laps::plan_garden_with_laps(planner, garden, map, s, cut_width)
+            }
+        },
     )
 }
 

@@ -365,7 +365,7 @@ fn check_cut(cut_width: f64) -> Result<(), PlanError> {
 }
 
 /// Whether a curve runs mostly along or across lines at angle `theta`.
-fn aligned(curve: &[(f64, f64)], theta: f64) -> bool {
+pub(crate) fn aligned(curve: &[(f64, f64)], theta: f64) -> bool {
     let n = curve.len();
     let (mut along, mut total) = (0.0, 0.0);
     for k in 0..n {
