@@ -24,7 +24,12 @@ BIN="${CARGO_TARGET_DIR:-target}/release/examples/planner_bench"
 
 echo "## Every planner on every map (cut 0.25 m)"
 echo
-"$BIN" table --maps "$SHARED/maps/gardens" "$SHARED/maps/ipa" --out "$OUT/paths" | tee "$OUT/table.md"
+# The gardens' times are the least of 3 runs (the side-by-side times the
+# peer alike); the buildings' plans take seconds and run once.
+{
+    "$BIN" table --maps "$SHARED/maps/gardens" --out "$OUT/paths" --repeat 3
+    "$BIN" table --maps "$SHARED/maps/ipa" --out "$OUT/paths" | tail -n +3
+} | tee "$OUT/table.md"
 echo
 echo "## Side by side with the CaSSAndRA planner (coverage_eval.py, cut 0.25 m)"
 echo

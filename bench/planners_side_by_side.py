@@ -18,8 +18,9 @@ missed, by how much:
   (which plans on the exact geometry), length at most the peer's;
 - grid and estar, from the polygons and from the raster: at least 99 %
   coverage, no violation;
-- every planner: compute time (NAME_PLANNER.ms, written by planner_bench) at
-  most the peer's time for its search of 12 angles.
+- every planner: compute time (NAME_PLANNER.ms, written by planner_bench, the
+  least of its runs) at most the peer's time for its search of 12 angles
+  (each angle the least of 3 runs).
 
 Exits 1 when a target of the default planner on the polygons is missed.
 """
@@ -34,13 +35,18 @@ KINDS = (("swath, polygons", "_swath-polygons"), ("swath, raster", "_swath"),
          ("estar, polygons", "_estar-polygons"), ("estar, raster", "_estar"))
 
 
+REPEAT = 3
+
+
 def peer_search(gd, cut):
     """The peer's best of 12 angles, chosen as coverage_eval.best_peer does,
-    and the time of the whole search (the sum of the 12 plans), ms."""
+    and the time of the whole search (the sum of the 12 plans, each the
+    least of REPEAT runs, as planner_bench --repeat times ours), ms."""
     best, total_ms = None, 0.0
     for k in range(12):
         ang = math.pi * k / 12
-        path, ms = ce.peer_path(gd, cut, ang)
+        runs = [ce.peer_path(gd, cut, ang) for _ in range(REPEAT)]
+        path, ms = runs[0][0], min(r[1] for r in runs)
         total_ms += ms
         sc = ce.score(gd, path, cut, round(ms, 2))
         key = (sc["coverage_pct"] - 0.2 * sc["violation_m"], -sc["length_m"])

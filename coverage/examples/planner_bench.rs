@@ -1,7 +1,7 @@
 //! The planner benchmark (not a test: it measures, it does not judge).
 //!
 //! ```text
-//! planner_bench table  --maps DIR... [--out DIR] [--cut M]
+//! planner_bench table  --maps DIR... [--out DIR] [--cut M] [--repeat N]
 //! planner_bench scale  --out DIR [--planner NAME] [--polygons]
 //! planner_bench repair --map YAML [--runs N]
 //! ```
@@ -9,7 +9,8 @@
 //! - `table`: every planner on every map (`*.yaml`) under the given
 //!   folders, at the resolution the YAML gives; one row per map and
 //!   planner: free and reachable cells, coverage, length, turns, turning,
-//!   compute time and clearance violations, as a Markdown table. With
+//!   compute time (the least of `--repeat` runs, default 1) and clearance
+//!   violations, as a Markdown table. With
 //!   `--out`, every path goes there as `MAP_PLANNER.csv`, and for every map
 //!   with a vector garden (`MAP.json`) beside it, the `swath` plan of the
 //!   polygons as `MAP_swath-polygons.csv` and the `grid` and `estar` plans
@@ -34,8 +35,8 @@ use std::time::Instant;
 use anyhow::{bail, Context};
 use tankerino_coverage::garden::Garden;
 use tankerino_coverage::metrics::{clearance_violations, reachable_mask, score_path, swept_mask};
-use tankerino_coverage::report::{plan_garden_report, plan_report, write_path_csv};
-use tankerino_coverage::{default_start, SwathPlanner};
+use tankerino_coverage::report::{plan_garden_report, plan_report, write_path_csv, PlanReport};
+use tankerino_coverage::{default_start, PlanError, SwathPlanner};
 use tankerino_coverage::{planner_by_name, PLANNER_NAMES};
 use tankerino_map::{load_map, Cell, GridMap, LoadLimits};
 
@@ -65,7 +66,8 @@ fn main() -> anyhow::Result<()> {
                     i += 1;
                 }
             }
-            table(&dirs, opt("--out").map(PathBuf::from), cut)
+            let repeat = opt("--repeat").map_or(Ok(1), |r| r.parse())?;
+            table(&dirs, opt("--out").map(PathBuf::from), cut, repeat)
         }
         "scale" => scale(
             &PathBuf::from(opt("--out").context("--out DIR")?),
@@ -97,7 +99,24 @@ fn yamls(dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
     Ok(out)
 }
 
-fn table(dirs: &[PathBuf], out: Option<PathBuf>, cut: f64) -> anyhow::Result<()> {
+/// Runs `plan` `repeat` times (at least once; the plans are the same) and
+/// keeps the run with the least compute time: on a shared machine the
+/// least time is the one least disturbed.
+fn least_time(
+    repeat: usize,
+    mut plan: impl FnMut() -> Result<(PlanReport, Vec<(f64, f64)>), PlanError>,
+) -> Result<(PlanReport, Vec<(f64, f64)>), PlanError> {
+    let mut best = plan()?;
+    for _ in 1..repeat {
+        let next = plan()?;
+        if next.0.compute_ms < best.0.compute_ms {
+            best = next;
+        }
+    }
+    Ok(best)
+}
+
+fn table(dirs: &[PathBuf], out: Option<PathBuf>, cut: f64, repeat: usize) -> anyhow::Result<()> {
     if let Some(o) = &out {
         std::fs::create_dir_all(o)?;
     }
@@ -108,7 +127,9 @@ fn table(dirs: &[PathBuf], out: Option<PathBuf>, cut: f64) -> anyhow::Result<()>
             let map = load_map(&yaml, 0.1, &LoadLimits::default())?;
             let name = yaml.file_stem().and_then(|s| s.to_str()).unwrap_or("map");
             for planner in PLANNER_NAMES.iter().filter_map(|n| planner_by_name(n)) {
-                let (r, path) = plan_report(&map, name, planner.as_ref(), cut, None)?;
+                let (r, path) = least_time(repeat, || {
+                    plan_report(&map, name, planner.as_ref(), cut, None)
+                })?;
                 let violations = clearance_violations(&map, &path, cut);
                 println!(
                     "| {name} | {} | {} | {} | {} | {:.2} | {:.1} | {} | {:.0} | {:.0} | {violations} |",
@@ -136,9 +157,10 @@ fn table(dirs: &[PathBuf], out: Option<PathBuf>, cut: f64) -> anyhow::Result<()>
             if let (Some(o), true) = (&out, json.exists()) {
                 let garden = Garden::from_json(&std::fs::read_to_string(&json)?)?;
                 let start = garden.start.unwrap_or(map.origin());
-                let t = Instant::now();
-                let path = SwathPlanner::new().plan_garden(&garden, start, cut)?;
-                let ms = t.elapsed().as_secs_f64() * 1000.0;
+                let (r, path) = least_time(repeat, || {
+                    plan_garden_report(&garden, &map, name, &SwathPlanner::new(), cut, Some(start))
+                })?;
+                let ms = r.compute_ms;
                 let m = score_path(&map, &path, start, cut);
                 println!(
                     "| {name} | polygons | swath | {} | {} | {:.2} | {:.1} | {} | {:.0} | {ms:.0} | {} |",

@@ -64,7 +64,7 @@ type Candidate = (f64, usize, Vec<(f64, f64)>);
 
 /// At most this many threads plan the angles at once (fewer when the
 /// machine has fewer cores or there are fewer angles).
-const MAX_THREADS: usize = 4;
+pub(crate) const MAX_THREADS: usize = 4;
 
 /// How much a turn weighs against length when choosing the angle, metres.
 pub const TURN_COST_M: f64 = 0.5;

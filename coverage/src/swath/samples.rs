@@ -84,6 +84,9 @@ const SAFE_BUDGET: f64 = 40.0;
 /// Near its ends a transit need only keep the level, metres.
 const END_M: f64 = 0.3;
 
+/// From this many samples on, [`Samples::new`] samples on several threads.
+const PARALLEL_SAMPLES: usize = 100_000;
+
 /// Scratch memory of the searches on the samples, reused between calls
 /// (parents as `u32`: a 300 m x 200 m lawn has millions of samples).
 pub(crate) type Scratch = SearchScratch<u32>;
@@ -99,12 +102,28 @@ impl Samples {
         level: f64,
         safe: f64,
     ) -> Self {
-        let mut f = Vec::with_capacity(nx * ny);
-        for j in 0..ny {
-            for i in 0..nx {
-                let p = (origin.0 + i as f64 * h, origin.1 + j as f64 * h);
-                f.push(field.clearance(p) as f32);
+        let mut f = vec![0.0f32; nx * ny];
+        let fill = |rows: &mut [f32], j0: usize| {
+            for (k, v) in rows.iter_mut().enumerate() {
+                let (i, j) = (k % nx, j0 + k / nx);
+                *v = field.clearance((origin.0 + i as f64 * h, origin.1 + j as f64 * h)) as f32;
             }
+        };
+        // Large grids are sampled by as many threads as the machine has
+        // cores (at most MAX_THREADS), each a band of rows.
+        let threads = std::thread::available_parallelism()
+            .map_or(1, std::num::NonZero::get)
+            .min(super::MAX_THREADS);
+        if threads > 1 && nx * ny >= PARALLEL_SAMPLES && nx > 0 {
+            let rows = ny.div_ceil(threads);
+            std::thread::scope(|s| {
+                for (t, band) in f.chunks_mut(rows * nx).enumerate() {
+                    let fill = &fill;
+                    s.spawn(move || fill(band, t * rows));
+                }
+            });
+        } else {
+            fill(&mut f, 0);
         }
         Self {
             origin,
