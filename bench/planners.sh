@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The planner benchmark: every planner on every map, the side-by-side with
-# the CaSSAndRA planner on the vector gardens, the 300 m x 200 m lawn, and
-# the repair after a new obstacle. Measures; does not judge (no thresholds),
+# the CaSSAndRA planner on the vector gardens (the shared ones and three of
+# the benchmark's own, bench/gardens), the 300 m x 200 m lawn, and the
+# repair after a new obstacle. Measures; does not judge (no thresholds),
 # except that it says which targets the side-by-side meets.
 #
 #   bench/planners.sh [OUT_DIR]        (default: target/bench-planners)
@@ -34,6 +35,13 @@ echo
 echo "## Side by side with the CaSSAndRA planner (coverage_eval.py, cut 0.25 m)"
 echo
 "$VENV/bin/python" bench/planners_side_by_side.py "$OUT/paths" "$SHARED/maps/gardens" | tee "$OUT/side_by_side.md" || true
+echo
+echo "## Gardens of the same kinds, not shared (bench/gardens/make_gardens.py)"
+echo
+"$VENV/bin/python" bench/gardens/make_gardens.py "$OUT/own"
+"$BIN" table --maps "$OUT/own" --out "$OUT/own/paths" --repeat 3 | tee "$OUT/own_table.md"
+echo
+"$VENV/bin/python" bench/planners_side_by_side.py "$OUT/own/paths" "$OUT/own" | tee "$OUT/own_side_by_side.md" || true
 echo
 echo "## 300 m x 200 m lawn, 60 trees, 10 cm cells"
 echo
