@@ -18,6 +18,7 @@ fn setup(localizer: &str, minutes: f64) -> harness::Setup {
         max_sim_s: minutes * 60.0,
         cut_width: tankerino_config::CUT_WIDTH_M,
         guard: false,
+        gnss: false,
     }
 }
 
@@ -30,4 +31,19 @@ fn the_particle_filter_keeps_the_mower_on_the_lawn() {
     assert!(o.rms_m < 0.10, "rms {}", o.rms_m);
     assert!(o.max_m < 0.25, "max {}", o.max_m);
     assert!(o.max_heading_rad < 0.1, "heading {}", o.max_heading_rad);
+}
+
+#[test]
+fn with_an_rtk_receiver_fitted_its_fixes_reach_the_filter() {
+    let o = harness::run(&harness::Setup {
+        gnss: true,
+        ..setup("mcl", 4.0)
+    });
+    // 5 fixes a second for 4 minutes, less the dropouts near obstacles;
+    // every sentence the simulated receiver wrote was read back.
+    assert!(o.gnss_fixes > 800, "{o:?}");
+    assert_eq!(o.gnss_refused, 0, "{o:?}");
+    assert_eq!(o.outside_cells, 0, "{o:?}");
+    assert!(o.rms_m < 0.10, "rms {}", o.rms_m);
+    assert!(o.max_m < 0.25, "max {}", o.max_m);
 }

@@ -64,6 +64,11 @@ pub struct Setup {
     /// service does (`tankerino_planner::guard`): shorten or refuse unsafe
     /// moves, scan before moving while the pose is too uncertain.
     pub guard: bool,
+    /// An RTK receiver is fitted: simulated ([`tankerino_gnss::SimReceiver`],
+    /// the garden's obstacles hiding the sky near them), its NMEA read back
+    /// ([`tankerino_gnss::NmeaReader`]) and every fix weighed in by the
+    /// localizer, 5 times a second.
+    pub gnss: bool,
 }
 
 /// What happened, from ground truth.
@@ -91,6 +96,13 @@ pub struct Outcome {
     pub max_heading_rad: f64,
     /// Sim time the position error first exceeded 0.25 m, seconds.
     pub first_error_over_s: Option<f64>,
+    /// Of the reports, the share whose true position lay inside the
+    /// estimate's 2-sigma ellipse, percent.
+    pub inside_2sigma_pct: f64,
+    /// GNSS fixes weighed in (with `gnss`).
+    pub gnss_fixes: u64,
+    /// NMEA lines the reader refused (with `gnss`).
+    pub gnss_refused: u64,
     /// Localizer update times (wall clock of this process).
     pub update: TimingSummary,
     /// Localizer update times (CPU time of this thread).
@@ -126,6 +138,58 @@ const STEP_MS: u64 = 10;
 const REPORT_MS: u64 = 50;
 /// The mapper's layers reach the planner this often, ms.
 const MAP_MS: u64 = 1000;
+
+/// GNSS epoch period, ms (5 Hz).
+const GNSS_MS: u64 = 200;
+
+/// The simulated receiver over `map` and its reader: the datum anywhere
+/// (the frame is the map's), the sky hidden near every obstacle, as a disk
+/// over every half-metre square that holds an obstacle cell.
+fn receiver(map: &GridMap, seed: u64) -> (tankerino_gnss::SimReceiver, tankerino_gnss::NmeaReader) {
+    let datum = tankerino_gnss::Datum::new(48.1, 11.5).expect("a datum");
+    let block = ((0.5 / map.resolution()).round() as usize).max(1);
+    let side = block as f64 * map.resolution();
+    let mut obstructions = Vec::new();
+    for by in (0..map.height()).step_by(block) {
+        for bx in (0..map.width()).step_by(block) {
+            let blocked = (by..(by + block).min(map.height())).any(|y| {
+                (bx..(bx + block).min(map.width()))
+                    .any(|x| map.get(x as i64, y as i64) == tankerino_map::Cell::Occupied)
+            });
+            if blocked {
+                let (ox, oy) = map.origin();
+                obstructions.push(tankerino_gnss::Obstruction {
+                    centre: (
+                        ox + (bx as f64 + block as f64 / 2.0) * map.resolution(),
+                        oy + (by as f64 + block as f64 / 2.0) * map.resolution(),
+                    ),
+                    radius_m: side * std::f64::consts::FRAC_1_SQRT_2,
+                });
+            }
+        }
+    }
+    let cfg = tankerino_gnss::SimReceiverConfig {
+        seed,
+        ..tankerino_gnss::SimReceiverConfig::default()
+    };
+    (
+        tankerino_gnss::SimReceiver::new(datum, obstructions, cfg),
+        tankerino_gnss::NmeaReader::new(datum),
+    )
+}
+
+/// Whether `truth` lies inside the 2-sigma ellipse of the estimate's
+/// position covariance.
+fn within_2sigma(e: &Estimate, truth: (f64, f64)) -> bool {
+    let (a, b, d) = (e.covariance[0], e.covariance[1], e.covariance[4]);
+    let det = a * d - b * b;
+    if !(det > 0.0 && det.is_finite()) {
+        return false;
+    }
+    let (dx, dy) = (truth.0 - e.x, truth.1 - e.y);
+    // Mahalanobis distance squared, with the inverse of [[a, b], [b, d]].
+    (d * dx * dx - 2.0 * b * dx * dy + a * dy * dy) / det <= 4.0
+}
 
 /// Runs one mission.
 pub fn run(setup: &Setup) -> Outcome {
@@ -199,6 +263,9 @@ pub fn run(setup: &Setup) -> Outcome {
     let mut last_pose = (sx, sy);
     let mut last_estimate = Estimate::at(sx, sy, sth);
     let mut first_error_over: Option<f64> = None;
+    let mut gnss = setup.gnss.then(|| receiver(&map, setup.seed));
+    let mut next_gnss = 0u64;
+    let (mut reports, mut inside_2sigma) = (0u64, 0u64);
     let mut trace = std::env::var_os("HARNESS_TRACE")
         .and_then(|p| std::fs::File::create(p).ok())
         .map(std::io::BufWriter::new);
@@ -315,12 +382,27 @@ pub fn run(setup: &Setup) -> Outcome {
             }
             let t0 = Instant::now();
             let c0 = thread_cpu_time();
-            let e = localizer.update(&m);
+            let mut e = localizer.update(&m);
             if epoch_reported {
                 timing.record(t0.elapsed().as_micros() as u64);
                 timing_cpu.record((thread_cpu_time().saturating_sub(c0)).as_micros() as u64);
             }
             epoch_reported = true;
+            if let Some((rx, reader)) = gnss.as_mut() {
+                if now >= next_gnss {
+                    next_gnss = now + GNSS_MS;
+                    let (_, line) = rx.epoch(now as f64 / 1000.0, (board.state.x, board.state.y));
+                    for r in reader.push(line.as_bytes()) {
+                        if let tankerino_gnss::Reading::Fix(f) = r {
+                            e = localizer.update_position(f.east_m, f.north_m, f.sigma_m);
+                        }
+                    }
+                }
+            }
+            reports += 1;
+            if within_2sigma(&e, (board.state.x, board.state.y)) {
+                inside_2sigma += 1;
+            }
             truth.estimate(now, e.x, e.y);
             last_estimate = e;
             if first_error_over.is_none()
@@ -444,6 +526,9 @@ pub fn run(setup: &Setup) -> Outcome {
         max_m,
         max_heading_rad: max_heading,
         first_error_over_s: first_error_over,
+        inside_2sigma_pct: 100.0 * inside_2sigma as f64 / reports.max(1) as f64,
+        gnss_fixes: gnss.as_ref().map_or(0, |(_, r)| r.stats().fixes),
+        gnss_refused: gnss.as_ref().map_or(0, |(_, r)| r.stats().refused()),
         update: timing.summary(),
         update_cpu: timing_cpu.summary(),
         explored_pct,

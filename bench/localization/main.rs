@@ -5,12 +5,13 @@
 //! ```text
 //! cargo run --release --example localization-bench -- \
 //!     [--localizer mcl|odometry] [--seeds 1,2,3] [--minutes 120] [--noise realistic|ideal] \
-//!     [--json] [--guard] MAP...
+//!     [--json] [--guard] [--gnss] MAP...
 //! ```
 //!
 //! Prints one line per run (or one JSON object per line with `--json`).
 //! `--guard` has the mission check its moves with the safety rule, as
-//! `tankerino sim --safety-guard` does.
+//! `tankerino sim --safety-guard` does; `--gnss` fits the simulated RTK
+//! receiver, its fixes weighed in by the localizer.
 //! The full benchmark of the real processes is `bench/localization/run.sh`.
 
 #[path = "harness.rs"]
@@ -29,6 +30,7 @@ fn main() -> ExitCode {
     let mut noise = NoiseModel::REALISTIC;
     let mut json = false;
     let mut guard = false;
+    let mut gnss = false;
     let mut maps = Vec::new();
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
@@ -72,11 +74,12 @@ fn main() -> ExitCode {
             }
             "--json" => json = true,
             "--guard" => guard = true,
+            "--gnss" => gnss = true,
             _ => maps.push(a),
         }
     }
     if maps.is_empty() {
-        eprintln!("usage: localization-bench [--localizer NAME] [--seeds 1,2,3] [--minutes M] [--noise ideal|realistic] [--json] [--guard] MAP...");
+        eprintln!("usage: localization-bench [--localizer NAME] [--seeds 1,2,3] [--minutes M] [--noise ideal|realistic] [--json] [--guard] [--gnss] MAP...");
         return ExitCode::from(2);
     }
     for path in &maps {
@@ -97,6 +100,7 @@ fn main() -> ExitCode {
                 max_sim_s: minutes * 60.0,
                 cut_width: tankerino_config::CUT_WIDTH_M,
                 guard,
+                gnss,
             };
             let wall = std::time::Instant::now();
             let o = harness::run(&setup);
@@ -107,7 +111,7 @@ fn main() -> ExitCode {
             let opt = |v: Option<f64>| v.map_or("null".to_string(), |s| format!("{:.1}", s / 60.0));
             if json {
                 println!(
-                    "{{\"map\":\"{name}\",\"localizer\":\"{localizer}\",\"seed\":{seed},\"completed\":{},\"sim_min\":{:.1},\"coverage_pct\":{:.1},\"collisions\":{},\"outside_area_cells\":{},\"first_collision_min\":{},\"first_outside_min\":{},\"first_error_over_25cm_min\":{},\"rms_error_m\":{:.3},\"max_error_m\":{:.3},\"max_heading_deg\":{:.1},\"update_p50_us\":{},\"update_p99_us\":{},\"update_max_us\":{},\"update_cpu_p99_us\":{},\"explored_pct\":{:.1},\"wall_s\":{:.1}}}",
+                    "{{\"map\":\"{name}\",\"localizer\":\"{localizer}\",\"seed\":{seed},\"completed\":{},\"sim_min\":{:.1},\"coverage_pct\":{:.1},\"collisions\":{},\"outside_area_cells\":{},\"first_collision_min\":{},\"first_outside_min\":{},\"first_error_over_25cm_min\":{},\"rms_error_m\":{:.3},\"max_error_m\":{:.3},\"max_heading_deg\":{:.1},\"inside_2sigma_pct\":{:.1},\"gnss\":{gnss},\"gnss_fixes\":{},\"gnss_refused\":{},\"update_p50_us\":{},\"update_p99_us\":{},\"update_max_us\":{},\"update_cpu_p99_us\":{},\"explored_pct\":{:.1},\"wall_s\":{:.1}}}",
                     o.completed,
                     o.sim_s / 60.0,
                     o.coverage_pct,
@@ -119,6 +123,9 @@ fn main() -> ExitCode {
                     o.rms_m,
                     o.max_m,
                     o.max_heading_rad.to_degrees(),
+                    o.inside_2sigma_pct,
+                    o.gnss_fixes,
+                    o.gnss_refused,
                     o.update.p50_us,
                     o.update.p99_us,
                     o.update.max_us,
@@ -128,7 +135,8 @@ fn main() -> ExitCode {
                 );
             } else {
                 println!(
-                    "{name:24} {localizer:8} seed {seed}: {} {:.1} min, coverage {:.1}%, collisions {} (first {} min), outside {} (first {} min), error over 0.25 m first at {} min, rms {:.3} m, max {:.3} m, heading max {:.1} deg, update p50 {} us p99 {} us max {} us (cpu p99 {} us), false obstacles {}, {:.1} s",
+                    "{name:24} {localizer:8}{} seed {seed}: {} {:.1} min, coverage {:.1}%, collisions {} (first {} min), outside {} (first {} min), error over 0.25 m first at {} min, rms {:.3} m, max {:.3} m, heading max {:.1} deg, inside 2 sigma {:.1}%, update p50 {} us p99 {} us max {} us (cpu p99 {} us), false obstacles {}, {:.1} s",
+                    if gnss { " +gnss" } else { "" },
                     if o.completed { "done" } else { "open" },
                     o.sim_s / 60.0,
                     o.coverage_pct,
@@ -140,6 +148,7 @@ fn main() -> ExitCode {
                     o.rms_m,
                     o.max_m,
                     o.max_heading_rad.to_degrees(),
+                    o.inside_2sigma_pct,
                     o.update.p50_us,
                     o.update.p99_us,
                     o.update.max_us,

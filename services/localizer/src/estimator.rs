@@ -136,6 +136,16 @@ impl Localizer {
         }
     }
 
+    /// Weighs in a position fix (a GNSS receiver's, in the map's frame,
+    /// one-sigma `sigma_m`) and returns the estimate; dead reckoning, the
+    /// thesis' estimator, takes no fixes and is left as it is.
+    pub fn update_position(&mut self, x: f64, y: f64, sigma_m: f64) -> Estimate {
+        match self {
+            Self::Odometry(o) => *o.estimate(),
+            Self::Mcl(f) => *f.update_position(x, y, sigma_m),
+        }
+    }
+
     /// The current estimate.
     pub fn estimate(&self) -> &Estimate {
         match self {

@@ -130,11 +130,24 @@ pub struct MclParams {
     pub initial_m: f64,
     /// See `initial_m`, radians.
     pub initial_rad: f64,
+    /// The least one-sigma error a position fix (GNSS) is weighed with,
+    /// metres: the particles lie centimetres apart, and a 2 cm RTK fix
+    /// weighed at 2 cm would leave only a handful of them.
+    pub position_floor_m: f64,
+    /// The likelihood floor of a position fix (an outlier, multipath).
+    pub position_outlier: f64,
+    /// A fix farther than this many sigmas from every particle moves a
+    /// share of them ([`MclParams::max_injection`]) to it: the estimate
+    /// had drifted off, or the robot was carried.
+    pub position_inject_sigmas: f64,
 }
 
 impl Default for MclParams {
     fn default() -> Self {
         Self {
+            position_floor_m: 0.05,
+            position_outlier: 0.01,
+            position_inject_sigmas: 4.0,
             particles: 400,
             ticks_per_m: f64::from(TICKS_PER_M),
             wheel_base_m: f64::from(WHEEL_BASE_M),
@@ -259,6 +272,8 @@ pub struct MclStats {
     pub resamples: u64,
     /// Particles injected in recoveries.
     pub injected: u64,
+    /// Position fixes weighed in.
+    pub position_fixes: u64,
 }
 
 /// The particle filter.
@@ -374,6 +389,59 @@ impl Mcl {
     /// range sensors and the magnetometer.
     pub fn update(&mut self, m: &Measurement) -> &Estimate {
         self.apply(m, true)
+    }
+
+    /// Weighs the particles by a position fix (a GNSS receiver's) at `x`,
+    /// `y` in the map's frame with one-sigma horizontal error `sigma_m`:
+    /// Gaussian in the distance, at least [`MclParams::position_floor_m`]
+    /// wide, with an outlier floor. A fix farther than
+    /// [`MclParams::position_inject_sigmas`] from every particle moves the
+    /// least likely share of them around it, keeping their headings. A fix
+    /// that is not finite, or has no positive error, changes nothing.
+    pub fn update_position(&mut self, x: f64, y: f64, sigma_m: f64) -> &Estimate {
+        if !(x.is_finite() && y.is_finite() && sigma_m.is_finite() && sigma_m > 0.0) {
+            return &self.est;
+        }
+        let p = self.params;
+        let s = sigma_m.hypot(p.position_floor_m);
+        let eps = p.position_outlier.clamp(1e-12, 1.0);
+        let mut nearest = f64::INFINITY;
+        for q in &mut self.particles {
+            let d2 = (q.x - x).powi(2) + (q.y - y).powi(2);
+            nearest = nearest.min(d2);
+            q.log_w += ((1.0 - eps) * (-d2 / (2.0 * s * s)).exp() + eps).ln();
+        }
+        self.stats.position_fixes += 1;
+        self.normalize();
+        if nearest.sqrt() > p.position_inject_sigmas * s {
+            // Every particle is far off: move the least likely share to the
+            // fix (the weights say nothing here; the lightest go).
+            let n = self.particles.len();
+            let k = ((n as f64 * p.max_injection).ceil() as usize).clamp(1, n);
+            let mut order: Vec<usize> = (0..n).collect();
+            order.sort_by(|&a, &b| self.particles[a].log_w.total_cmp(&self.particles[b].log_w));
+            let w = (1.0 / n as f64).ln();
+            for &i in order.iter().take(k) {
+                let (dx, dy) = (normal(&mut self.rng) * s, normal(&mut self.rng) * s);
+                let q = &mut self.particles[i];
+                q.x = x + dx;
+                q.y = y + dy;
+                q.log_w = w;
+            }
+            self.stats.injected += k as u64;
+            self.normalize();
+        }
+        let n_eff = 1.0
+            / self
+                .particles
+                .iter()
+                .map(|q| q.log_w.exp().powi(2))
+                .sum::<f64>();
+        if n_eff < self.particles.len() as f64 * p.resample_below {
+            self.resample();
+        }
+        self.summarize();
+        &self.est
     }
 
     /// Applies only the motion of a report, not its readings: for a shell
@@ -846,6 +914,44 @@ mod tests {
         assert!(f.stats().updates >= 13);
         let e = f.estimate();
         assert!((e.x - 1.0).hypot(e.y - 1.5) < 0.03, "{e:?}");
+    }
+
+    #[test]
+    fn position_fixes_pull_the_estimate_in_and_a_far_one_moves_particles_to_it() {
+        let field = garden();
+        let mut start = Estimate::at(1.1, 1.5, 0.0);
+        start.covariance = [0.01, 0.0, 0.0, 0.0, 0.01, 0.0, 0.0, 0.0, 0.01];
+        let mut f = Mcl::new(MclParams::default(), Arc::clone(&field), start, 5);
+        // RTK fixes at (1.0, 1.5): the estimate comes within 2 cm, and its
+        // deviation shrinks to a few centimetres.
+        for _ in 0..20 {
+            f.update_position(1.0, 1.5, 0.02);
+        }
+        let e = *f.estimate();
+        assert!(
+            (e.x - 1.0).abs() < 0.02 && (e.y - 1.5).abs() < 0.02,
+            "{e:?}"
+        );
+        assert!(e.covariance[0].sqrt() < 0.06, "{e:?}");
+        assert_eq!(f.stats().position_fixes, 20);
+        assert_eq!(f.stats().injected, 0);
+        // Carried 1.5 m away: the fixes are far from every particle, so a
+        // share of them is moved there and the estimate follows.
+        for _ in 0..30 {
+            f.update_position(2.5, 1.5, 0.02);
+        }
+        let e = *f.estimate();
+        assert!(
+            (e.x - 2.5).abs() < 0.05 && (e.y - 1.5).abs() < 0.05,
+            "{e:?}"
+        );
+        assert!(f.stats().injected > 0);
+        // Nonsense changes nothing.
+        let before = *f.estimate();
+        f.update_position(f64::NAN, 1.0, 0.02);
+        f.update_position(1.0, 1.0, 0.0);
+        assert_eq!(*f.estimate(), before);
+        assert_eq!(f.stats().position_fixes, 50);
     }
 
     #[test]
