@@ -287,22 +287,12 @@ fn plan_takes_a_polygon_garden_and_refuses_a_broken_one() {
     // 24-gon: 0.475 m from its centre. Without the lap the path passes up
     // to 7 cm from that ring.
     let tree = (0.7905, 1.1943);
-    let to_segment = |p: (f64, f64), a: (f64, f64), b: (f64, f64)| {
-        let (dx, dy) = (b.0 - a.0, b.1 - a.1);
-        let len2 = dx * dx + dy * dy;
-        let t = if len2 > 0.0 {
-            (((p.0 - a.0) * dx + (p.1 - a.1) * dy) / len2).clamp(0.0, 1.0)
-        } else {
-            0.0
-        };
-        (p.0 - a.0 - t * dx).hypot(p.1 - a.1 - t * dy)
-    };
     for k in 0..12 {
         let a = f64::from(k) * std::f64::consts::TAU / 12.0;
         let p = (tree.0 + 0.475 * a.cos(), tree.1 + 0.475 * a.sin());
         let near = path
             .windows(2)
-            .map(|w| to_segment(p, w[0], w[1]))
+            .map(|w| tankerino_coverage::field::point_segment(p, w[0], w[1]).0)
             .fold(f64::INFINITY, f64::min);
         assert!(near < 0.015, "{k}: the path passes {near} m from the lap");
     }

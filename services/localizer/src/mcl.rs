@@ -431,15 +431,7 @@ impl Mcl {
             self.stats.injected += k as u64;
             self.normalize();
         }
-        let n_eff = 1.0
-            / self
-                .particles
-                .iter()
-                .map(|q| q.log_w.exp().powi(2))
-                .sum::<f64>();
-        if n_eff < self.particles.len() as f64 * p.resample_below {
-            self.resample();
-        }
+        self.resample_when_degenerate();
         self.summarize();
         &self.est
     }
@@ -594,15 +586,7 @@ impl Mcl {
                 self.w_fast += 0.1 * (per_term - self.w_fast);
             }
             self.normalize();
-            let n_eff = 1.0
-                / self
-                    .particles
-                    .iter()
-                    .map(|q| q.log_w.exp().powi(2))
-                    .sum::<f64>();
-            if n_eff < self.particles.len() as f64 * self.params.resample_below {
-                self.resample();
-            }
+            self.resample_when_degenerate();
         }
         self.lls = lls;
     }
@@ -662,6 +646,20 @@ impl Mcl {
     }
 
     /// Shifts the log-weights so that the weights sum to one.
+    /// Resamples when the effective sample size of the (normalized)
+    /// weights falls below [`MclParams::resample_below`] of the particles.
+    fn resample_when_degenerate(&mut self) {
+        let n_eff = 1.0
+            / self
+                .particles
+                .iter()
+                .map(|q| q.log_w.exp().powi(2))
+                .sum::<f64>();
+        if n_eff < self.particles.len() as f64 * self.params.resample_below {
+            self.resample();
+        }
+    }
+
     fn normalize(&mut self) {
         let best = self
             .particles
