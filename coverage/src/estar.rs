@@ -48,7 +48,7 @@
 use tankerino_map::{Cell, GridMap};
 
 use super::online::{CoverageSession, MowedMask};
-use super::{start_cell, validate, CoveragePlanner, PlanError};
+use super::{cell_path, start_cell, validate, CoveragePlanner, PlanError};
 use crate::astar::{remove_collinear, Search};
 use crate::clearance::ClearanceGrid;
 use crate::geom;
@@ -574,6 +574,14 @@ impl Etm {
     }
 }
 
+/// Whether the segment `a`-`b` keeps the clearance and the curve margin
+/// the swath laps keep besides ([`DEFAULT_CURVE_MARGIN_M`]): what e-star's
+/// shortcuts and arcs, which cut across cells and past obstacles' corners,
+/// must keep.
+fn keeps_curve_margin(grid: &ClearanceGrid, a: (f64, f64), b: (f64, f64)) -> bool {
+    grid.segment_keeps(a, b, grid.cut_width() / 2.0 + DEFAULT_CURVE_MARGIN_M)
+}
+
 /// A path of 8-neighbouring cells with its corners skipped while a clear
 /// straight segment reaches past them. A shortcut cuts across cells,
 /// often past an obstacle's corner, so it keeps the curve margin the swath
@@ -583,8 +591,7 @@ fn straighten(grid: &ClearanceGrid, path: &[(usize, usize)]) -> Vec<(usize, usiz
     if n <= 2 {
         return path.to_vec();
     }
-    let clearance = grid.cut_width() / 2.0 + DEFAULT_CURVE_MARGIN_M;
-    let shortcut = |a, b| grid.segment_keeps(grid.center(a), grid.center(b), clearance);
+    let shortcut = |a, b| keeps_curve_margin(grid, grid.center(a), grid.center(b));
     let mut out = vec![path[0]];
     let mut i = 0;
     while i + 1 < n {
@@ -628,19 +635,12 @@ impl EstarSession {
         let swept = self.mowed.on(map).map(<[bool]>::to_vec);
         let mut etm = Etm::new(map, self.cut_width, s, swept);
         etm.run();
-        let mut points = Vec::with_capacity(etm.cells.len() + 1);
-        if grid.cell_of(start) == (s.0 as i64, s.1 as i64)
-            && grid.segment_is_clear(start, grid.center(s))
-        {
-            points.push(start);
-        }
-        points.extend(etm.cells.iter().map(|&c| grid.center(c)));
+        let points = cell_path(&grid, start, s, &etm.cells);
         let radius = etm.k as f64 * map.resolution() / 2.0;
         // An arc cuts the corner of its cells, often beside an obstacle's
-        // corner: it keeps the curve margin the swath laps keep too.
-        let arc_clearance = self.cut_width / 2.0 + DEFAULT_CURVE_MARGIN_M;
+        // corner: it keeps the curve margin too.
         self.remaining = fillet(&remove_collinear(&points), radius, |a, b| {
-            grid.segment_keeps(a, b, arc_clearance)
+            keeps_curve_margin(&grid, a, b)
         });
         Ok(())
     }

@@ -45,7 +45,7 @@
 use tankerino_map::{Cell, GridMap};
 
 use super::online::{CoverageSession, GridSession};
-use super::{start_cell, validate, CoveragePlanner, PlanError};
+use super::{cell_path, start_cell, validate, CoveragePlanner, PlanError};
 use crate::astar::{remove_collinear, Search};
 use crate::clearance::ClearanceGrid;
 use crate::geom;
@@ -150,14 +150,7 @@ impl GridPlanner {
         if self.clean_up {
             plan.clean_up(map, mowed);
         }
-        let mut points = Vec::with_capacity(plan.cells.len() + 1);
-        if grid.cell_of(start) == (s.0 as i64, s.1 as i64)
-            && grid.segment_is_clear(start, grid.center(s))
-        {
-            points.push(start);
-        }
-        points.extend(plan.cells.iter().map(|&c| grid.center(c)));
-        Ok(remove_collinear(&points))
+        Ok(remove_collinear(&cell_path(&grid, start, s, &plan.cells)))
     }
 }
 

@@ -25,8 +25,8 @@ use crate::{CoveragePlanner, PlanError};
 /// the path's start reaches. Every segment keeps half the cut width from
 /// the garden's exact edges, the laps and their links the curve margin
 /// more.
-pub fn plan_garden_with_laps(
-    planner: &dyn CoveragePlanner,
+pub fn plan_garden_with_laps<P: CoveragePlanner + ?Sized>(
+    planner: &P,
     garden: &Garden,
     map: &GridMap,
     start: (f64, f64),

@@ -145,6 +145,21 @@ pub trait CoveragePlanner: Send + Sync {
             cut_width,
         )))
     }
+
+    /// Plans the polygon lawn `garden` from `start`; `map` is its raster
+    /// (at [`garden::Garden::grid_planner_resolution`] for the grid
+    /// planners). The default plans `map` and splices in laps round the
+    /// curved edges ([`laps::plan_garden_with_laps`]); `swath` plans the
+    /// polygons themselves ([`SwathPlanner::plan_garden`]).
+    fn plan_outline(
+        &self,
+        garden: &garden::Garden,
+        map: &GridMap,
+        start: (f64, f64),
+        cut_width: f64,
+    ) -> Result<Vec<(f64, f64)>, PlanError> {
+        laps::plan_garden_with_laps(self, garden, map, start, cut_width)
+    }
 }
 
 /// The planner named `name` (one of [`PLANNER_NAMES`]), or `None`.
@@ -199,6 +214,26 @@ pub fn validate(map: &GridMap, start: (f64, f64), cut_width: f64) -> Result<(), 
         });
     }
     Ok(())
+}
+
+/// The points of a grid planner's path through `cells`, which begins in
+/// `first` (the [`start_cell`] of `start`): `start` itself when it lies in
+/// `first` and keeps the clearance on the way to its centre, then the
+/// centres of `cells` in order.
+pub(crate) fn cell_path(
+    grid: &ClearanceGrid,
+    start: (f64, f64),
+    first: (usize, usize),
+    cells: &[(usize, usize)],
+) -> Vec<(f64, f64)> {
+    let mut points = Vec::with_capacity(cells.len() + 1);
+    if grid.cell_of(start) == (first.0 as i64, first.1 as i64)
+        && grid.segment_is_clear(start, grid.center(first))
+    {
+        points.push(start);
+    }
+    points.extend(cells.iter().map(|&c| grid.center(c)));
+    points
 }
 
 /// The cell a plan from `start` begins in: `start`'s own cell when it is

@@ -73,10 +73,10 @@ pub fn plan_report(
 /// Plans the polygon lawn `garden` with `planner`, from `start`, or the
 /// garden's own start, or [`default_start`] on `map`, and scores the path on
 /// `map`, the garden's rasterization (so the figures compare with those of
-/// the raster plans). `swath` plans the polygons exactly
-/// ([`SwathPlanner::plan_garden`]); the thesis planners plan `map` and get
-/// laps round the curved edges ([`crate::laps::plan_garden_with_laps`]),
-/// so `map` should be at [`Garden::grid_planner_resolution`] for them.
+/// the raster plans), with [`CoveragePlanner::plan_outline`]: `swath`
+/// plans the polygons exactly; the thesis planners plan `map` and get laps
+/// round the curved edges, so `map` should be at
+/// [`Garden::grid_planner_resolution`] for them.
 pub fn plan_garden_report(
     garden: &Garden,
     map: &GridMap,
@@ -91,13 +91,7 @@ pub fn plan_garden_report(
         planner.name(),
         cut_width,
         start.or(garden.start),
-        |s| {
-            if planner.name() == SwathPlanner::new().name() {
-                SwathPlanner::new().plan_garden(garden, s, cut_width)
-            } else {
-                crate::laps::plan_garden_with_laps(planner, garden, map, s, cut_width)
-            }
-        },
+        |s| planner.plan_outline(garden, map, s, cut_width),
     )
 }
 

@@ -62,9 +62,16 @@ pub const DEFAULT_CURVE_MARGIN_M: f64 = 0.02;
 /// A plan for one angle: its cost, the angle's index, the path.
 type Candidate = (f64, usize, Vec<(f64, f64)>);
 
-/// At most this many threads plan the angles at once (fewer when the
-/// machine has fewer cores or there are fewer angles).
-pub(crate) const MAX_THREADS: usize = 4;
+/// At most this many threads plan the angles, or sample a field, at once
+/// (fewer when the machine has fewer cores or there is less to share).
+const MAX_THREADS: usize = 4;
+
+/// How many threads share the work: one per core, at most [`MAX_THREADS`].
+pub(crate) fn worker_threads() -> usize {
+    std::thread::available_parallelism()
+        .map_or(1, std::num::NonZero::get)
+        .min(MAX_THREADS)
+}
 
 /// How much a turn weighs against length when choosing the angle, metres.
 pub const TURN_COST_M: f64 = 0.5;
@@ -297,11 +304,7 @@ impl SwathPlanner {
             }
             best
         };
-        let threads = std::thread::available_parallelism()
-            .map_or(1, std::num::NonZero::get)
-            .min(MAX_THREADS)
-            .min(angles.len())
-            .max(1);
+        let threads = worker_threads().min(angles.len()).max(1);
         let bests: Vec<_> = if threads == 1 {
             vec![best_of(0, 1)]
         } else {
@@ -501,6 +504,16 @@ impl CoveragePlanner for SwathPlanner {
             start,
             cut_width,
         )
+    }
+
+    fn plan_outline(
+        &self,
+        garden: &Garden,
+        _map: &GridMap,
+        start: (f64, f64),
+        cut_width: f64,
+    ) -> Result<Vec<(f64, f64)>, PlanError> {
+        self.plan_garden(garden, start, cut_width)
     }
 }
 

@@ -109,11 +109,8 @@ impl Samples {
                 *v = field.clearance((origin.0 + i as f64 * h, origin.1 + j as f64 * h)) as f32;
             }
         };
-        // Large grids are sampled by as many threads as the machine has
-        // cores (at most MAX_THREADS), each a band of rows.
-        let threads = std::thread::available_parallelism()
-            .map_or(1, std::num::NonZero::get)
-            .min(super::MAX_THREADS);
+        // Large grids are sampled by several threads, each a band of rows.
+        let threads = super::worker_threads();
         if threads > 1 && nx * ny >= PARALLEL_SAMPLES && nx > 0 {
             let rows = ny.div_ceil(threads);
             std::thread::scope(|s| {
