@@ -269,6 +269,12 @@ pub fn gga_sentence(
             if lon_deg < 0.0 { 'W' } else { 'E' },
         )
     };
+    sealed(&body)
+}
+
+/// `body` (the sentence between `$` and `*`) as a whole sentence: with its
+/// checksum, the XOR of its bytes, and the line end.
+fn sealed(body: &str) -> String {
     let sum = body.bytes().fold(0u8, |c, b| c ^ b);
     format!("${body}*{sum:02X}\r\n")
 }
@@ -279,12 +285,6 @@ mod tests {
 
     fn datum() -> Datum {
         Datum::new(53.36, -6.505).unwrap()
-    }
-
-    /// `body` as a sentence with its checksum and line end.
-    fn sealed(body: &str) -> String {
-        let sum = body.bytes().fold(0u8, |c, b| c ^ b);
-        format!("${body}*{sum:02X}\r\n")
     }
 
     #[test]
