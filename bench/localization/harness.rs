@@ -149,6 +149,7 @@ fn receiver(map: &GridMap, seed: u64) -> (tankerino_gnss::SimReceiver, tankerino
     let datum = tankerino_gnss::Datum::new(48.1, 11.5).expect("a datum");
     let block = ((0.5 / map.resolution()).round() as usize).max(1);
     let side = block as f64 * map.resolution();
+    let (ox, oy) = map.origin();
     let mut obstructions = Vec::new();
     for by in (0..map.height()).step_by(block) {
         for bx in (0..map.width()).step_by(block) {
@@ -157,7 +158,6 @@ fn receiver(map: &GridMap, seed: u64) -> (tankerino_gnss::SimReceiver, tankerino
                     .any(|x| map.get(x as i64, y as i64) == tankerino_map::Cell::Occupied)
             });
             if blocked {
-                let (ox, oy) = map.origin();
                 obstructions.push(tankerino_gnss::Obstruction {
                     centre: (
                         ox + (bx as f64 + block as f64 / 2.0) * map.resolution(),

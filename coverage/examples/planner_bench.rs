@@ -36,7 +36,7 @@ use anyhow::{bail, Context};
 use tankerino_coverage::garden::Garden;
 use tankerino_coverage::metrics::{clearance_violations, reachable_mask, score_path, swept_mask};
 use tankerino_coverage::report::{plan_garden_report, plan_report, write_path_csv, PlanReport};
-use tankerino_coverage::{default_start, PlanError, SwathPlanner};
+use tankerino_coverage::{default_start, CoveragePlanner, PlanError, SwathPlanner};
 use tankerino_coverage::{planner_by_name, PLANNER_NAMES};
 use tankerino_map::{load_map, Cell, GridMap, LoadLimits};
 
@@ -116,6 +116,29 @@ fn least_time(
     Ok(best)
 }
 
+/// One row of the table, `res` in its resolution column.
+fn print_row(name: &str, res: &str, r: &PlanReport, violations: usize) {
+    println!(
+        "| {name} | {res} | {} | {} | {} | {:.2} | {:.1} | {} | {:.0} | {:.0} | {violations} |",
+        r.planner,
+        r.free_cells,
+        r.reachable_cells,
+        r.coverage_pct,
+        r.length_m,
+        r.turns,
+        r.turning_deg,
+        r.compute_ms
+    );
+}
+
+/// Writes `path` and its compute time as `STEM.csv` and `STEM.ms` in `out`.
+fn write_plan(out: &Path, stem: &str, path: &[(f64, f64)], ms: f64) -> anyhow::Result<()> {
+    let f = std::fs::File::create(out.join(format!("{stem}.csv")))?;
+    write_path_csv(path, std::io::BufWriter::new(f))?;
+    std::fs::write(out.join(format!("{stem}.ms")), format!("{ms:.1}\n"))?;
+    Ok(())
+}
+
 fn table(dirs: &[PathBuf], out: Option<PathBuf>, cut: f64, repeat: usize) -> anyhow::Result<()> {
     if let Some(o) = &out {
         std::fs::create_dir_all(o)?;
@@ -130,86 +153,38 @@ fn table(dirs: &[PathBuf], out: Option<PathBuf>, cut: f64, repeat: usize) -> any
                 let (r, path) = least_time(repeat, || {
                     plan_report(&map, name, planner.as_ref(), cut, None)
                 })?;
-                let violations = clearance_violations(&map, &path, cut);
-                println!(
-                    "| {name} | {} | {} | {} | {} | {:.2} | {:.1} | {} | {:.0} | {:.0} | {violations} |",
-                    r.resolution_m,
-                    r.planner,
-                    r.free_cells,
-                    r.reachable_cells,
-                    r.coverage_pct,
-                    r.length_m,
-                    r.turns,
-                    r.turning_deg,
-                    r.compute_ms
-                );
+                let res = r.resolution_m.to_string();
+                print_row(name, &res, &r, clearance_violations(&map, &path, cut));
                 if let Some(o) = &out {
-                    let f = std::fs::File::create(o.join(format!("{name}_{}.csv", r.planner)))?;
-                    write_path_csv(&path, std::io::BufWriter::new(f))?;
-                    std::fs::write(
-                        o.join(format!("{name}_{}.ms", r.planner)),
-                        format!("{:.1}\n", r.compute_ms),
-                    )?;
+                    write_plan(o, &format!("{name}_{}", r.planner), &path, r.compute_ms)?;
                 }
             }
-            // The vector garden beside the raster, planned exactly.
+            // The vector garden beside the raster: swath plans it exactly,
+            // scored on the raster; the grid planners plan its finer
+            // conservative raster, with laps round the curved edges.
             let json = yaml.with_extension("json");
             if let (Some(o), true) = (&out, json.exists()) {
                 let garden = Garden::from_json(&std::fs::read_to_string(&json)?)?;
                 let start = garden.start.unwrap_or(map.origin());
-                let (r, path) = least_time(repeat, || {
-                    plan_garden_report(&garden, &map, name, &SwathPlanner::new(), cut, Some(start))
-                })?;
-                let ms = r.compute_ms;
-                let m = score_path(&map, &path, start, cut);
-                println!(
-                    "| {name} | polygons | swath | {} | {} | {:.2} | {:.1} | {} | {:.0} | {ms:.0} | {} |",
-                    m.free_cells,
-                    m.reachable_cells,
-                    m.coverage_pct,
-                    m.length_m,
-                    m.turns,
-                    m.turning_deg,
-                    clearance_violations(&map, &path, cut)
-                );
-                let f = std::fs::File::create(o.join(format!("{name}_swath-polygons.csv")))?;
-                write_path_csv(&path, std::io::BufWriter::new(f))?;
-                std::fs::write(
-                    o.join(format!("{name}_swath-polygons.ms")),
-                    format!("{ms:.1}\n"),
-                )?;
-                // The grid planners on the garden's finer conservative
-                // raster, with laps round the curved edges.
                 let res = Garden::grid_planner_resolution(map.resolution(), cut);
                 let fine = garden.rasterize(res, 50_000_000)?;
-                for planner in ["grid", "estar"].into_iter().filter_map(planner_by_name) {
-                    let (r, path) = plan_garden_report(
-                        &garden,
+                let fine_label = format!("polygons, {res}");
+                let plans: [(Box<dyn CoveragePlanner>, &GridMap, &str); 3] = [
+                    (Box::new(SwathPlanner::new()), &map, "polygons"),
+                    (planner_by_name("grid").context("grid")?, &fine, &fine_label),
+                    (
+                        planner_by_name("estar").context("estar")?,
                         &fine,
-                        name,
-                        planner.as_ref(),
-                        cut,
-                        Some(start),
-                    )?;
-                    println!(
-                        "| {name} | polygons, {res} | {} | {} | {} | {:.2} | {:.1} | {} | {:.0} | {:.0} | {} |",
-                        r.planner,
-                        r.free_cells,
-                        r.reachable_cells,
-                        r.coverage_pct,
-                        r.length_m,
-                        r.turns,
-                        r.turning_deg,
-                        r.compute_ms,
-                        clearance_violations(&fine, &path, cut)
-                    );
+                        &fine_label,
+                    ),
+                ];
+                for (planner, on, label) in plans {
+                    let (r, path) = least_time(repeat, || {
+                        plan_garden_report(&garden, on, name, planner.as_ref(), cut, Some(start))
+                    })?;
+                    print_row(name, label, &r, clearance_violations(on, &path, cut));
                     let stem = format!("{name}_{}-polygons", r.planner);
-                    let f = std::fs::File::create(o.join(format!("{stem}.csv")))?;
-                    write_path_csv(&path, std::io::BufWriter::new(f))?;
-                    std::fs::write(
-                        o.join(format!("{stem}.ms")),
-                        format!("{:.1}\n", r.compute_ms),
-                    )?;
+                    write_plan(o, &stem, &path, r.compute_ms)?;
                 }
             }
         }

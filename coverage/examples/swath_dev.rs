@@ -1,6 +1,5 @@
 //! Development helper: plans gardens (JSON polygons, or map YAML) with
-//! `swath` and writes the paths; with `PLANNER=grid|estar` (and `RES`,
-//! metres), that planner on the JSON garden's conservative raster.
+//! `swath` and writes the paths.
 use std::time::Instant;
 use tankerino_coverage::garden::Garden;
 use tankerino_coverage::report::write_path_csv;
@@ -25,18 +24,7 @@ fn main() -> anyhow::Result<()> {
             .to_string_lossy()
             .to_string();
         let t = Instant::now();
-        let other = std::env::var("PLANNER").ok();
-        let path = if let (true, Some(name)) = (f.ends_with(".json"), &other) {
-            // Another planner on the garden's conservative raster.
-            let g = Garden::from_json(&std::fs::read_to_string(f)?)?;
-            let res = std::env::var("RES")
-                .ok()
-                .and_then(|r| r.parse().ok())
-                .unwrap_or(0.1);
-            let map = g.rasterize(res, 50_000_000)?;
-            let p = tankerino_coverage::planner_by_name(name).expect("a planner");
-            p.plan(&map, g.start.unwrap_or((0.3, 0.3)), 0.25)?
-        } else if f.ends_with(".json") {
+        let path = if f.ends_with(".json") {
             let g = Garden::from_json(&std::fs::read_to_string(f)?)?;
             planner.plan_garden(&g, g.start.unwrap_or((0.3, 0.3)), 0.25)?
         } else {
