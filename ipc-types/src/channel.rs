@@ -173,6 +173,37 @@ impl<T: Debug + ZeroCopySend + Copy + 'static, H: Debug + Default + ZeroCopySend
     }
 }
 
+impl<
+        T: Debug + ZeroCopySend + Copy + Default + 'static,
+        H: Debug + Default + ZeroCopySend + 'static,
+    > SliceSender<T, H>
+{
+    /// Publishes `len` items that `fill` writes straight into the shared
+    /// memory of the sample (zero-copy: a camera frame is rendered or
+    /// captured where its subscribers read it), under `header`, then wakes
+    /// the receivers.
+    pub fn send_with(
+        &self,
+        header: H,
+        len: usize,
+        fill: impl FnOnce(&mut [T]),
+    ) -> Result<(), IpcError> {
+        let mut sample = self
+            .publisher
+            .loan_slice(len)
+            .map_err(|e| port_error(self.name, "publisher", e))?;
+        *sample.user_header_mut() = header;
+        fill(sample.payload_mut());
+        sample
+            .send()
+            .map_err(|e| port_error(self.name, "publisher", e))?;
+        self.notifier
+            .notify()
+            .map_err(|e| port_error(self.name, "notifier", e))?;
+        Ok(())
+    }
+}
+
 /// Receives fixed-size samples; attach it to a WaitSet to wake when one
 /// comes.
 #[derive(Debug)]

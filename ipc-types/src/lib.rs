@@ -3,7 +3,8 @@
 //! is set, so that every side opens it the same way.
 //!
 //! Every payload is `#[repr(C)]` and [`ZeroCopySend`]: fixed-size, no heap
-//! pointers. Map tiles travel as iceoryx2 slices with a [`TileHeader`].
+//! pointers. Map tiles travel as iceoryx2 slices with a [`TileHeader`],
+//! camera frames as slices of bytes with a [`FrameHeader`].
 //! Enumerations travel as plain `u8` codes with checked conversions, so a
 //! byte from another process can never form an invalid Rust enum.
 
@@ -43,6 +44,11 @@ pub mod names {
     pub const SERVICE_TABLE: &str = "tankerino/supervision/service_table";
     /// The simulator's ground truth (simulation only).
     pub const GROUND_TRUTH: &str = "tankerino/sim/ground_truth";
+    /// Camera frames (`[u8]` + [`crate::FrameHeader`]): the camera
+    /// service's on the robot, the simulator's in simulation.
+    pub const CAMERA_FRAMES: &str = "tankerino/camera/frames";
+    /// What the lawn-edge detector saw in a frame ([`crate::LawnEdges`]).
+    pub const LAWN_EDGES: &str = "tankerino/perception/lawn_edges";
 }
 
 /// The services a mission runs, in start order; the last, the MQTT
@@ -460,6 +466,114 @@ pub struct PathPoint {
 
 /// Longest path a single [`PathHeader`] sample carries.
 pub const MAX_PATH_POINTS: usize = 65_536;
+
+/// The pixel layout of a camera frame.
+pub mod frame_format {
+    /// Three bytes a pixel, red, green, blue; rows from the top.
+    pub const RGB24: u8 = 1;
+}
+
+/// Header of a camera frame; the payload is its pixels
+/// ([`frame_format`]), `width * height * 3` bytes for RGB24.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct FrameHeader {
+    /// Increments with every frame of the camera.
+    pub seq: u64,
+    /// When the frame was exposed: the board's time of the last report
+    /// before it, milliseconds (as [`Pose::device_time_ms`]), so that the
+    /// frame is weighed against the pose of its moment.
+    pub device_time_ms: u64,
+    /// The board's epoch that time belongs to.
+    pub epoch: u32,
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+    /// [`frame_format`] code.
+    pub format: u8,
+}
+
+/// Largest frame a [`FrameHeader`] sample carries, bytes (640 x 480 RGB).
+pub const MAX_FRAME_BYTES: usize = 640 * 480 * 3;
+
+/// What one direction of a camera frame showed of the lawn (see
+/// [`LawnEdges`]), in the robot's frame from the wheel axle's centre.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct EdgeSample {
+    /// Ahead, metres.
+    pub forward_m: f32,
+    /// To the left, metres.
+    pub left_m: f32,
+    /// How sure the detector is, 0 to 1.
+    pub confidence: f32,
+    /// [`EdgeKind`] code.
+    pub kind: u8,
+}
+
+/// What an [`EdgeSample`] says lies at its point.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
+pub enum EdgeKind {
+    /// The lawn ends there.
+    Edge = 0,
+    /// Lawn at least as far as there.
+    LawnBeyond = 1,
+    /// Not lawn, already there (the nearest ground the camera sees).
+    NotLawn = 2,
+}
+
+impl EdgeKind {
+    /// The kind of code `v`, if it is one.
+    pub fn from_u8(v: u8) -> Option<Self> {
+        match v {
+            0 => Some(Self::Edge),
+            1 => Some(Self::LawnBeyond),
+            2 => Some(Self::NotLawn),
+            _ => None,
+        }
+    }
+}
+
+/// Most directions one [`LawnEdges`] carries.
+pub const MAX_EDGE_SAMPLES: usize = 40;
+
+/// The lawn-edge detector's reading of one camera frame.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct LawnEdges {
+    /// The frame's [`FrameHeader::seq`].
+    pub frame_seq: u64,
+    /// The frame's [`FrameHeader::device_time_ms`].
+    pub device_time_ms: u64,
+    /// The frame's [`FrameHeader::epoch`].
+    pub epoch: u32,
+    /// How many of `samples` hold a direction.
+    pub count: u32,
+    /// The directions, left to right.
+    pub samples: [EdgeSample; MAX_EDGE_SAMPLES],
+}
+
+impl Default for LawnEdges {
+    fn default() -> Self {
+        Self {
+            frame_seq: 0,
+            device_time_ms: 0,
+            epoch: 0,
+            count: 0,
+            samples: [EdgeSample::default(); MAX_EDGE_SAMPLES],
+        }
+    }
+}
+
+impl LawnEdges {
+    /// The samples it holds (no more than [`MAX_EDGE_SAMPLES`] whatever
+    /// `count` says).
+    pub fn samples(&self) -> &[EdgeSample] {
+        &self.samples[..(self.count as usize).min(MAX_EDGE_SAMPLES)]
+    }
+}
 
 /// What the mission is doing.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

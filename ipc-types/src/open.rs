@@ -314,6 +314,31 @@ impl<'a> Ports<'a> {
         )
     }
 
+    /// Camera frames: only the newest matter, and a slow subscriber keeps
+    /// at most two (a frame is 230 kB at 320 x 240).
+    pub fn camera_frames(&self) -> Result<SliceTopic<u8, FrameHeader>, IpcError> {
+        slice_topic(
+            self.node,
+            names::CAMERA_FRAMES,
+            Qos {
+                history: 0,
+                buffer: 2,
+            },
+        )
+    }
+
+    /// The lawn-edge detector's readings of the frames.
+    pub fn lawn_edges(&self) -> Result<Topic<LawnEdges>, IpcError> {
+        topic(
+            self.node,
+            names::LAWN_EDGES,
+            Qos {
+                history: 1,
+                buffer: 8,
+            },
+        )
+    }
+
     /// The simulator's ground truth.
     pub fn ground_truth(&self) -> Result<Topic<GroundTruth>, IpcError> {
         topic(
