@@ -139,6 +139,11 @@ pub struct SimArgs {
     /// scan first while the pose is too uncertain to mow.
     #[arg(long)]
     pub safety_guard: bool,
+    /// The robot carries its camera: the simulator renders what it sees of
+    /// the ground, and the localizer weighs the lawn's edges it finds in
+    /// the frames against the garden's zones (a garden only).
+    #[arg(long)]
+    pub camera: bool,
     /// Mower cutting width in metres.
     #[arg(long)]
     pub cut_width: Option<f64>,

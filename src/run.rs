@@ -219,6 +219,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         autostart: false,
         mode: "arduino".into(),
         safety_guard: false,
+        camera: false,
         zones: Vec::new(),
         day: robot.day.clone().map(|d| DayConfig {
             start_minute: local_minute_of_week(&started),

@@ -239,6 +239,7 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
         autostart: !args.manual,
         mode: "simulation".into(),
         safety_guard: args.safety_guard,
+        camera: args.camera,
         zones: args.zones.clone(),
         fixed_link_timing: args.link_timing == LinkTiming::Fixed,
         one_move_at_a_time: args.executor == Executor::OneMove,

@@ -11,6 +11,7 @@ use tankerino_simulator::noise::NoiseModel;
 fn setup(localizer: &str, minutes: f64) -> harness::Setup {
     harness::Setup {
         map: tankerino_map::builtin_garden(),
+        garden: None,
         noise: NoiseModel::REALISTIC,
         seed: 7,
         localizer: localizer.into(),
@@ -19,6 +20,7 @@ fn setup(localizer: &str, minutes: f64) -> harness::Setup {
         cut_width: tankerino_config::CUT_WIDTH_M,
         guard: false,
         gnss: false,
+        camera: false,
     }
 }
 

@@ -26,6 +26,7 @@ use tankerino_coverage::mission_planner_by_name;
 use tankerino_firmware::control::Controller;
 use tankerino_firmware::hal::{Blade, Compass, Encoders, Lidar, RobotParams, Ultrasonic};
 use tankerino_firmware::link::Command;
+use tankerino_garden::Garden;
 use tankerino_ipc_types::{CommandKind, CommandState, CommandStatus, OperatorAction};
 use tankerino_localizer::estimator::{Localizer, Measurement};
 use tankerino_localizer::field::DistanceField;
@@ -46,8 +47,14 @@ use tankerino_simulator::world::World;
 /// What to run.
 #[derive(Clone, Debug)]
 pub struct Setup {
-    /// The garden.
+    /// The world's grid: a raster garden, or an owner's garden's world
+    /// ([`Garden::world_map`]: only its solids are solid).
     pub map: GridMap,
+    /// The owner's garden `map` is the world of, if any: the mission plans
+    /// it zone by zone and drives on its drivable ground (as the planner
+    /// service does), and the truth scores its no-go areas, off-limits
+    /// ground and zones.
+    pub garden: Option<Arc<Garden>>,
     /// Simulator noise.
     pub noise: NoiseModel,
     /// Seed of the noise and of the filter.
@@ -69,6 +76,14 @@ pub struct Setup {
     /// ([`tankerino_gnss::NmeaReader`]) and every fix weighed in by the
     /// localizer, 5 times a second.
     pub gnss: bool,
+    /// The camera is fitted (a garden only): the ground it sees from the
+    /// true pose rendered ([`tankerino_vision::Renderer`]) 4 times a
+    /// second, its lawn edges found by the detector
+    /// ([`tankerino_vision::EdgeDetector`]) and weighed by the localizer
+    /// against the zones' lawn. The light is the seed's: seed 1 the
+    /// morning's low sun on wet grass, 2 noon, 3 the evening, others
+    /// overcast.
+    pub camera: bool,
 }
 
 /// What happened, from ground truth.
@@ -92,6 +107,14 @@ pub struct Outcome {
     pub rms_m: f64,
     /// Largest position error, metres.
     pub max_m: f64,
+    /// On a garden: path length with part of the disk over a no-go area,
+    /// metres.
+    pub no_go_m: f64,
+    /// On a garden: path length with part of the disk off limits, metres.
+    pub off_limits_m: f64,
+    /// On a garden: each zone's name and the share of its lawn cut,
+    /// percent.
+    pub zones: Vec<(String, f64)>,
     /// Largest heading error, radians.
     pub max_heading_rad: f64,
     /// Sim time the position error first exceeded 0.25 m, seconds.
@@ -103,6 +126,8 @@ pub struct Outcome {
     pub gnss_fixes: u64,
     /// NMEA lines the reader refused (with `gnss`).
     pub gnss_refused: u64,
+    /// Camera frames whose sightings the localizer weighed (with `camera`).
+    pub camera_frames: u64,
     /// Localizer update times (wall clock of this process).
     pub update: TimingSummary,
     /// Localizer update times (CPU time of this thread).
@@ -138,6 +163,80 @@ const STEP_MS: u64 = 10;
 const REPORT_MS: u64 = 50;
 /// The mapper's layers reach the planner this often, ms.
 const MAP_MS: u64 = 1000;
+
+/// How far a garden's drivable ground is grown for the mission's
+/// clearance checks, metres: the planner service's margin.
+const DRIVE_MARGIN_M: f64 = 0.03;
+
+/// Camera frame period, ms (4 Hz).
+const CAMERA_MS: u64 = 250;
+
+/// The camera of a harness run: the ground it sees, the renderer, the
+/// detector and the light.
+struct Camera {
+    ground: tankerino_vision::GroundRaster,
+    renderer: tankerino_vision::Renderer,
+    detector: tankerino_vision::EdgeDetector,
+    start_hour: f64,
+    wet: bool,
+    frame: Vec<u8>,
+    frames: u64,
+}
+
+impl Camera {
+    /// The camera on `garden`, its lawn given to `localizer`, with the
+    /// light of `seed` (see [`Setup::camera`]).
+    fn fit(garden: &Garden, localizer: &mut Localizer, seed: u64) -> Self {
+        let model = tankerino_vision::CameraModel::PI_CAMERA;
+        let ground =
+            tankerino_vision::GroundRaster::from_garden(garden, 0.05).expect("the garden's ground");
+        let lawn = DistanceField::new(&ground.lawn_map(), 2, 1.0).expect("the lawn's field");
+        localizer.set_lawn(
+            Arc::new(lawn),
+            tankerino_localizer::lawn::LawnModel::default(),
+        );
+        let (start_hour, wet) = match seed {
+            1 => (7.5, true),
+            2 => (12.0, false),
+            3 => (17.0, false),
+            _ => (10.0, false),
+        };
+        Self {
+            ground,
+            renderer: tankerino_vision::Renderer::new(model, seed).expect("the camera"),
+            detector: tankerino_vision::EdgeDetector::new(
+                model,
+                tankerino_vision::DetectorParams::default(),
+            )
+            .expect("the detector"),
+            start_hour,
+            wet,
+            frame: vec![0; model.frame_len()],
+            frames: 0,
+        }
+    }
+
+    /// What the camera sees at `now` from the true pose, as the
+    /// localizer's sightings.
+    fn look(
+        &mut self,
+        now: u64,
+        pose: (f64, f64, f64),
+    ) -> Vec<tankerino_localizer::lawn::LawnSighting> {
+        let hour = self.start_hour + now as f64 / 3_600_000.0;
+        let light = tankerino_vision::Conditions::at_time_of_day(hour, self.wet && hour < 9.0);
+        self.renderer
+            .render(&self.ground, pose, &light, &mut self.frame)
+            .expect("a frame of the camera's size");
+        let seen = self
+            .detector
+            .detect(&self.frame)
+            .expect("a frame of the camera's size");
+        self.frames += 1;
+        let msg = tankerino_localizer::lawn::edges_message(&seen, self.frames, 1, now);
+        tankerino_localizer::lawn::sightings(&msg)
+    }
+}
 
 /// GNSS epoch period, ms (5 Hz).
 const GNSS_MS: u64 = 200;
@@ -194,9 +293,18 @@ fn within_2sigma(e: &Estimate, truth: (f64, f64)) -> bool {
 /// Runs one mission.
 pub fn run(setup: &Setup) -> Outcome {
     let map = setup.map.clone();
-    let (sx, sy, sth) = start_pose(&map, setup.cut_width).expect("the mower fits somewhere");
+    let (sx, sy, sth) = match &setup.garden {
+        Some(g) => g.start_pose(),
+        None => start_pose(&map, setup.cut_width).expect("the mower fits somewhere"),
+    };
     let world = World::new(map.clone());
     let mut truth = Truth::new(map.clone(), setup.cut_width, (sx, sy));
+    if let Some(g) = &setup.garden {
+        truth = truth.with_garden(
+            tankerino_simulator::garden_truth::GardenTruth::new(g, setup.cut_width)
+                .expect("the garden's zones can be tallied"),
+        );
+    }
     let params = RobotParams::THESIS;
     let mut board = SimBoard {
         state: RobotState {
@@ -247,7 +355,22 @@ pub fn run(setup: &Setup) -> Outcome {
         )
     }));
     let mut ids = Ids(0);
-    mission.set_map(layers.occupancy());
+    // On a garden the mission's map is its drivable ground, as in the
+    // planner service; else the mapper's.
+    let fixed_map = match &setup.garden {
+        Some(g) => {
+            mission.set_garden(Arc::clone(g), Vec::new());
+            mission.set_map(
+                tankerino_coverage::zoned::drive_map(g, DRIVE_MARGIN_M)
+                    .expect("the garden's drivable ground"),
+            );
+            true
+        }
+        None => {
+            mission.set_map(layers.occupancy());
+            false
+        }
+    };
     let mut outputs = mission.operator(OperatorAction::AutopilotOn, 0, &mut ids);
     let mut timing = Histogram::default();
     let mut timing_cpu = Histogram::default();
@@ -265,6 +388,11 @@ pub fn run(setup: &Setup) -> Outcome {
     let mut first_error_over: Option<f64> = None;
     let mut gnss = setup.gnss.then(|| receiver(&map, setup.seed));
     let mut next_gnss = 0u64;
+    let mut camera = match (&setup.garden, setup.camera) {
+        (Some(g), true) => Some(Camera::fit(g, &mut localizer, setup.seed)),
+        _ => None,
+    };
+    let mut next_frame = 0u64;
     let (mut reports, mut inside_2sigma) = (0u64, 0u64);
     let mut trace = std::env::var_os("HARNESS_TRACE")
         .and_then(|p| std::fs::File::create(p).ok())
@@ -399,6 +527,14 @@ pub fn run(setup: &Setup) -> Outcome {
                     }
                 }
             }
+            if let Some(cam) = camera.as_mut() {
+                if now >= next_frame {
+                    next_frame = now + CAMERA_MS;
+                    let st = board.state;
+                    let seen = cam.look(now, (st.x, st.y, st.theta));
+                    e = localizer.update_lawn(&seen);
+                }
+            }
             reports += 1;
             if within_2sigma(&e, (board.state.x, board.state.y)) {
                 inside_2sigma += 1;
@@ -456,7 +592,9 @@ pub fn run(setup: &Setup) -> Outcome {
         }
         if now >= next_map {
             next_map = now + MAP_MS;
-            mission.set_map(layers.occupancy());
+            if !fixed_map {
+                mission.set_map(layers.occupancy());
+            }
             layers.record_progress(now, 10_000);
         }
         if mission.phase() == Phase::Completed && active.is_none() {
@@ -513,8 +651,25 @@ pub fn run(setup: &Setup) -> Outcome {
         .zip(layers.visited())
         .filter(|(t, v)| **t == tankerino_map::Cell::Free && !**v)
         .count();
+    let (no_go_m, off_limits_m, zones) = match (truth.garden(), &setup.garden) {
+        (Some(t), Some(g)) => (
+            t.no_go_violation_m,
+            t.outside_m,
+            g.zones
+                .iter()
+                .zip(t.zone_counts())
+                .map(|(z, ((reach, cut), _))| {
+                    (z.name.clone(), 100.0 * cut as f64 / reach.max(1) as f64)
+                })
+                .collect(),
+        ),
+        _ => (0.0, 0.0, Vec::new()),
+    };
     Outcome {
         sim_s: now as f64 / 1000.0,
+        no_go_m,
+        off_limits_m,
+        zones,
         completed: mission.phase() == Phase::Completed,
         coverage_pct: 100.0 * f64::from(truth.mowed_count())
             / f64::from(truth.reachable_count().max(1)),
@@ -529,6 +684,7 @@ pub fn run(setup: &Setup) -> Outcome {
         inside_2sigma_pct: 100.0 * inside_2sigma as f64 / reports.max(1) as f64,
         gnss_fixes: gnss.as_ref().map_or(0, |(_, r)| r.stats().fixes),
         gnss_refused: gnss.as_ref().map_or(0, |(_, r)| r.stats().refused()),
+        camera_frames: camera.as_ref().map_or(0, |c| c.frames),
         update: timing.summary(),
         update_cpu: timing_cpu.summary(),
         explored_pct,

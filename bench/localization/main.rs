@@ -5,13 +5,15 @@
 //! ```text
 //! cargo run --release --example localization-bench -- \
 //!     [--localizer mcl|odometry] [--seeds 1,2,3] [--minutes 120] [--noise realistic|ideal] \
-//!     [--json] [--guard] [--gnss] MAP...
+//!     [--json] [--guard] [--gnss] [--camera] MAP...
 //! ```
 //!
 //! Prints one line per run (or one JSON object per line with `--json`).
 //! `--guard` has the mission check its moves with the safety rule, as
 //! `tankerino sim --safety-guard` does; `--gnss` fits the simulated RTK
-//! receiver, its fixes weighed in by the localizer.
+//! receiver, its fixes weighed in by the localizer; `--camera` (on an
+//! owner's garden, a `.geojson` MAP) fits the simulated camera, the lawn
+//! edges its detector finds weighed against the zones' outlines.
 //! The full benchmark of the real processes is `bench/localization/run.sh`.
 
 #[path = "harness.rs"]
@@ -23,6 +25,34 @@ use std::process::ExitCode;
 use tankerino_map::{load_map, LoadLimits};
 use tankerino_simulator::noise::NoiseModel;
 
+/// Each zone's coverage as a JSON object, `{"name":percent,...}`.
+fn zones_json(zones: &[(String, f64)]) -> String {
+    let body: Vec<String> = zones
+        .iter()
+        .map(|(name, pct)| format!("{}:{pct:.2}", serde_json::Value::String(name.clone())))
+        .collect();
+    format!("{{{}}}", body.join(","))
+}
+
+/// On a garden, the no-go and off-limits metres and each zone's coverage
+/// for the text line; nothing on a raster garden.
+fn garden_text(o: &harness::Outcome) -> String {
+    if o.zones.is_empty() {
+        return String::new();
+    }
+    let zones: Vec<String> = o
+        .zones
+        .iter()
+        .map(|(name, pct)| format!("{name} {pct:.1}%"))
+        .collect();
+    format!(
+        " no-go {:.2} m, off limits {:.2} m, zones {},",
+        o.no_go_m,
+        o.off_limits_m,
+        zones.join(" / ")
+    )
+}
+
 fn main() -> ExitCode {
     let mut localizer = "mcl".to_string();
     let mut seeds = vec![1u64];
@@ -31,6 +61,7 @@ fn main() -> ExitCode {
     let mut json = false;
     let mut guard = false;
     let mut gnss = false;
+    let mut camera = false;
     let mut maps = Vec::new();
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
@@ -75,16 +106,27 @@ fn main() -> ExitCode {
             "--json" => json = true,
             "--guard" => guard = true,
             "--gnss" => gnss = true,
+            "--camera" => camera = true,
             _ => maps.push(a),
         }
     }
     if maps.is_empty() {
-        eprintln!("usage: localization-bench [--localizer NAME] [--seeds 1,2,3] [--minutes M] [--noise ideal|realistic] [--json] [--guard] [--gnss] MAP...");
+        eprintln!("usage: localization-bench [--localizer NAME] [--seeds 1,2,3] [--minutes M] [--noise ideal|realistic] [--json] [--guard] [--gnss] [--camera] MAP...");
         return ExitCode::from(2);
     }
     for path in &maps {
-        let map = match load_map(Path::new(path), 0.1, &LoadLimits::default()) {
-            Ok(m) => m,
+        // An owner's garden (GeoJSON) or a raster garden.
+        let loaded = if tankerino_config::is_garden_file(Path::new(path)) {
+            tankerino_config::read_garden(Path::new(path))
+                .map(|g| (g.world_map(), Some(std::sync::Arc::new(g))))
+                .map_err(|e| e.to_string())
+        } else {
+            load_map(Path::new(path), 0.1, &LoadLimits::default())
+                .map(|m| (m, None))
+                .map_err(|e| e.to_string())
+        };
+        let (map, garden) = match loaded {
+            Ok(v) => v,
             Err(e) => {
                 eprintln!("{path}: {e}");
                 return ExitCode::from(2);
@@ -93,6 +135,7 @@ fn main() -> ExitCode {
         for &seed in &seeds {
             let setup = harness::Setup {
                 map: map.clone(),
+                garden: garden.clone(),
                 noise,
                 seed,
                 localizer: localizer.clone(),
@@ -101,6 +144,7 @@ fn main() -> ExitCode {
                 cut_width: tankerino_config::CUT_WIDTH_M,
                 guard,
                 gnss,
+                camera,
             };
             let wall = std::time::Instant::now();
             let o = harness::run(&setup);
@@ -111,7 +155,7 @@ fn main() -> ExitCode {
             let opt = |v: Option<f64>| v.map_or("null".to_string(), |s| format!("{:.1}", s / 60.0));
             if json {
                 println!(
-                    "{{\"map\":\"{name}\",\"localizer\":\"{localizer}\",\"seed\":{seed},\"completed\":{},\"sim_min\":{:.1},\"coverage_pct\":{:.1},\"collisions\":{},\"outside_area_cells\":{},\"first_collision_min\":{},\"first_outside_min\":{},\"first_error_over_25cm_min\":{},\"rms_error_m\":{:.3},\"max_error_m\":{:.3},\"max_heading_deg\":{:.1},\"inside_2sigma_pct\":{:.1},\"gnss\":{gnss},\"gnss_fixes\":{},\"gnss_refused\":{},\"update_p50_us\":{},\"update_p99_us\":{},\"update_max_us\":{},\"update_cpu_p99_us\":{},\"explored_pct\":{:.1},\"wall_s\":{:.1}}}",
+                    "{{\"map\":\"{name}\",\"localizer\":\"{localizer}\",\"seed\":{seed},\"completed\":{},\"sim_min\":{:.1},\"coverage_pct\":{:.1},\"collisions\":{},\"outside_area_cells\":{},\"first_collision_min\":{},\"first_outside_min\":{},\"first_error_over_25cm_min\":{},\"rms_error_m\":{:.3},\"max_error_m\":{:.3},\"max_heading_deg\":{:.1},\"inside_2sigma_pct\":{:.1},\"no_go_m\":{:.2},\"off_limits_m\":{:.2},\"zones\":{},\"gnss\":{gnss},\"camera\":{camera},\"camera_frames\":{},\"gnss_fixes\":{},\"gnss_refused\":{},\"update_p50_us\":{},\"update_p99_us\":{},\"update_max_us\":{},\"update_cpu_p99_us\":{},\"explored_pct\":{:.1},\"wall_s\":{:.1}}}",
                     o.completed,
                     o.sim_s / 60.0,
                     o.coverage_pct,
@@ -124,8 +168,12 @@ fn main() -> ExitCode {
                     o.max_m,
                     o.max_heading_rad.to_degrees(),
                     o.inside_2sigma_pct,
+                    o.no_go_m,
+                    o.off_limits_m,
+                    zones_json(&o.zones),
                     o.gnss_fixes,
                     o.gnss_refused,
+                    o.camera_frames,
                     o.update.p50_us,
                     o.update.p99_us,
                     o.update.max_us,
@@ -135,8 +183,13 @@ fn main() -> ExitCode {
                 );
             } else {
                 println!(
-                    "{name:24} {localizer:8}{} seed {seed}: {} {:.1} min, coverage {:.1}%, collisions {} (first {} min), outside {} (first {} min), error over 0.25 m first at {} min, rms {:.3} m, max {:.3} m, heading max {:.1} deg, inside 2 sigma {:.1}%, update p50 {} us p99 {} us max {} us (cpu p99 {} us), false obstacles {}, {:.1} s",
-                    if gnss { " +gnss" } else { "" },
+                    "{name:24} {localizer:8}{} seed {seed}: {} {:.1} min, coverage {:.1}%, collisions {} (first {} min), outside {} (first {} min), error over 0.25 m first at {} min, rms {:.3} m, max {:.3} m, heading max {:.1} deg, inside 2 sigma {:.1}%,{} update p50 {} us p99 {} us max {} us (cpu p99 {} us), false obstacles {}, {:.1} s",
+                    match (gnss, camera) {
+                        (true, true) => " +gnss+cam",
+                        (true, false) => " +gnss",
+                        (false, true) => " +camera",
+                        (false, false) => "",
+                    },
                     if o.completed { "done" } else { "open" },
                     o.sim_s / 60.0,
                     o.coverage_pct,
@@ -149,6 +202,7 @@ fn main() -> ExitCode {
                     o.max_m,
                     o.max_heading_rad.to_degrees(),
                     o.inside_2sigma_pct,
+                    garden_text(&o),
                     o.update.p50_us,
                     o.update.p99_us,
                     o.update.max_us,

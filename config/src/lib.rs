@@ -97,6 +97,13 @@ pub struct MissionConfig {
     /// Of a garden, the zones to mow, in this order; empty mows them all.
     #[serde(default)]
     pub zones: Vec<String>,
+    /// Whether the robot carries the forward-and-down camera whose frames
+    /// the localizer reads for the lawn's edges (on a garden: it weighs
+    /// them against the zones' outlines). In simulation the simulator
+    /// renders the frames. Off by default: the thesis robot's camera was
+    /// unused.
+    #[serde(default)]
+    pub camera: bool,
     /// Whether the serial gateway keeps the fixed retransmission timeout
     /// and heartbeat period instead of pacing them by what it measures
     /// (the baseline of the throughput benchmark).
@@ -443,6 +450,7 @@ mod tests {
             autostart: true,
             mode: "simulation".into(),
             safety_guard: true,
+            camera: false,
             zones: Vec::new(),
             fixed_link_timing: false,
             one_move_at_a_time: false,

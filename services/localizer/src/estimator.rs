@@ -9,6 +9,7 @@
 use std::sync::Arc;
 
 use crate::field::DistanceField;
+use crate::lawn::{LawnField, LawnModel, LawnSighting};
 use crate::mcl::{Mcl, MclParams};
 use crate::odometry::{Estimate, Odometry, OdometryParams};
 
@@ -143,6 +144,24 @@ impl Localizer {
         match self {
             Self::Odometry(o) => *o.estimate(),
             Self::Mcl(f) => *f.update_position(x, y, sigma_m),
+        }
+    }
+
+    /// Weighs in what the camera saw of the lawn (see
+    /// [`Mcl::update_lawn`]) and returns the estimate; dead reckoning
+    /// takes no sightings.
+    pub fn update_lawn(&mut self, sightings: &[LawnSighting]) -> Estimate {
+        match self {
+            Self::Odometry(o) => *o.estimate(),
+            Self::Mcl(f) => *f.update_lawn(sightings),
+        }
+    }
+
+    /// Gives the filter the zones' lawn to weigh the camera's sightings
+    /// against; dead reckoning has no use for it.
+    pub fn set_lawn(&mut self, field: LawnField, model: LawnModel) {
+        if let Self::Mcl(f) = self {
+            f.set_lawn(field, model);
         }
     }
 

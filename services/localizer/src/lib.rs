@@ -7,6 +7,8 @@
 //! - [`odometry`]: the thesis' dead reckoning from the wheel encoders, a
 //!   sans-IO estimator with a growing covariance.
 //! - [`field`]: the map as a signed distance field, with ray casting.
+//! - [`lawn`]: the camera's lawn sightings (an edge, lawn beyond, not
+//!   lawn) and how the filter weighs them against the zones' outlines.
 //! - [`compass`]: online calibration of the magnetometer.
 //! - [`sensors`]: where the range sensors sit and how noisy they are
 //!   (`tankerino_model::sensors`, re-exported).
@@ -22,6 +24,7 @@
 pub mod compass;
 pub mod estimator;
 pub mod field;
+pub mod lawn;
 pub mod mcl;
 pub mod odometry;
 pub mod sensors;

@@ -54,6 +54,7 @@ use tankerino_model::sensors::{beams, Beam};
 use crate::compass::CompassCalibration;
 use crate::estimator::Measurement;
 use crate::field::DistanceField;
+use crate::lawn::{LawnField, LawnModel, LawnSighting};
 use crate::odometry::Estimate;
 
 /// Parameters of the filter.
@@ -274,6 +275,8 @@ pub struct MclStats {
     pub injected: u64,
     /// Position fixes weighed in.
     pub position_fixes: u64,
+    /// Camera frames' lawn sightings weighed in.
+    pub lawn_frames: u64,
 }
 
 /// The particle filter.
@@ -298,6 +301,8 @@ pub struct Mcl {
     w_fast: f64,
     stats: MclStats,
     lls: Vec<f64>,
+    /// The zones' lawn, where a camera's sightings are weighed against it.
+    lawn: Option<(LawnField, LawnModel)>,
 }
 
 fn normal(rng: &mut SmallRng) -> f64 {
@@ -330,6 +335,7 @@ impl Mcl {
             w_fast: 0.0,
             stats: MclStats::default(),
             lls: Vec::with_capacity(n),
+            lawn: None,
         };
         f.scatter(initial);
         f.summarize();
@@ -434,6 +440,32 @@ impl Mcl {
         self.resample_when_degenerate();
         self.summarize();
         &self.est
+    }
+
+    /// Weighs the camera's sightings against the lawn of
+    /// [`Mcl::set_lawn`] ([`crate::lawn`]); without a lawn, or without a
+    /// sighting, nothing changes.
+    pub fn update_lawn(&mut self, sightings: &[LawnSighting]) -> &Estimate {
+        let Some((field, model)) = self.lawn.clone() else {
+            return &self.est;
+        };
+        if sightings.is_empty() {
+            return &self.est;
+        }
+        for q in &mut self.particles {
+            q.log_w += model.weight * model.log_likelihood(&field, (q.x, q.y, q.theta), sightings);
+        }
+        self.stats.lawn_frames += 1;
+        self.normalize();
+        self.resample_when_degenerate();
+        self.summarize();
+        &self.est
+    }
+
+    /// The zones' lawn as a signed distance field (positive on the lawn),
+    /// and how the camera's sightings are weighed against it.
+    pub fn set_lawn(&mut self, field: LawnField, model: LawnModel) {
+        self.lawn = Some((field, model));
     }
 
     /// Applies only the motion of a report, not its readings: for a shell

@@ -17,14 +17,15 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
 use tankerino_config::{write_atomic, MissionConfig};
-use tankerino_ipc_types::channel::{Receiver, Sender};
+use tankerino_ipc_types::channel::{Receiver, Sender, SliceReceiver};
 use tankerino_ipc_types::open::{create_node, Heartbeats, Ports, HEARTBEAT_PERIOD};
 use tankerino_ipc_types::wake::{wait, waitset, Guard, OneShot, Waits};
-use tankerino_ipc_types::{Pose, SensorReport};
+use tankerino_ipc_types::{frame_format, FrameHeader, LawnEdges, Pose, SensorReport};
 
 use crate::compass::CompassCalibration;
 use crate::estimator::{Localizer, LocalizerError, Measurement};
 use crate::field::DistanceField;
+use crate::lawn::{edges_message, sightings, LawnField, LawnModel};
 use crate::odometry::Estimate;
 use tankerino_model::sensors::LIDAR_MAX_M;
 use tankerino_model::stats::{Histogram, TimingSummary};
@@ -73,6 +74,20 @@ pub struct Timing {
     /// fallen behind.
     #[serde(default)]
     pub motion_only: u64,
+    /// On a robot with a camera: its frames read, refused and weighed.
+    #[serde(default)]
+    pub camera: Option<CameraCounts>,
+}
+
+/// What the localizer did with the camera's frames.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct CameraCounts {
+    /// Frames read off the camera's topic (the newest of those waiting).
+    pub frames: u64,
+    /// Frames refused: of another size or format than the camera's.
+    pub refused: u64,
+    /// Frames whose lawn sightings the filter weighed.
+    pub weighed: u64,
 }
 
 /// CPU time this thread has used: an update's cost without the time the
@@ -215,7 +230,125 @@ pub fn estimator(cfg: &MissionConfig, saved: &Saved) -> anyhow::Result<Localizer
             Localizer::Odometry(o) => o.set_compass(c),
         }
     }
+    if cfg.camera {
+        if let Some(field) = lawn_field(cfg)? {
+            loc.set_lawn(field, LawnModel::default());
+        }
+    }
     Ok(loc)
+}
+
+/// The zones' lawn as a signed distance field, for the camera's sightings;
+/// `None` on a raster map, which has no zones.
+fn lawn_field(cfg: &MissionConfig) -> anyhow::Result<Option<LawnField>> {
+    let Some(garden) = cfg.load_garden()? else {
+        tracing::warn!("the camera's lawn edges need an owner's garden: not weighed");
+        return Ok(None);
+    };
+    let ground = tankerino_vision::GroundRaster::from_garden(&garden, LAWN_RESOLUTION_M)
+        .with_context(|| format!("the lawn of {}", cfg.map))?;
+    let field = DistanceField::new(&ground.lawn_map(), 2, 1.0)
+        .with_context(|| format!("the lawn's distance field of {}", cfg.map))?;
+    Ok(Some(Arc::new(field)))
+}
+
+/// Cell size of the lawn the camera's sightings are weighed against,
+/// metres (its field is sampled at half of it).
+const LAWN_RESOLUTION_M: f64 = 0.05;
+
+/// The lawn-edge detector of a robot with a camera: frames in, their
+/// lawn edges published, and the newest frame's sightings held until the
+/// estimate has reached the moment the frame was taken.
+struct Vision {
+    detector: tankerino_vision::EdgeDetector,
+    edges_pub: Sender<LawnEdges>,
+    /// The newest frame's reading, not weighed yet.
+    pending: Option<LawnEdges>,
+    /// Frames read, frames refused (of another size or format).
+    frames: u64,
+    refused: u64,
+    /// Frames whose sightings were weighed.
+    weighed: u64,
+}
+
+impl Vision {
+    /// The detector for the camera's frames, publishing on `ports`.
+    fn open(ports: &Ports) -> anyhow::Result<Self> {
+        let model = tankerino_vision::CameraModel::PI_CAMERA;
+        Ok(Self {
+            detector: tankerino_vision::EdgeDetector::new(
+                model,
+                tankerino_vision::DetectorParams::default(),
+            )
+            .context("the lawn-edge detector")?,
+            edges_pub: ports.lawn_edges()?.sender()?,
+            pending: None,
+            frames: 0,
+            refused: 0,
+            weighed: 0,
+        })
+    }
+
+    /// Reads the frames that came (the newest one only, when several
+    /// wait: the older are stale), publishes what the detector found in
+    /// it, and holds it to be weighed.
+    fn take_frames(&mut self, frames: &SliceReceiver<u8, FrameHeader>) -> anyhow::Result<()> {
+        frames.clear_wakeups();
+        let mut newest = None;
+        while let Some(sample) = frames.receive().context("receiving camera frames")? {
+            newest = Some(sample);
+        }
+        let Some(sample) = newest else {
+            return Ok(());
+        };
+        self.frames += 1;
+        let h = *sample.user_header();
+        if h.format != frame_format::RGB24 {
+            self.refused += 1;
+            tracing::warn!(
+                format = h.format,
+                "camera frame of an unknown format refused"
+            );
+            return Ok(());
+        }
+        let seen = match self.detector.detect(sample.payload()) {
+            Ok(seen) => seen,
+            Err(e) => {
+                self.refused += 1;
+                tracing::warn!(
+                    width = h.width,
+                    height = h.height,
+                    "camera frame refused: {e}"
+                );
+                return Ok(());
+            }
+        };
+        let msg = edges_message(&seen, h.seq, h.epoch, h.device_time_ms);
+        self.edges_pub.send_copy(msg)?;
+        self.pending = Some(msg);
+        Ok(())
+    }
+
+    /// Weighs the held frame's sightings once the estimate is of its
+    /// moment (the same board epoch, a report at or after the frame);
+    /// a frame of another epoch is dropped.
+    fn weigh_due(&mut self, loc: &mut Localizer) -> bool {
+        let Some(msg) = self.pending else {
+            return false;
+        };
+        let e = loc.estimate();
+        if e.epoch != msg.epoch {
+            self.pending = None;
+            return false;
+        }
+        if e.device_time_ms < msg.device_time_ms {
+            return false;
+        }
+        self.pending = None;
+        loc.update_lawn(&sightings(&msg));
+        self.weighed += 1;
+        true
+    }
 }
 
 /// Whether a restart from `a` and from `b` starts the same: all but the
@@ -259,10 +392,20 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
     let node = create_node("localizer", &iox)?;
     let ports = Ports::new(&node);
     let reports = ports.sensor_reports()?.receiver()?;
+    // A robot with a camera: its frames too (on a garden, for the mcl).
+    let weighs_lawn = matches!(&loc, Localizer::Mcl(_)) && cfg.camera && cfg.is_garden();
+    let frames = if weighs_lawn {
+        Some(ports.camera_frames()?.receiver()?)
+    } else {
+        None
+    };
     let mut shell = Shell::open(cfg, &ports, loc, saved)?;
-    // The loop sleeps until reports come or a timer is due.
+    if frames.is_some() {
+        shell.vision = Some(Vision::open(&ports)?);
+    }
+    // The loop sleeps until reports or frames come or a timer is due.
     let waits = waitset()?;
-    let wakeups = Wakeups::attach(&waits, &reports)?;
+    let wakeups = Wakeups::attach(&waits, &reports, frames.as_ref())?;
     shell.beats.beat()?;
     // Reports may be waiting already: take them before the first sleep.
     let mut more = true;
@@ -270,6 +413,9 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
         let Some(due) = wakeups.wait(shell.timeout(more))? else {
             break;
         };
+        if let (Some(v), Some(f)) = (shell.vision.as_mut(), frames.as_ref()) {
+            v.take_frames(f)?;
+        }
         more = shell.take_reports(&reports)?;
         shell.update_and_publish()?;
         shell.keep_latest()?;
@@ -289,6 +435,7 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
 struct Wakeups<'w, 'a> {
     waits: &'w Waits,
     _reports: Guard<'w, 'a>,
+    _frames: Option<Guard<'w, 'a>>,
     beat: Guard<'w, 'static>,
     timing: Guard<'w, 'static>,
 }
@@ -300,11 +447,17 @@ struct Due {
 }
 
 impl<'w, 'a> Wakeups<'w, 'a> {
-    /// Attaches the reports and the timers to `waits`.
-    fn attach(waits: &'w Waits, reports: &'a Receiver<SensorReport>) -> anyhow::Result<Self> {
+    /// Attaches the reports, the camera's frames if there is a camera, and
+    /// the timers to `waits`.
+    fn attach(
+        waits: &'w Waits,
+        reports: &'a Receiver<SensorReport>,
+        frames: Option<&'a SliceReceiver<u8, FrameHeader>>,
+    ) -> anyhow::Result<Self> {
         Ok(Self {
             waits,
             _reports: waits.attach_notification(reports)?,
+            _frames: frames.map(|f| waits.attach_notification(f)).transpose()?,
             beat: waits.attach_interval(HEARTBEAT_PERIOD)?,
             timing: waits.attach_interval(TIMING_EVERY)?,
         })
@@ -349,6 +502,8 @@ struct Shell {
     batch: Vec<Measurement>,
     /// Reports applied for their motion only.
     skipped: u64,
+    /// The lawn-edge detector, on a robot with a camera.
+    vision: Option<Vision>,
 }
 
 impl Shell {
@@ -379,6 +534,7 @@ impl Shell {
             persist: OneShot::default(),
             batch: Vec::with_capacity(MAX_BATCH),
             skipped: 0,
+            vision: None,
         })
     }
 
@@ -427,6 +583,12 @@ impl Shell {
                 self.skipped += 1;
                 self.loc.update_motion(m)
             };
+            // The camera's frame of this moment, once the estimate is there.
+            let weighed = self
+                .vision
+                .as_mut()
+                .is_some_and(|v| v.weigh_due(&mut self.loc));
+            let e = if weighed { *self.loc.estimate() } else { e };
             self.seq = self.seq.wrapping_add(1);
             self.pose_pub.send_copy(Pose {
                 x: e.x,
@@ -488,6 +650,11 @@ impl Shell {
             wall: self.wall.summary(),
             cpu: self.cpu.summary(),
             motion_only: self.skipped,
+            camera: self.vision.as_ref().map(|v| CameraCounts {
+                frames: v.frames,
+                refused: v.refused,
+                weighed: v.weighed,
+            }),
         };
         let bytes = serde_json::to_vec_pretty(&t).expect("timing serialises");
         write_atomic(&self.timing_path, &bytes)
@@ -525,6 +692,7 @@ mod tests {
             autostart: true,
             mode: "simulation".into(),
             safety_guard: false,
+            camera: false,
             zones: Vec::new(),
             fixed_link_timing: false,
             one_move_at_a_time: false,

@@ -16,6 +16,8 @@
 //!   and lifts.
 //! - [`board`]: the HAL traits implemented on the simulated robot.
 //! - [`body`]: the pack, the dock's contacts, the rain and lift sensors.
+//! - [`camera`]: the forward-and-down camera, rendering what it sees of an
+//!   owner's garden from the true pose.
 //! - [`truth`]: ground-truth accounting; [`garden_truth`]: its part on an
 //!   owner's garden (no-go areas, off limits, the blade, each zone cut).
 //! - [`pty`]: the pseudo-terminal.
@@ -23,6 +25,7 @@
 
 pub mod board;
 pub mod body;
+pub mod camera;
 pub mod faults;
 pub mod garden_truth;
 pub mod noise;

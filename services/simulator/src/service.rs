@@ -15,11 +15,12 @@ use tankerino_config::day::{read_saved_schedule, SCHEDULE_FILE};
 use tankerino_config::{MissionClock, MissionConfig, BODY_RADIUS_M};
 use tankerino_firmware::device::{Device, DeviceConfig, DeviceStats};
 use tankerino_firmware::link::MAX_FRAME;
-use tankerino_ipc_types::channel::{Receiver, Sender};
+use tankerino_ipc_types::channel::{Receiver, Sender, SliceSender};
 use tankerino_ipc_types::open::{create_node, Heartbeats, Ports, HEARTBEAT_PERIOD};
 use tankerino_ipc_types::wake::{wait, waitset, Guard, Waits};
 use tankerino_ipc_types::{
-    BodyTruth, GroundTruth, OperatorAction, OperatorCommand, Pose, ZoneTruth, MAX_ZONES,
+    frame_format, BodyTruth, FrameHeader, GroundTruth, OperatorAction, OperatorCommand, Pose,
+    ZoneTruth, MAX_ZONES,
 };
 
 // Every zone of a garden has its place in the ground truth.
@@ -29,6 +30,7 @@ use tankerino_model::sensors::ULTRASONIC_RADIUS_M;
 
 use crate::board::SimBoard;
 use crate::body::Body;
+use crate::camera::SimCamera;
 use crate::faults::{FaultSpec, FaultyLine, BAUD};
 use crate::garden_truth::GardenTruth;
 use crate::noise::{NoiseModel, NoiseSource};
@@ -109,11 +111,43 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
         sim.step_physics();
         sim.log_executions()?;
         sim.transmit(&pty);
+        sim.take_frame()?;
         sim.take_poses(&poses);
         sim.take_operator()?;
         sim.publish_truth()?;
     }
     sim.shutdown(cfg)
+}
+
+/// The camera of a mission whose robot carries one, with the publisher of
+/// its frames; `None` without a camera, or on a raster map (the camera's
+/// ground is an owner's garden's).
+fn open_camera(
+    cfg: &MissionConfig,
+    ports: &Ports,
+) -> anyhow::Result<Option<(SimCamera, SliceSender<u8, FrameHeader>)>> {
+    if !cfg.camera {
+        return Ok(None);
+    }
+    let Some(garden) = cfg.load_garden()? else {
+        tracing::warn!("the camera sees only an owner's garden: no frames on a raster map");
+        return Ok(None);
+    };
+    // The day's hour at the mission's start; without a day, mid-morning.
+    let start_hour = cfg
+        .day
+        .as_ref()
+        .map_or(10.0, |d| f64::from(d.start_minute % 1440) / 60.0);
+    let camera = SimCamera::new(&garden, start_hour, cfg.seed ^ 0x6361_6d65)
+        .with_context(|| format!("fitting the camera on {}", cfg.map))?;
+    let frames = ports.camera_frames()?.sender(camera.model().frame_len())?;
+    tracing::info!(
+        width = camera.model().width,
+        height = camera.model().height,
+        period_ms = crate::camera::FRAME_PERIOD_MS,
+        "camera fitted"
+    );
+    Ok(Some((camera, frames)))
 }
 
 /// Opens the pseudo-terminal the serial gateway talks to, at the mission's
@@ -428,6 +462,8 @@ struct Simulator<'w> {
     operator: Receiver<OperatorCommand>,
     /// Where the owner's windows are saved.
     schedule_path: PathBuf,
+    /// The camera, when the robot carries one, and its frames' topic.
+    camera: Option<(SimCamera, SliceSender<u8, FrameHeader>)>,
 }
 
 impl<'w> Simulator<'w> {
@@ -467,6 +503,7 @@ impl<'w> Simulator<'w> {
             truth_sent: None,
             operator: ports.operator_commands()?.receiver()?,
             schedule_path: cfg.state_file(SCHEDULE_FILE),
+            camera: open_camera(cfg, ports)?,
         };
         Ok((sim, pose_sub))
     }
@@ -570,6 +607,35 @@ impl<'w> Simulator<'w> {
         if !out.is_empty() {
             pty.write_frame(&out);
         }
+    }
+
+    /// Takes a camera frame when one is due: rendered from the true pose
+    /// straight into the sample's shared memory, stamped with the board's
+    /// clock and epoch.
+    fn take_frame(&mut self) -> anyhow::Result<()> {
+        let Some((camera, frames)) = self.camera.as_mut() else {
+            return Ok(());
+        };
+        if !camera.due(self.sim_ms) {
+            return Ok(());
+        }
+        let r = &self.robot;
+        let state = r.board.state;
+        let light = camera.light(self.sim_ms, r.board.body.wet());
+        let model = *camera.model();
+        let header = FrameHeader {
+            seq: camera.seq(),
+            device_time_ms: self.sim_ms - r.boot_ms,
+            epoch: r.device.epoch(),
+            width: model.width,
+            height: model.height,
+            format: frame_format::RGB24,
+        };
+        frames
+            .send_with(header, model.frame_len(), |buf| {
+                camera.render((state.x, state.y, state.theta), &light, buf);
+            })
+            .context("publishing a camera frame")
     }
 
     /// Tells the truth the estimated poses of the board's current epoch.
