@@ -21,6 +21,7 @@ fn setup(localizer: &str, minutes: f64) -> harness::Setup {
         guard: false,
         gnss: false,
         camera: false,
+        kidnap: None,
     }
 }
 
@@ -48,4 +49,40 @@ fn with_an_rtk_receiver_fitted_its_fixes_reach_the_filter() {
     assert_eq!(o.outside_cells, 0, "{o:?}");
     assert!(o.rms_m < 0.10, "rms {}", o.rms_m);
     assert!(o.max_m < 0.25, "max {}", o.max_m);
+}
+
+/// A kidnapping: the mower, mowing an owner's garden with open edges on
+/// its camera's lawn edges, is lifted, carried 4 m away and set down
+/// facing elsewhere. The lift sensor says it was off the ground; the
+/// localizer searches the whole lawn, the mission turns on the spot with
+/// the blade off until the pose is sure again, and mows on, never blind.
+#[test]
+fn a_kidnapped_mower_is_found_again_and_never_mows_blind() {
+    let garden =
+        tankerino_config::read_garden(&common_shared().join("maps/zoned/allotment_14x10.geojson"))
+            .expect("the shared garden");
+    let o = harness::run(&harness::Setup {
+        map: garden.world_map(),
+        garden: Some(std::sync::Arc::new(garden)),
+        camera: true,
+        seed: 2,
+        kidnap: Some(harness::Kidnap {
+            at_s: 120.0,
+            lift_s: 3.0,
+            pose: (8.5, 6.5, 2.5),
+        }),
+        ..setup("mcl", 6.0)
+    });
+    let found = o.found_after_s.expect("found again: {o:?}");
+    // A few looks round on the spot, at most a minute.
+    assert!(found < 60.0, "{o:?}");
+    assert!(o.found_error_m.unwrap() < 0.15, "{o:?}");
+    assert_eq!(o.blind_mowing_m, 0.0, "{o:?}");
+    assert_eq!(o.collisions, 0, "{o:?}");
+    // It mowed on after it was found.
+    assert!(o.commands > 100, "{o:?}");
+}
+
+fn common_shared() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared")
 }

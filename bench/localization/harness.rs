@@ -84,6 +84,22 @@ pub struct Setup {
     /// morning's low sun on wet grass, 2 noon, 3 the evening, others
     /// overcast.
     pub camera: bool,
+    /// The robot is carried: lifted at `at_s` (simulated seconds), set
+    /// down at `pose` `lift_s` later. While it is off the ground the
+    /// reports say so (the lift sensor), wheels and blade stand and moves
+    /// are not taken, as the firmware does.
+    pub kidnap: Option<Kidnap>,
+}
+
+/// A kidnapping: see [`Setup::kidnap`].
+#[derive(Clone, Copy, Debug)]
+pub struct Kidnap {
+    /// When the robot is lifted, simulated seconds.
+    pub at_s: f64,
+    /// How long it is off the ground, seconds.
+    pub lift_s: f64,
+    /// Where it is set down (x, y, theta).
+    pub pose: (f64, f64, f64),
 }
 
 /// What happened, from ground truth.
@@ -128,6 +144,14 @@ pub struct Outcome {
     pub gnss_refused: u64,
     /// Camera frames whose sightings the localizer weighed (with `camera`).
     pub camera_frames: u64,
+    /// After a kidnapping: seconds from the set-down until the mission
+    /// mowed on (its search over), if it did.
+    pub found_after_s: Option<f64>,
+    /// The position error when the mission mowed on, metres.
+    pub found_error_m: Option<f64>,
+    /// Metres driven with the blade on while the position error was over
+    /// 0.25 m after a kidnapping: mowing blind.
+    pub blind_mowing_m: f64,
     /// Localizer update times (wall clock of this process).
     pub update: TimingSummary,
     /// Localizer update times (CPU time of this thread).
@@ -360,6 +384,9 @@ pub fn run(setup: &Setup) -> Outcome {
     let fixed_map = match &setup.garden {
         Some(g) => {
             mission.set_garden(Arc::clone(g), Vec::new());
+            if setup.camera {
+                mission.set_edge_margin(tankerino_planner::mission::CAMERA_EDGE_MARGIN_M);
+            }
             mission.set_map(
                 tankerino_coverage::zoned::drive_map(g, DRIVE_MARGIN_M)
                     .expect("the garden's drivable ground"),
@@ -393,6 +420,17 @@ pub fn run(setup: &Setup) -> Outcome {
         _ => None,
     };
     let mut next_frame = 0u64;
+    let kidnap = setup.kidnap.map(|k| {
+        (
+            (k.at_s * 1000.0) as u64,
+            ((k.at_s + k.lift_s) * 1000.0) as u64,
+            k.pose,
+        )
+    });
+    let mut lifted = false;
+    let mut blind_from = (sx, sy);
+    let mut set_down_at: Option<u64> = None;
+    let (mut found_after_s, mut found_error_m, mut blind_mowing_m) = (None, None, 0.0);
     let (mut reports, mut inside_2sigma) = (0u64, 0u64);
     let mut trace = std::env::var_os("HARNESS_TRACE")
         .and_then(|p| std::fs::File::create(p).ok())
@@ -421,6 +459,8 @@ pub fn run(setup: &Setup) -> Outcome {
                     }
                     // The blade runs at once, beside a motion, as the
                     // firmware runs it.
+                    // Off the ground the firmware refuses the blade too.
+                    Some(CommandKind::Blade) if lifted => {}
                     Some(CommandKind::Blade) => {
                         if let Ok(Command::Blade { on }) = wire_command(&request, &params) {
                             board.set_blade(on);
@@ -431,6 +471,8 @@ pub fn run(setup: &Setup) -> Outcome {
                             );
                         }
                     }
+                    // Off the ground the firmware refuses every move.
+                    Some(_) if lifted => {}
                     Some(_) if active.is_none() => {
                         if let Ok(cmd) = wire_command(&request, &params) {
                             if !matches!(cmd, Command::Stop)
@@ -443,6 +485,25 @@ pub fn run(setup: &Setup) -> Outcome {
                     // A repeat of the running command: the firmware's dedupe.
                     _ => {}
                 }
+            }
+        }
+        if let Some((up, down, pose)) = kidnap {
+            if now == up {
+                lifted = true;
+                board.set_blade(false);
+                if let Some(f) =
+                    controller.stop(tankerino_firmware::link::Outcome::Lifted, &mut board)
+                {
+                    active = None;
+                    outputs_status(&mut mission, f.id, f.outcome as u8);
+                }
+            }
+            if now == down {
+                lifted = false;
+                board.state.x = pose.0;
+                board.state.y = pose.1;
+                board.state.theta = pose.2;
+                set_down_at = Some(now);
             }
         }
         let out = controller.step(now, &mut board);
@@ -490,11 +551,15 @@ pub fn run(setup: &Setup) -> Outcome {
                 lidar_angle_mdeg,
                 heading_mdeg: board.heading_mdeg(),
                 active_command: controller.active_id().unwrap_or(0),
-                flags: if board.state.blade_on {
+                flags: (if board.state.blade_on {
                     tankerino_ipc_types::report_flags::BLADE
                 } else {
                     0
-                },
+                }) | (if lifted {
+                    tankerino_ipc_types::report_flags::LIFTED
+                } else {
+                    0
+                }),
             };
             let mut m = m;
             if let Ok(mask) = std::env::var("HARNESS_MASK") {
@@ -575,6 +640,19 @@ pub fn run(setup: &Setup) -> Outcome {
             mission.set_pose(e.x, e.y, e.theta);
             mission.set_covariance(e.covariance);
             mission.blade_reported(m.flags & tankerino_ipc_types::report_flags::BLADE != 0);
+            mission.lifted_reported(lifted);
+            if let Some(t) = set_down_at {
+                let error = (e.x - board.state.x).hypot(e.y - board.state.y);
+                if found_after_s.is_none() && now > t + REPORT_MS && !mission.searching() {
+                    found_after_s = Some((now - t) as f64 / 1000.0);
+                    found_error_m = Some(error);
+                }
+                if error > ERROR_BOUND_M && board.state.blade_on {
+                    blind_mowing_m +=
+                        (board.state.x - blind_from.0).hypot(board.state.y - blind_from.1);
+                }
+                blind_from = (board.state.x, board.state.y);
+            }
             let sigma_m = e.covariance[0].max(e.covariance[4]).max(0.0).sqrt();
             let sigma_rad = e.covariance[8].max(0.0).sqrt();
             layers.mow_segment(last_pose, (e.x, e.y), radius, 0.5);
@@ -685,6 +763,9 @@ pub fn run(setup: &Setup) -> Outcome {
         gnss_fixes: gnss.as_ref().map_or(0, |(_, r)| r.stats().fixes),
         gnss_refused: gnss.as_ref().map_or(0, |(_, r)| r.stats().refused()),
         camera_frames: camera.as_ref().map_or(0, |c| c.frames),
+        found_after_s,
+        found_error_m,
+        blind_mowing_m,
         update: timing.summary(),
         update_cpu: timing_cpu.summary(),
         explored_pct,
@@ -724,6 +805,7 @@ fn mcl_params(spec: &str) -> tankerino_localizer::mcl::MclParams {
             "scale_bias_sigma" => p.scale_bias_sigma = v,
             "injection_m" => p.injection_m = v,
             "resample_below" => p.resample_below = v,
+            "unseen_error_m" => p.unseen_error_m = v,
             other => panic!("unknown parameter {other}"),
         }
     }

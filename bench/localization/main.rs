@@ -5,7 +5,7 @@
 //! ```text
 //! cargo run --release --example localization-bench -- \
 //!     [--localizer mcl|odometry] [--seeds 1,2,3] [--minutes 120] [--noise realistic|ideal] \
-//!     [--json] [--guard] [--gnss] [--camera] MAP...
+//!     [--json] [--guard] [--gnss] [--camera] [--kidnap AT_S,LIFT_S,X,Y,THETA] MAP...
 //! ```
 //!
 //! Prints one line per run (or one JSON object per line with `--json`).
@@ -13,7 +13,10 @@
 //! `tankerino sim --safety-guard` does; `--gnss` fits the simulated RTK
 //! receiver, its fixes weighed in by the localizer; `--camera` (on an
 //! owner's garden, a `.geojson` MAP) fits the simulated camera, the lawn
-//! edges its detector finds weighed against the zones' outlines.
+//! edges its detector finds weighed against the zones' outlines;
+//! `--kidnap` lifts the mower at AT_S, carries it for LIFT_S seconds and
+//! sets it down at X, Y, THETA (the text line then says when the mission
+//! mowed on and how far off its pose was then).
 //! The full benchmark of the real processes is `bench/localization/run.sh`.
 
 #[path = "harness.rs"]
@@ -46,10 +49,17 @@ fn garden_text(o: &harness::Outcome) -> String {
         .map(|(name, pct)| format!("{name} {pct:.1}%"))
         .collect();
     format!(
-        " no-go {:.2} m, off limits {:.2} m, zones {},",
+        " no-go {:.2} m, off limits {:.2} m, zones {},{}",
         o.no_go_m,
         o.off_limits_m,
-        zones.join(" / ")
+        zones.join(" / "),
+        match (o.found_after_s, o.found_error_m) {
+            (Some(t), Some(e)) => format!(
+                " found {t:.1} s after the set-down {e:.3} m off, blind mowing {:.2} m,",
+                o.blind_mowing_m
+            ),
+            _ => String::new(),
+        }
     )
 }
 
@@ -62,6 +72,7 @@ fn main() -> ExitCode {
     let mut guard = false;
     let mut gnss = false;
     let mut camera = false;
+    let mut kidnap = None;
     let mut maps = Vec::new();
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
@@ -107,11 +118,24 @@ fn main() -> ExitCode {
             "--guard" => guard = true,
             "--gnss" => gnss = true,
             "--camera" => camera = true,
+            "--kidnap" => {
+                let v = value("--kidnap");
+                let parts: Vec<f64> = v.split(',').filter_map(|s| s.trim().parse().ok()).collect();
+                let [at_s, lift_s, x, y, th] = parts[..] else {
+                    eprintln!("--kidnap: `{v}` is not AT_S,LIFT_S,X,Y,THETA");
+                    return ExitCode::from(2);
+                };
+                kidnap = Some(harness::Kidnap {
+                    at_s,
+                    lift_s,
+                    pose: (x, y, th),
+                });
+            }
             _ => maps.push(a),
         }
     }
     if maps.is_empty() {
-        eprintln!("usage: localization-bench [--localizer NAME] [--seeds 1,2,3] [--minutes M] [--noise ideal|realistic] [--json] [--guard] [--gnss] [--camera] MAP...");
+        eprintln!("usage: localization-bench [--localizer NAME] [--seeds 1,2,3] [--minutes M] [--noise ideal|realistic] [--json] [--guard] [--gnss] [--camera] [--kidnap AT_S,LIFT_S,X,Y,THETA] MAP...");
         return ExitCode::from(2);
     }
     for path in &maps {
@@ -145,6 +169,7 @@ fn main() -> ExitCode {
                 guard,
                 gnss,
                 camera,
+                kidnap,
             };
             let wall = std::time::Instant::now();
             let o = harness::run(&setup);

@@ -236,6 +236,21 @@ pub fn plan_zoned(
     cut: f64,
     start: Option<(f64, f64)>,
 ) -> Result<ZonedPlan, ZonedError> {
+    plan_zoned_keeping(garden, order, cut, start, 0.0)
+}
+
+/// [`plan_zoned`], the laps and the interior kept `edge_margin` (metres)
+/// further inside every zone's lawn than half a cut: room for a pose that
+/// is not known to the centimetre, so that the disk stays off the no-go
+/// areas and the ground beyond the open edges (the lawn's last
+/// centimetres go uncut). A margin that is not a positive number is none.
+pub fn plan_zoned_keeping(
+    garden: &Owner,
+    order: &[String],
+    cut: f64,
+    start: Option<(f64, f64)>,
+    edge_margin: f64,
+) -> Result<ZonedPlan, ZonedError> {
     let zones: Vec<&tankerino_garden::Zone> = if order.is_empty() {
         garden.zones.iter().collect()
     } else {
@@ -262,7 +277,10 @@ pub fn plan_zoned(
         .iter()
         .map(|z| {
             let ground = garden.mowable(z);
-            let lap_ground = ground.difference(&curves);
+            let mut lap_ground = ground.difference(&curves);
+            if edge_margin > 0.0 {
+                lap_ground = inset(&lap_ground, edge_margin);
+            }
             ZoneJob {
                 name: z.name.clone(),
                 angle_deg: z.angle_deg,

@@ -138,6 +138,18 @@ impl DistanceField {
         (self.width, self.height)
     }
 
+    /// The field's extent, `((x0, y0), (x1, y1))`, metres.
+    pub fn bounds(&self) -> ((f64, f64), (f64, f64)) {
+        let (x0, y0) = self.origin;
+        (
+            (x0, y0),
+            (
+                x0 + self.width as f64 * self.step,
+                y0 + self.height as f64 * self.step,
+            ),
+        )
+    }
+
     /// Signed distance from `(x, y)` to the nearest surface, metres:
     /// positive on free lawn, negative inside solid ground and off the field.
     #[inline]

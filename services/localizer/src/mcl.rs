@@ -47,6 +47,7 @@ use nalgebra::{Matrix3, Vector3};
 use rand::rngs::SmallRng;
 use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
+use tankerino_ipc_types::report_flags;
 use tankerino_model::angle::wrap;
 use tankerino_model::robot::{TICKS_PER_M, WHEEL_BASE_M};
 use tankerino_model::sensors::{beams, Beam};
@@ -141,6 +142,21 @@ pub struct MclParams {
     /// share of them ([`MclParams::max_injection`]) to it: the estimate
     /// had drifted off, or the robot was carried.
     pub position_inject_sigmas: f64,
+    /// The position error the particles' spread does not show, metres:
+    /// what their finite number and the models' approximations leave out
+    /// (a cloud of a few hundred particles that agrees with the readings
+    /// is a few centimetres narrower than the error it carries). Added in
+    /// quadrature to the published covariance's position, so that the
+    /// 2-sigma ellipse holds the true position as often as it should; the
+    /// localization benchmark measures how often.
+    pub unseen_error_m: f64,
+    /// Particles spread over the garden when the robot was carried (lifted
+    /// and set down again, anywhere): the search for where it is.
+    pub global_particles: usize,
+    /// The search is over, and the particles back to
+    /// [`MclParams::particles`], once the position deviation is under
+    /// this, metres.
+    pub global_found_m: f64,
 }
 
 impl Default for MclParams {
@@ -149,6 +165,9 @@ impl Default for MclParams {
             position_floor_m: 0.05,
             position_outlier: 0.01,
             position_inject_sigmas: 4.0,
+            unseen_error_m: 0.05,
+            global_particles: 4000,
+            global_found_m: 0.15,
             particles: 400,
             ticks_per_m: f64::from(TICKS_PER_M),
             wheel_base_m: f64::from(WHEEL_BASE_M),
@@ -231,6 +250,10 @@ impl Directions {
         Self { n, dir }
     }
 }
+/// Where a carried robot may have been set down, without the zones' lawn:
+/// this far from every surface of the map, metres (the body's radius and
+/// a little).
+const SEARCH_CLEARANCE_M: f32 = 0.15;
 /// A particle whose centre lies inside solid ground gets this likelihood.
 const INSIDE_SOLID: f64 = 1e-3;
 /// A missing echo counts only where the map's surface is this much nearer
@@ -277,6 +300,8 @@ pub struct MclStats {
     pub position_fixes: u64,
     /// Camera frames' lawn sightings weighed in.
     pub lawn_frames: u64,
+    /// Times the robot was carried and searched for over the whole garden.
+    pub relocalizations: u64,
 }
 
 /// The particle filter.
@@ -303,6 +328,11 @@ pub struct Mcl {
     lls: Vec<f64>,
     /// The zones' lawn, where a camera's sightings are weighed against it.
     lawn: Option<(LawnField, LawnModel)>,
+    /// The last report said the robot is off the ground (lifted or
+    /// tilted): once it stands again, it may stand anywhere.
+    carried: bool,
+    /// Searching over the whole garden after the robot was carried.
+    searching: bool,
 }
 
 fn normal(rng: &mut SmallRng) -> f64 {
@@ -336,6 +366,8 @@ impl Mcl {
             stats: MclStats::default(),
             lls: Vec::with_capacity(n),
             lawn: None,
+            carried: false,
+            searching: false,
         };
         f.scatter(initial);
         f.summarize();
@@ -468,6 +500,75 @@ impl Mcl {
         self.lawn = Some((field, model));
     }
 
+    /// Whether the filter is searching for the robot over the whole garden
+    /// (it was carried), not yet found.
+    pub fn searching(&self) -> bool {
+        self.searching
+    }
+
+    /// The robot was carried and set down: spreads
+    /// [`MclParams::global_particles`] over the ground it can stand on (the
+    /// zones' lawn when the filter has it, else the free ground of the
+    /// map, a body's radius from every surface), headed as the
+    /// magnetometer says (wider while it is not calibrated). The readings
+    /// of the following updates, as the robot turns to look, keep the
+    /// particles that agree; once they agree to
+    /// [`MclParams::global_found_m`] their number is cut back.
+    fn search_globally(&mut self, m: &Measurement) {
+        let p = self.params;
+        let ((x0, y0), (x1, y1)) = match &self.lawn {
+            Some((lawn, _)) => lawn.bounds(),
+            None => self.field.bounds(),
+        };
+        let (offset, calibrated) = self.compass.offset_at(self.est.theta);
+        let heading = (f64::from(m.heading_mdeg) / 1000.0).to_radians() - offset;
+        let heading_sigma = 2.0
+            * if calibrated {
+                p.compass_sigma_calibrated
+            } else {
+                p.compass_sigma
+            };
+        let n = p.global_particles.max(p.particles);
+        let mut out = std::mem::take(&mut self.scratch);
+        out.clear();
+        let like = self.particles[0];
+        let lw = -(n as f64).ln();
+        let mut tries = 0usize;
+        while out.len() < n && tries < n * 200 {
+            tries += 1;
+            let x = x0 + (x1 - x0) * self.rng.random::<f64>();
+            let y = y0 + (y1 - y0) * self.rng.random::<f64>();
+            let stands = match &self.lawn {
+                Some((lawn, _)) => lawn.distance(x, y) > 0.05,
+                None => self.field.distance(x, y) > SEARCH_CLEARANCE_M,
+            };
+            if !stands || self.field.distance(x, y) < 0.0 {
+                continue;
+            }
+            out.push(Particle {
+                x,
+                y,
+                theta: wrap(heading + heading_sigma * normal(&mut self.rng)),
+                log_w: lw,
+                scale: 1.0,
+                drift: 0.0,
+                ..like
+            });
+        }
+        if out.is_empty() {
+            // Nowhere to stand on the map: keep the particles as they are.
+            self.scratch = out;
+            return;
+        }
+        self.scratch = std::mem::replace(&mut self.particles, out);
+        self.normalize();
+        self.searching = true;
+        self.motion = Motion::Still;
+        self.w_slow = 0.0;
+        self.w_fast = 0.0;
+        self.stats.relocalizations += 1;
+    }
+
     /// Applies only the motion of a report, not its readings: for a shell
     /// that fell behind and catches up with the backlog (the motion must
     /// not be lost; the readings of the newest report are as good).
@@ -477,6 +578,13 @@ impl Mcl {
 
     fn apply(&mut self, m: &Measurement, readings: bool) -> &Estimate {
         self.stats.reports += 1;
+        let off_ground = m.flags & (report_flags::LIFTED | report_flags::TILTED) != 0;
+        if off_ground {
+            self.carried = true;
+        } else if std::mem::take(&mut self.carried) {
+            // Set down again: wherever that is.
+            self.search_globally(m);
+        }
         if m.epoch != self.est.epoch {
             // A new board epoch counts from zero: only a new baseline.
             self.est.epoch = m.epoch;
@@ -699,8 +807,9 @@ impl Mcl {
             .map(|q| q.log_w)
             .fold(f64::NEG_INFINITY, f64::max);
         if !best.is_finite() {
+            let lw = -(self.particles.len().max(1) as f64).ln();
             for q in &mut self.particles {
-                q.log_w = -(self.params.particles as f64).ln();
+                q.log_w = lw;
             }
             return;
         }
@@ -711,10 +820,31 @@ impl Mcl {
         }
     }
 
-    /// Systematic resampling, with roughening and recovery injection.
+    /// Systematic resampling, with roughening and recovery injection; a
+    /// search over the garden that found the robot goes back to
+    /// [`MclParams::particles`] here.
     fn resample(&mut self) {
         let p = self.params;
+        if self.searching {
+            self.summarize();
+            let c = &self.est.covariance;
+            let spread = (c[0] + c[4]).max(0.0).sqrt();
+            if spread
+                < p.global_found_m
+                    .hypot(p.unseen_error_m * std::f64::consts::SQRT_2)
+            {
+                self.searching = false;
+                return self.resample_to(p.particles);
+            }
+        }
         let n = self.particles.len();
+        self.resample_to(n);
+    }
+
+    /// [`Mcl::resample`] into `n_out` particles.
+    fn resample_to(&mut self, n_out: usize) {
+        let p = self.params;
+        let n = n_out.max(1);
         self.stats.resamples += 1;
         let ratio = if self.w_slow > 0.0 {
             (self.w_fast / self.w_slow).clamp(0.0, 1.0)
@@ -747,7 +877,7 @@ impl Mcl {
         }
         while out.len() < keep {
             // Rounding left the last slots empty: fill them with the last particle.
-            out.push(self.particles[n - 1]);
+            out.push(self.particles[self.particles.len() - 1]);
         }
         let lw = -(n as f64).ln();
         let rng = &mut self.rng;
@@ -802,6 +932,9 @@ impl Mcl {
             let d = Vector3::new(q.x - mx, q.y - my, wrap(q.theta - mt));
             cov += w * d * d.transpose();
         }
+        let floor = self.params.unseen_error_m.powi(2);
+        cov[(0, 0)] += floor;
+        cov[(1, 1)] += floor;
         self.est.x = mx;
         self.est.y = my;
         self.est.theta = mt;

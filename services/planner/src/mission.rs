@@ -49,7 +49,7 @@ use std::sync::Arc;
 use tankerino_coverage::astar::transit;
 use tankerino_coverage::clearance::ClearanceGrid;
 use tankerino_coverage::moves::{moves_to, Move, Pose};
-use tankerino_coverage::zoned::plan_zoned;
+use tankerino_coverage::zoned::plan_zoned_keeping;
 use tankerino_coverage::CoveragePlanner;
 use tankerino_garden::Garden;
 use tankerino_ipc_types::{
@@ -262,11 +262,33 @@ pub enum Output {
     Errand(ErrandEvent),
 }
 
+/// A mower set down after a lift mows on once its position deviation is
+/// under this, metres: the localizer found it again.
+pub const FOUND_SIGMA_M: f64 = 0.12;
+/// Each look of the search after a lift turns this far, millidegrees: the
+/// camera and the range sensors see another side.
+const LOOK_TURN_MDEG: u32 = 45_000;
+/// Looks (a whole turn round) before the mower may be found: the camera
+/// and the range sensors have seen every side.
+const MIN_LOOKS: u32 = 8;
+/// Looks (three turns round) before a search gives up and holds.
+const MAX_LOOKS: u32 = 24;
+
+/// How much further inside a garden's lawn than half a cut the plan
+/// keeps when the robot localizes on the lawn's edges by its camera,
+/// metres: its pose near an edge is off by a few centimetres, and a disk
+/// that reaches 2 cm over a bed counts. The open-edge benchmark
+/// (`bench/localization/zoned.sh`) measures what it buys and costs.
+pub const CAMERA_EDGE_MARGIN_M: f64 = 0.03;
+
 /// An owner's garden and the zones to mow, in order (empty: all).
 #[derive(Clone, Debug, PartialEq)]
 struct GardenJob {
     garden: Arc<Garden>,
     zones: Vec<String>,
+    /// How much further inside the lawn than half a cut the plan keeps,
+    /// metres ([`plan_zoned_keeping`]).
+    edge_margin: f64,
 }
 
 /// A coverage plan to compute.
@@ -285,8 +307,14 @@ impl PlanJob {
     pub fn run(&self) -> PlanResult {
         match &self.garden {
             Some(g) => {
-                let plan = plan_zoned(&g.garden, &g.zones, self.cut_width, Some(self.start))
-                    .map_err(|e| e.to_string())?;
+                let plan = plan_zoned_keeping(
+                    &g.garden,
+                    &g.zones,
+                    self.cut_width,
+                    Some(self.start),
+                    g.edge_margin,
+                )
+                .map_err(|e| e.to_string())?;
                 // The blade of a segment is its first point's.
                 let blade = std::iter::once(false)
                     .chain(plan.path.iter().map(|p| p.blade))
@@ -385,6 +413,15 @@ pub struct Mission {
     /// decided once the robot has settled.
     obstructed: bool,
     back_off: bool,
+    /// The last report said the mower is off the ground (lifted, tilted).
+    lifted: bool,
+    /// Set down after a lift: looking for where it is, blade off, before
+    /// it mows on; the turns it took to look.
+    searching: Option<u32>,
+    /// Found again after a lift: the way to the waypoint it was heading
+    /// for is driven with the blade off (a pose just found is the least
+    /// sure); mowing goes on from that waypoint.
+    back_to_plan: bool,
     /// The safety rule, when one is set.
     safety: Option<SafetyPolicy>,
     guard: Option<Guard>,
@@ -470,6 +507,9 @@ impl Mission {
             moves_to_target: 0,
             obstructed: false,
             back_off: false,
+            lifted: false,
+            searching: None,
+            back_to_plan: false,
             safety: None,
             guard: None,
             covariance: [0.0; 9],
@@ -514,8 +554,21 @@ impl Mission {
     /// moves are checked on is then the garden's drivable ground, given
     /// once with [`Mission::set_map`].
     pub fn set_garden(&mut self, garden: Arc<Garden>, zones: Vec<String>) {
-        self.garden = Some(GardenJob { garden, zones });
+        self.garden = Some(GardenJob {
+            garden,
+            zones,
+            edge_margin: 0.0,
+        });
         self.precision = Precision::garden();
+    }
+
+    /// Keeps the garden's plan `margin` metres further inside the lawn
+    /// than half a cut (see [`plan_zoned_keeping`]), from the next plan
+    /// on; nothing without a garden.
+    pub fn set_edge_margin(&mut self, margin: f64) {
+        if let Some(g) = self.garden.as_mut() {
+            g.edge_margin = margin;
+        }
     }
 
     /// What the safety rule did so far.
@@ -692,6 +745,64 @@ impl Mission {
         if !blade_pending && settled {
             self.blade_on = Some(on);
         }
+    }
+
+    /// Whether the last report said the mower is off the ground (the
+    /// lift sensor, or tilted past the firmware's limit). Set down again,
+    /// it may stand anywhere: before it mows on, it looks for where it is
+    /// ([`Mission::searching`]).
+    pub fn lifted_reported(&mut self, lifted: bool) {
+        if lifted && !self.lifted {
+            self.searching = Some(0);
+            self.back_to_plan = false;
+            self.leg.clear();
+            self.line_from = None;
+        }
+        self.lifted = lifted;
+    }
+
+    /// Whether the mower, set down after a lift, is still looking for
+    /// where it is (blade off, turning on the spot until the pose's
+    /// position deviation is under [`FOUND_SIGMA_M`]).
+    pub fn searching(&self) -> bool {
+        self.searching.is_some()
+    }
+
+    /// One step of the search after a lift: `true` while it goes on (a
+    /// command was asked for, or the mission holds), `false` once the
+    /// pose is sure again and the plan may go on from here.
+    fn search(&mut self, now: u64, ids: &mut dyn IdSource, out: &mut Vec<Output>) -> bool {
+        let Some(looks) = self.searching else {
+            return false;
+        };
+        if self.lifted {
+            // Off the ground: the firmware takes nothing; wait to stand.
+            return true;
+        }
+        let sigma = tankerino_map::safety::Uncertainty::from_covariance(&self.covariance).sigma_m;
+        // A whole turn round first: what one side shows may fit elsewhere
+        // too.
+        if sigma < FOUND_SIGMA_M && looks >= MIN_LOOKS {
+            tracing::info!(looks, sigma_m = sigma, "found again after the lift");
+            self.searching = None;
+            self.back_to_plan = true;
+            self.leg.clear();
+            self.line_from = None;
+            return false;
+        }
+        if self.blade_on != Some(false) {
+            self.request(CommandKind::Blade, 0, now, ids, out);
+            return true;
+        }
+        if looks >= MAX_LOOKS {
+            // Not found: never mow blind. The owner sets it right.
+            tracing::warn!(sigma_m = sigma, "not found after the lift: held");
+            self.held = true;
+            return true;
+        }
+        self.searching = Some(looks + 1);
+        self.request(CommandKind::TurnLeft, LOOK_TURN_MDEG, now, ids, out);
+        true
     }
 
     /// An operator command.
@@ -984,6 +1095,9 @@ impl Mission {
                 if std::mem::take(&mut self.obstructed) {
                     self.after_obstruction(pose, &mut out);
                 }
+                if self.search(now, ids, &mut out) {
+                    return out;
+                }
                 if std::mem::take(&mut self.back_off) {
                     self.request(
                         CommandKind::Backward,
@@ -1055,6 +1169,7 @@ impl Mission {
                 if self.leg.is_empty() {
                     self.next += 1;
                     self.obstructions = 0;
+                    self.back_to_plan = false;
                     out.push(Output::Progress);
                 }
                 continue;
@@ -1062,7 +1177,7 @@ impl Mission {
             let from = self.line_from.unwrap_or((pose.x, pose.y));
             let first = line_step(pose, from, target, self.precision);
             // The blade as the leg wants it, before the leg's first move.
-            let want = self.blade.get(self.next).copied().unwrap_or(true);
+            let want = !self.back_to_plan && self.blade.get(self.next).copied().unwrap_or(true);
             if first.is_some() && self.blade_on != Some(want) {
                 self.request(CommandKind::Blade, u32::from(want), now, ids, out);
                 return;
@@ -1476,6 +1591,106 @@ mod tests {
         m.set_pose(pose.x, pose.y, pose.theta);
         m.operator(OperatorAction::AutopilotOn, 0, &mut ids);
         (m, ids, pose)
+    }
+
+    /// Lifted while it mows and set down again: nothing is asked while it
+    /// is off the ground; standing again, the blade goes off and it turns
+    /// round on the spot to look until the pose is sure, a whole turn at
+    /// least; then it drives to the waypoint it was heading for with the
+    /// blade off, and mows on from there.
+    #[test]
+    fn set_down_after_a_lift_it_looks_round_with_the_blade_off_then_mows_on() {
+        let (mut m, mut ids, mut pose) = on_two_lawns();
+        // One move at a time: every request answered before the next.
+        m.set_queued(false);
+        let mut t = 0;
+        // Drives an ideal robot until `stop` says so of a request.
+        fn drive(
+            m: &mut Mission,
+            t: &mut u64,
+            ids: &mut Counter,
+            pose: &mut Pose,
+            stop: &mut dyn FnMut(&Mission, CommandRequest) -> bool,
+        ) -> CommandRequest {
+            loop {
+                *t += 100;
+                assert!(*t < 10_000_000, "the mission does not go on");
+                let polled = m_poll(m, *t, ids);
+                for o in run_plans(m, polled) {
+                    let Output::Request {
+                        request,
+                        first: true,
+                    } = o
+                    else {
+                        continue;
+                    };
+                    if stop(m, request) {
+                        return request;
+                    }
+                    *pose = ideal_after(*pose, request);
+                    m.status(&done(request.id));
+                    for _ in 0..SETTLE_POSES {
+                        m.set_pose(pose.x, pose.y, pose.theta);
+                    }
+                }
+            }
+        }
+        let kind = |r: CommandRequest| CommandKind::from_u8(r.kind).unwrap();
+        // Mowing: a forward move with the blade on.
+        let cutting = drive(&mut m, &mut t, &mut ids, &mut pose, &mut |m, r| {
+            kind(r) == CommandKind::Forward && m.blade_on() == Some(true)
+        });
+        m.status(&done(cutting.id));
+        m.lifted_reported(true);
+        m.set_pose(pose.x, pose.y, pose.theta);
+        for _ in 0..20 {
+            t += 100;
+            let asked = m_poll(&mut m, t, &mut ids)
+                .iter()
+                .any(|o| matches!(o, Output::Request { .. }));
+            assert!(!asked, "nothing is asked off the ground");
+        }
+        // Set down, the pose lost: the blade off, then looks round.
+        m.lifted_reported(false);
+        m.set_covariance([1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.01]);
+        for _ in 0..SETTLE_POSES {
+            m.set_pose(pose.x, pose.y, pose.theta);
+        }
+        assert!(m.searching());
+        let waypoint = m.plan().1;
+        let mut turns = 0;
+        let first = drive(&mut m, &mut t, &mut ids, &mut pose, &mut |_, r| {
+            kind(r) != CommandKind::Blade
+        });
+        assert_eq!(kind(first), CommandKind::TurnLeft, "{first:?}");
+        assert_eq!(m.blade_on(), Some(false));
+        pose = ideal_after(pose, first);
+        m.status(&done(first.id));
+        m.set_pose(pose.x, pose.y, pose.theta);
+        m.set_pose(pose.x, pose.y, pose.theta);
+        turns += 1;
+        // Sure again after two looks: it looks on, a whole turn round.
+        m.set_covariance([0.004, 0.0, 0.0, 0.0, 0.004, 0.0, 0.0, 0.0, 0.001]);
+        let next = drive(&mut m, &mut t, &mut ids, &mut pose, &mut |_, r| {
+            if kind(r) == CommandKind::TurnLeft {
+                turns += 1;
+                false
+            } else {
+                true
+            }
+        });
+        assert_eq!(turns, MIN_LOOKS, "a whole turn round");
+        assert!(!m.searching());
+        assert_ne!(kind(next), CommandKind::Blade, "{next:?}");
+        pose = ideal_after(pose, next);
+        m.status(&done(next.id));
+        m.set_pose(pose.x, pose.y, pose.theta);
+        m.set_pose(pose.x, pose.y, pose.theta);
+        // Back to the waypoint with the blade off; on again after it.
+        let blade_on = drive(&mut m, &mut t, &mut ids, &mut pose, &mut |_, r| {
+            kind(r) == CommandKind::Blade && r.value == 1
+        });
+        assert!(m.plan().1 > waypoint, "{blade_on:?} before the waypoint");
     }
 
     /// Drives a garden with an ideal robot: the blade is switched before

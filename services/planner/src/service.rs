@@ -260,6 +260,9 @@ fn load(cfg: &MissionConfig) -> anyhow::Result<Loaded> {
             let drive = drive_map(&garden, DRIVE_MARGIN_M)
                 .with_context(|| format!("the drivable ground of {}", cfg.map))?;
             mission.set_garden(std::sync::Arc::new(garden), cfg.zones.clone());
+            if cfg.camera {
+                mission.set_edge_margin(crate::mission::CAMERA_EDGE_MARGIN_M);
+            }
             mission.set_map(drive);
             true
         }
@@ -614,6 +617,12 @@ impl Planner {
             self.mission.set_covariance(p.covariance);
             self.mission
                 .blade_reported(p.flags & tankerino_ipc_types::report_flags::BLADE != 0);
+            self.mission.lifted_reported(
+                p.flags
+                    & (tankerino_ipc_types::report_flags::LIFTED
+                        | tankerino_ipc_types::report_flags::TILTED)
+                    != 0,
+            );
         }
         while let Some(s) = inputs
             .statuses
