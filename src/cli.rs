@@ -144,6 +144,12 @@ pub struct SimArgs {
     /// the frames against the garden's zones (a garden only).
     #[arg(long)]
     pub camera: bool,
+    /// An RTK GNSS receiver is fitted: the simulator writes its NMEA
+    /// sentences on a second pseudo-terminal (`DATA/gnss.tty`; RTK fixed
+    /// in the open, float and single beside obstacles, dropouts), and the
+    /// localizer reads them there and weighs every fix.
+    #[arg(long)]
+    pub gnss: bool,
     /// Mower cutting width in metres.
     #[arg(long)]
     pub cut_width: Option<f64>,

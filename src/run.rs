@@ -63,6 +63,10 @@ pub struct RobotConfig {
     /// has none); without it the robot mows when the owner says so.
     #[serde(default)]
     pub day: Option<DayConfig>,
+    /// `[gnss]`: an RTK receiver, where one is fitted (its serial device
+    /// and the garden's datum); the thesis robot has none.
+    #[serde(default)]
+    pub gnss: Option<tankerino_config::GnssConfig>,
 }
 
 /// `[robot]`.
@@ -220,6 +224,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         mode: "arduino".into(),
         safety_guard: false,
         camera: false,
+        gnss: robot.gnss.clone(),
         zones: Vec::new(),
         day: robot.day.clone().map(|d| DayConfig {
             start_minute: local_minute_of_week(&started),

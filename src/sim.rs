@@ -240,6 +240,11 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
         mode: "simulation".into(),
         safety_guard: args.safety_guard,
         camera: args.camera,
+        gnss: args.gnss.then(|| tankerino_config::GnssConfig {
+            device: data_dir.join("gnss.tty"),
+            datum_lat_deg: tankerino_config::SIM_GNSS_DATUM.0,
+            datum_lon_deg: tankerino_config::SIM_GNSS_DATUM.1,
+        }),
         zones: args.zones.clone(),
         fixed_link_timing: args.link_timing == LinkTiming::Fixed,
         one_move_at_a_time: args.executor == Executor::OneMove,

@@ -39,6 +39,7 @@ use tankerino_mapper::grid::Layers;
 use tankerino_planner::mission::{IdSource, Mission, Output, Phase};
 use tankerino_serial_gateway::service::wire_command;
 use tankerino_simulator::board::SimBoard;
+use tankerino_simulator::gnss::SimGnss;
 use tankerino_simulator::noise::{NoiseModel, NoiseSource};
 use tankerino_simulator::robot::{Chassis, Physics, RobotState};
 use tankerino_simulator::truth::Truth;
@@ -262,41 +263,13 @@ impl Camera {
     }
 }
 
-/// GNSS epoch period, ms (5 Hz).
-const GNSS_MS: u64 = 200;
-
-/// The simulated receiver over `map` and its reader: the datum anywhere
-/// (the frame is the map's), the sky hidden near every obstacle, as a disk
-/// over every half-metre square that holds an obstacle cell.
-fn receiver(map: &GridMap, seed: u64) -> (tankerino_gnss::SimReceiver, tankerino_gnss::NmeaReader) {
-    let datum = tankerino_gnss::Datum::new(48.1, 11.5).expect("a datum");
-    let block = ((0.5 / map.resolution()).round() as usize).max(1);
-    let side = block as f64 * map.resolution();
-    let (ox, oy) = map.origin();
-    let mut obstructions = Vec::new();
-    for by in (0..map.height()).step_by(block) {
-        for bx in (0..map.width()).step_by(block) {
-            let blocked = (by..(by + block).min(map.height())).any(|y| {
-                (bx..(bx + block).min(map.width()))
-                    .any(|x| map.get(x as i64, y as i64) == tankerino_map::Cell::Occupied)
-            });
-            if blocked {
-                obstructions.push(tankerino_gnss::Obstruction {
-                    centre: (
-                        ox + (bx as f64 + block as f64 / 2.0) * map.resolution(),
-                        oy + (by as f64 + block as f64 / 2.0) * map.resolution(),
-                    ),
-                    radius_m: side * std::f64::consts::FRAC_1_SQRT_2,
-                });
-            }
-        }
-    }
-    let cfg = tankerino_gnss::SimReceiverConfig {
-        seed,
-        ..tankerino_gnss::SimReceiverConfig::default()
-    };
+/// The simulated receiver over `map` (the simulator's, the sky hidden
+/// near every obstacle) and its reader, the datum the simulator's.
+fn receiver(map: &GridMap, seed: u64) -> (SimGnss, tankerino_gnss::NmeaReader) {
+    let (lat, lon) = tankerino_config::SIM_GNSS_DATUM;
+    let datum = tankerino_gnss::Datum::new(lat, lon).expect("a datum");
     (
-        tankerino_gnss::SimReceiver::new(datum, obstructions, cfg),
+        SimGnss::new(map, datum, seed),
         tankerino_gnss::NmeaReader::new(datum),
     )
 }
@@ -414,7 +387,6 @@ pub fn run(setup: &Setup) -> Outcome {
     let mut last_estimate = Estimate::at(sx, sy, sth);
     let mut first_error_over: Option<f64> = None;
     let mut gnss = setup.gnss.then(|| receiver(&map, setup.seed));
-    let mut next_gnss = 0u64;
     let mut camera = match (&setup.garden, setup.camera) {
         (Some(g), true) => Some(Camera::fit(g, &mut localizer, setup.seed)),
         _ => None,
@@ -582,9 +554,7 @@ pub fn run(setup: &Setup) -> Outcome {
             }
             epoch_reported = true;
             if let Some((rx, reader)) = gnss.as_mut() {
-                if now >= next_gnss {
-                    next_gnss = now + GNSS_MS;
-                    let (_, line) = rx.epoch(now as f64 / 1000.0, (board.state.x, board.state.y));
+                if let Some(line) = rx.epoch(now, (board.state.x, board.state.y)) {
                     for r in reader.push(line.as_bytes()) {
                         if let tankerino_gnss::Reading::Fix(f) = r {
                             e = localizer.update_position(f.east_m, f.north_m, f.sigma_m);

@@ -104,6 +104,11 @@ pub struct MissionConfig {
     /// unused.
     #[serde(default)]
     pub camera: bool,
+    /// The RTK receiver, when one is fitted: the localizer reads its NMEA
+    /// and weighs its fixes; in simulation the simulator writes them. The
+    /// thesis robot has none.
+    #[serde(default)]
+    pub gnss: Option<GnssConfig>,
     /// Whether the serial gateway keeps the fixed retransmission timeout
     /// and heartbeat period instead of pacing them by what it measures
     /// (the baseline of the throughput benchmark).
@@ -133,6 +138,25 @@ pub struct MissionConfig {
 
 /// The mower's ID on a broker when none is given.
 pub const DEFAULT_MOWER_ID: &str = "tankerino";
+
+/// An RTK GNSS receiver, where one is fitted: the `[gnss]` section of the
+/// robot's `tankerino.toml`, and in simulation `tankerino sim --gnss`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GnssConfig {
+    /// Its serial device (a USB receiver's `/dev/ttyACM1`; in simulation
+    /// `DATA/gnss.tty`, the pseudo-terminal the simulator writes its NMEA
+    /// on).
+    pub device: PathBuf,
+    /// The garden frame's origin on the globe, degrees north.
+    pub datum_lat_deg: f64,
+    /// See `datum_lat_deg`, degrees east.
+    pub datum_lon_deg: f64,
+}
+
+/// The simulated garden's place on the globe, degrees (latitude,
+/// longitude): anywhere will do, the frame is the garden's.
+pub const SIM_GNSS_DATUM: (f64, f64) = (48.1, 11.5);
 
 /// Where the MQTT gateway connects and what it calls the mower (checked by
 /// the gateway's `Settings`): the mission's `mqtt`, and the `[mqtt]`
@@ -451,6 +475,7 @@ mod tests {
             mode: "simulation".into(),
             safety_guard: true,
             camera: false,
+            gnss: None,
             zones: Vec::new(),
             fixed_link_timing: false,
             one_move_at_a_time: false,

@@ -19,7 +19,7 @@ use serde::{Deserialize, Serialize};
 use tankerino_config::{write_atomic, MissionConfig};
 use tankerino_ipc_types::channel::{Receiver, Sender, SliceReceiver};
 use tankerino_ipc_types::open::{create_node, Heartbeats, Ports, HEARTBEAT_PERIOD};
-use tankerino_ipc_types::wake::{wait, waitset, Guard, OneShot, Waits};
+use tankerino_ipc_types::wake::{wait, waitset, Guard, OneShot, Readable, Waits};
 use tankerino_ipc_types::{frame_format, FrameHeader, LawnEdges, Pose, SensorReport};
 
 use crate::compass::CompassCalibration;
@@ -77,6 +77,9 @@ pub struct Timing {
     /// On a robot with a camera: its frames read, refused and weighed.
     #[serde(default)]
     pub camera: Option<CameraCounts>,
+    /// With a receiver fitted: its sentences read, refused and weighed.
+    #[serde(default)]
+    pub gnss: Option<GnssCounts>,
 }
 
 /// What the localizer did with the camera's frames.
@@ -256,6 +259,137 @@ fn lawn_field(cfg: &MissionConfig) -> anyhow::Result<Option<LawnField>> {
 /// metres (its field is sampled at half of it).
 const LAWN_RESOLUTION_M: f64 = 0.05;
 
+/// How long the localizer waits at its start for a fitted receiver's
+/// serial device to appear (the simulator makes its pseudo-terminal at
+/// its own start), wall time; then it localizes without.
+const GNSS_OPEN_WAIT: Duration = Duration::from_secs(5);
+/// The receiver's line speed (a u-blox's default for NMEA).
+const GNSS_BAUD: u32 = 38_400;
+
+/// A fitted RTK receiver: its serial port, read as bytes come, its NMEA
+/// decoded by `tankerino-gnss` and every fix weighed by the filter.
+struct Gnss {
+    port: serialport::TTYPort,
+    reader: tankerino_gnss::NmeaReader,
+    buf: [u8; 512],
+    /// Fixes weighed.
+    weighed: u64,
+}
+
+impl Gnss {
+    /// The receiver of `g`, its device opened once it is there (at most
+    /// [`GNSS_OPEN_WAIT`], beating meanwhile); `None`, said in the log,
+    /// when it does not come or the datum is not one.
+    fn open(
+        g: &tankerino_config::GnssConfig,
+        beats: &mut Heartbeats,
+    ) -> anyhow::Result<Option<Self>> {
+        let Some(datum) = tankerino_gnss::Datum::new(g.datum_lat_deg, g.datum_lon_deg) else {
+            tracing::error!(
+                lat = g.datum_lat_deg,
+                lon = g.datum_lon_deg,
+                "the receiver's datum is not a place: no GNSS"
+            );
+            return Ok(None);
+        };
+        let waits = waitset()?;
+        let _retry = waits.attach_interval(Duration::from_millis(100))?;
+        let deadline = Instant::now() + GNSS_OPEN_WAIT;
+        loop {
+            match serialport::new(g.device.to_string_lossy(), GNSS_BAUD)
+                .timeout(Duration::from_millis(1))
+                .open_native()
+            {
+                Ok(port) => {
+                    tracing::info!(device = %g.device.display(), "RTK receiver open");
+                    return Ok(Some(Self {
+                        port,
+                        reader: tankerino_gnss::NmeaReader::new(datum),
+                        buf: [0; 512],
+                        weighed: 0,
+                    }));
+                }
+                Err(e) if Instant::now() >= deadline => {
+                    tracing::error!(device = %g.device.display(), "no RTK receiver: {e}");
+                    return Ok(None);
+                }
+                Err(_) => {}
+            }
+            beats.beat()?;
+            if !wait(&waits, None, |_| {})? {
+                return Ok(None);
+            }
+        }
+    }
+
+    /// Reads what the receiver sent and weighs every fix in it. A line
+    /// that is gone (the receiver unplugged, the simulator's terminal
+    /// closed) is an error: the localizer ends, and its restart opens the
+    /// receiver anew.
+    fn take_bytes(&mut self, loc: &mut Localizer) -> anyhow::Result<()> {
+        use std::io::Read;
+        loop {
+            match self.port.read(&mut self.buf) {
+                Ok(0) => return Ok(()),
+                Ok(n) => {
+                    for r in self.reader.push(&self.buf[..n]) {
+                        if let tankerino_gnss::Reading::Fix(f) = r {
+                            loc.update_position(f.east_m, f.north_m, f.sigma_m);
+                            self.weighed += 1;
+                        }
+                    }
+                    if n < self.buf.len() {
+                        return Ok(());
+                    }
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(e)
+                    if matches!(
+                        e.kind(),
+                        std::io::ErrorKind::TimedOut | std::io::ErrorKind::WouldBlock
+                    ) =>
+                {
+                    return Ok(())
+                }
+                Err(e) => return Err(e).context("reading the RTK receiver"),
+            }
+        }
+    }
+
+    /// What it counted.
+    fn counts(&self) -> GnssCounts {
+        let s = self.reader.stats();
+        GnssCounts {
+            fixes: s.fixes,
+            weighed: self.weighed,
+            no_fix: s.no_fix,
+            bad_checksum: s.bad_checksum,
+            malformed: s.malformed,
+            not_ascii: s.not_ascii,
+            too_long: s.too_long,
+        }
+    }
+}
+
+/// What the localizer did with a fitted receiver's sentences.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct GnssCounts {
+    /// Positions read.
+    pub fixes: u64,
+    /// Positions the filter weighed.
+    pub weighed: u64,
+    /// Sentences that said the receiver has no position.
+    pub no_fix: u64,
+    /// Lines refused: their checksum did not match.
+    pub bad_checksum: u64,
+    /// Lines refused: not a sentence, or a field out of range.
+    pub malformed: u64,
+    /// Lines refused: not ASCII.
+    pub not_ascii: u64,
+    /// Lines refused: longer than a sentence can be.
+    pub too_long: u64,
+}
+
 /// The lawn-edge detector of a robot with a camera: frames in, their
 /// lawn edges published, and the newest frame's sightings held until the
 /// estimate has reached the moment the frame was taken.
@@ -403,9 +537,19 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
     if frames.is_some() {
         shell.vision = Some(Vision::open(&ports)?);
     }
-    // The loop sleeps until reports or frames come or a timer is due.
+    // A fitted receiver (the particle filter weighs its fixes).
+    if let (Some(g), Localizer::Mcl(_)) = (&cfg.gnss, &shell.loc) {
+        shell.gnss = Gnss::open(g, &mut shell.beats)?;
+    }
+    let receiver = shell
+        .gnss
+        .as_ref()
+        .map(|g| Readable::of(&g.port))
+        .transpose()?;
+    // The loop sleeps until reports, frames or the receiver's bytes come
+    // or a timer is due.
     let waits = waitset()?;
-    let wakeups = Wakeups::attach(&waits, &reports, frames.as_ref())?;
+    let wakeups = Wakeups::attach(&waits, &reports, frames.as_ref(), receiver.as_ref())?;
     shell.beats.beat()?;
     // Reports may be waiting already: take them before the first sleep.
     let mut more = true;
@@ -415,6 +559,9 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
         };
         if let (Some(v), Some(f)) = (shell.vision.as_mut(), frames.as_ref()) {
             v.take_frames(f)?;
+        }
+        if let Some(g) = shell.gnss.as_mut() {
+            g.take_bytes(&mut shell.loc)?;
         }
         more = shell.take_reports(&reports)?;
         shell.update_and_publish()?;
@@ -436,6 +583,7 @@ struct Wakeups<'w, 'a> {
     waits: &'w Waits,
     _reports: Guard<'w, 'a>,
     _frames: Option<Guard<'w, 'a>>,
+    _receiver: Option<Guard<'w, 'a>>,
     beat: Guard<'w, 'static>,
     timing: Guard<'w, 'static>,
 }
@@ -453,11 +601,13 @@ impl<'w, 'a> Wakeups<'w, 'a> {
         waits: &'w Waits,
         reports: &'a Receiver<SensorReport>,
         frames: Option<&'a SliceReceiver<u8, FrameHeader>>,
+        receiver: Option<&'a Readable>,
     ) -> anyhow::Result<Self> {
         Ok(Self {
             waits,
             _reports: waits.attach_notification(reports)?,
             _frames: frames.map(|f| waits.attach_notification(f)).transpose()?,
+            _receiver: receiver.map(|r| waits.attach_notification(r)).transpose()?,
             beat: waits.attach_interval(HEARTBEAT_PERIOD)?,
             timing: waits.attach_interval(TIMING_EVERY)?,
         })
@@ -504,6 +654,8 @@ struct Shell {
     skipped: u64,
     /// The lawn-edge detector, on a robot with a camera.
     vision: Option<Vision>,
+    /// The RTK receiver, where one is fitted.
+    gnss: Option<Gnss>,
 }
 
 impl Shell {
@@ -535,6 +687,7 @@ impl Shell {
             batch: Vec::with_capacity(MAX_BATCH),
             skipped: 0,
             vision: None,
+            gnss: None,
         })
     }
 
@@ -655,6 +808,7 @@ impl Shell {
                 refused: v.refused,
                 weighed: v.weighed,
             }),
+            gnss: self.gnss.as_ref().map(Gnss::counts),
         };
         let bytes = serde_json::to_vec_pretty(&t).expect("timing serialises");
         write_atomic(&self.timing_path, &bytes)
@@ -693,6 +847,7 @@ mod tests {
             mode: "simulation".into(),
             safety_guard: false,
             camera: false,
+            gnss: None,
             zones: Vec::new(),
             fixed_link_timing: false,
             one_move_at_a_time: false,

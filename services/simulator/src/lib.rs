@@ -20,6 +20,8 @@
 //!   owner's garden from the true pose.
 //! - [`truth`]: ground-truth accounting; [`garden_truth`]: its part on an
 //!   owner's garden (no-go areas, off limits, the blade, each zone cut).
+//! - [`gnss`]: the RTK receiver, where one is fitted, its NMEA on a
+//!   pseudo-terminal of its own.
 //! - [`pty`]: the pseudo-terminal.
 //! - [`service`]: the process shell (clock, pty and iceoryx2 I/O).
 
@@ -28,6 +30,7 @@ pub mod body;
 pub mod camera;
 pub mod faults;
 pub mod garden_truth;
+pub mod gnss;
 pub mod noise;
 pub mod pty;
 pub mod robot;

@@ -33,6 +33,7 @@ use crate::body::Body;
 use crate::camera::SimCamera;
 use crate::faults::{FaultSpec, FaultyLine, BAUD};
 use crate::garden_truth::GardenTruth;
+use crate::gnss::SimGnss;
 use crate::noise::{NoiseModel, NoiseSource};
 use crate::pty::Pty;
 use crate::robot::{Chassis, Physics, RobotState};
@@ -82,10 +83,12 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
     let world = World::new(map.clone());
     let robot = Robot::new(cfg, &world, map, start)?;
     let pty = open_pty(cfg, robot.device.epoch())?;
+    let gnss = open_gnss(cfg, robot.physics.world.map())?;
     let iox = cfg.iox_config()?;
     let node = create_node("simulator", &iox)?;
     let ports = Ports::new(&node);
     let (mut sim, poses) = Simulator::open(cfg, robot, &ports)?;
+    sim.gnss = gnss;
     // Simulated time advances one control period at a time, paced by the
     // mission's clock (`speed` times the wall clock); between periods the loop sleeps, and
     // wakes for poses (the localization error against the truth) and for
@@ -112,6 +115,7 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
         sim.log_executions()?;
         sim.transmit(&pty);
         sim.take_frame()?;
+        sim.write_gnss();
         sim.take_poses(&poses);
         sim.take_operator()?;
         sim.publish_truth()?;
@@ -148,6 +152,28 @@ fn open_camera(
         "camera fitted"
     );
     Ok(Some((camera, frames)))
+}
+
+/// The RTK receiver of a mission that has one, on a pseudo-terminal of its
+/// own at the configured device (the localizer reads it there).
+fn open_gnss(cfg: &MissionConfig, world: &GridMap) -> anyhow::Result<Option<(SimGnss, Pty)>> {
+    let Some(g) = &cfg.gnss else {
+        return Ok(None);
+    };
+    let datum =
+        tankerino_gnss::Datum::new(g.datum_lat_deg, g.datum_lon_deg).with_context(|| {
+            format!(
+                "the receiver's datum {} {}",
+                g.datum_lat_deg, g.datum_lon_deg
+            )
+        })?;
+    let pty = Pty::open(&g.device)
+        .with_context(|| format!("opening a pseudo-terminal at {}", g.device.display()))?;
+    tracing::info!(terminal = %pty.terminal().display(), link = %g.device.display(), "RTK receiver simulated behind a pty");
+    Ok(Some((
+        SimGnss::new(world, datum, cfg.seed ^ 0x676e_7373),
+        pty,
+    )))
 }
 
 /// Opens the pseudo-terminal the serial gateway talks to, at the mission's
@@ -464,6 +490,8 @@ struct Simulator<'w> {
     schedule_path: PathBuf,
     /// The camera, when the robot carries one, and its frames' topic.
     camera: Option<(SimCamera, SliceSender<u8, FrameHeader>)>,
+    /// The RTK receiver, when one is fitted, and its pseudo-terminal.
+    gnss: Option<(SimGnss, Pty)>,
 }
 
 impl<'w> Simulator<'w> {
@@ -504,6 +532,7 @@ impl<'w> Simulator<'w> {
             operator: ports.operator_commands()?.receiver()?,
             schedule_path: cfg.state_file(SCHEDULE_FILE),
             camera: open_camera(cfg, ports)?,
+            gnss: None,
         };
         Ok((sim, pose_sub))
     }
@@ -636,6 +665,18 @@ impl<'w> Simulator<'w> {
                 camera.render((state.x, state.y, state.theta), &light, buf);
             })
             .context("publishing a camera frame")
+    }
+
+    /// Writes the receiver's sentence when an epoch is due, from where the
+    /// mower truly is (dropped while nobody reads the terminal).
+    fn write_gnss(&mut self) {
+        let Some((gnss, pty)) = self.gnss.as_mut() else {
+            return;
+        };
+        let s = &self.robot.board.state;
+        if let Some(line) = gnss.epoch(self.sim_ms, (s.x, s.y)) {
+            pty.write_frame(line.as_bytes());
+        }
     }
 
     /// Tells the truth the estimated poses of the board's current epoch.
