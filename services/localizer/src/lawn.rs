@@ -238,6 +238,50 @@ mod tests {
     }
 
     #[test]
+    fn the_detectors_reading_crosses_as_points_and_a_bad_sample_is_dropped() {
+        use tankerino_vision::{EdgeKind as Seen, EdgeObservation, LawnEdges as Reading};
+        let seen = Reading::from_slice(&[
+            EdgeObservation {
+                bearing_rad: 0.0,
+                range_m: 1.0,
+                confidence: 0.9,
+                kind: Seen::Edge.code(),
+            },
+            // No kind's code: not carried.
+            EdgeObservation {
+                bearing_rad: 0.1,
+                range_m: 1.0,
+                confidence: 0.9,
+                kind: 200,
+            },
+            EdgeObservation {
+                bearing_rad: std::f32::consts::FRAC_PI_2,
+                range_m: 0.5,
+                confidence: 1.0,
+                kind: Seen::LawnBeyond.code(),
+            },
+        ]);
+        let mut msg = edges_message(&seen, 7, 3, 1234);
+        assert_eq!(
+            (msg.count, msg.frame_seq, msg.epoch, msg.device_time_ms),
+            (2, 7, 3, 1234)
+        );
+        let got = sightings(&msg);
+        assert_eq!(got.len(), 2);
+        assert_eq!(got[0].kind, SightingKind::Edge);
+        assert!((got[0].forward_m - 1.0).abs() < 1e-6 && got[0].left_m.abs() < 1e-6);
+        assert_eq!(got[1].kind, SightingKind::LawnBeyond);
+        assert!(got[1].forward_m.abs() < 1e-6 && (got[1].left_m - 0.5).abs() < 1e-6);
+        // From another process: a bad kind, a point that is no number, and
+        // a count past the array are refused or clamped, never a panic.
+        msg.samples[0].kind = 9;
+        msg.samples[1].forward_m = f32::NAN;
+        assert!(sightings(&msg).is_empty());
+        msg.count = u32::MAX;
+        assert_eq!(msg.samples().len(), tankerino_ipc_types::MAX_EDGE_SAMPLES);
+    }
+
+    #[test]
     fn not_lawn_near_is_evidence_of_standing_at_the_edge() {
         let f = lawn();
         let model = LawnModel::default();
