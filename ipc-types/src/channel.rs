@@ -166,6 +166,13 @@ impl<T: Debug + ZeroCopySend + Copy + 'static, H: Debug + Default + ZeroCopySend
             .write_from_slice(items)
             .send()
             .map_err(|e| port_error(self.name, "publisher", e))?;
+        self.wake()
+    }
+}
+
+impl<T: Debug + ZeroCopySend + 'static, H: Debug + ZeroCopySend + 'static> SliceSender<T, H> {
+    /// Wakes the topic's receivers after a sample went out.
+    fn wake(&self) -> Result<(), IpcError> {
         self.notifier
             .notify()
             .map_err(|e| port_error(self.name, "notifier", e))?;
@@ -197,10 +204,7 @@ impl<
         sample
             .send()
             .map_err(|e| port_error(self.name, "publisher", e))?;
-        self.notifier
-            .notify()
-            .map_err(|e| port_error(self.name, "notifier", e))?;
-        Ok(())
+        self.wake()
     }
 }
 
