@@ -10,7 +10,8 @@
 //!
 //! Sans-IO like every core of the project: frames, poses and conditions go
 //! in as values, frames and observations come out; no thread, no clock, no
-//! port. The camera service and the simulator own the I/O.
+//! port. The simulator (rendering into an iceoryx2 sample) and the
+//! localizer (detecting in the frames it reads) own the I/O.
 //!
 //! - [`ground`]: what lies on the ground, [`GroundRaster`], a garden as a
 //!   raster of [`Ground`] kinds (lawn, paving, bed, water, wall, verge),
