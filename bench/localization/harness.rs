@@ -193,9 +193,6 @@ const MAP_MS: u64 = 1000;
 /// clearance checks, metres: the planner service's margin.
 const DRIVE_MARGIN_M: f64 = 0.03;
 
-/// Camera frame period, ms (4 Hz).
-const CAMERA_MS: u64 = 250;
-
 /// The camera of a harness run: the ground it sees, the renderer, the
 /// detector and the light.
 struct Camera {
@@ -203,7 +200,6 @@ struct Camera {
     renderer: tankerino_vision::Renderer,
     detector: tankerino_vision::EdgeDetector,
     start_hour: f64,
-    wet: bool,
     frame: Vec<u8>,
     frames: u64,
 }
@@ -213,18 +209,23 @@ impl Camera {
     /// light of `seed` (see [`Setup::camera`]).
     fn fit(garden: &Garden, localizer: &mut Localizer, seed: u64) -> Self {
         let model = tankerino_vision::CameraModel::PI_CAMERA;
-        let ground =
-            tankerino_vision::GroundRaster::from_garden(garden, 0.05).expect("the garden's ground");
-        let lawn = DistanceField::new(&ground.lawn_map(), 2, 1.0).expect("the lawn's field");
+        // The ground it renders: the lawn's raster (the simulator's camera
+        // renders a finer one, `tankerino_simulator::camera`).
+        let ground = tankerino_vision::GroundRaster::from_garden(
+            garden,
+            tankerino_localizer::lawn::LAWN_RESOLUTION_M,
+        )
+        .expect("the garden's ground");
         localizer.set_lawn(
-            Arc::new(lawn),
+            tankerino_localizer::lawn::lawn_field(garden).expect("the lawn's field"),
             tankerino_localizer::lawn::LawnModel::default(),
         );
-        let (start_hour, wet) = match seed {
-            1 => (7.5, true),
-            2 => (12.0, false),
-            3 => (17.0, false),
-            _ => (10.0, false),
+        // Seed 1 starts in the morning's dew.
+        let start_hour = match seed {
+            1 => 7.5,
+            2 => 12.0,
+            3 => 17.0,
+            _ => 10.0,
         };
         Self {
             ground,
@@ -235,7 +236,6 @@ impl Camera {
             )
             .expect("the detector"),
             start_hour,
-            wet,
             frame: vec![0; model.frame_len()],
             frames: 0,
         }
@@ -248,8 +248,7 @@ impl Camera {
         now: u64,
         pose: (f64, f64, f64),
     ) -> Vec<tankerino_localizer::lawn::LawnSighting> {
-        let hour = self.start_hour + now as f64 / 3_600_000.0;
-        let light = tankerino_vision::Conditions::at_time_of_day(hour, self.wet && hour < 9.0);
+        let light = tankerino_simulator::camera::light_at(self.start_hour, now, false);
         self.renderer
             .render(&self.ground, pose, &light, &mut self.frame)
             .expect("a frame of the camera's size");
@@ -564,7 +563,7 @@ pub fn run(setup: &Setup) -> Outcome {
             }
             if let Some(cam) = camera.as_mut() {
                 if now >= next_frame {
-                    next_frame = now + CAMERA_MS;
+                    next_frame = now + tankerino_simulator::camera::FRAME_PERIOD_MS;
                     let st = board.state;
                     let seen = cam.look(now, (st.x, st.y, st.theta));
                     e = localizer.update_lawn(&seen);

@@ -129,6 +129,8 @@ pub mod report_flags {
     pub const LIFTED: u32 = 128;
     /// The body is tilted past the firmware's limit.
     pub const TILTED: u32 = 256;
+    /// Off the ground: lifted or tilted (either stops wheels and blade).
+    pub const OFF_GROUND: u32 = LIFTED | TILTED;
 }
 
 /// The kind of a robot command.

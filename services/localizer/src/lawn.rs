@@ -24,6 +24,28 @@ use crate::field::DistanceField;
 /// off-limits ground are all "not lawn").
 pub type LawnField = Arc<DistanceField>;
 
+/// Cell size of the lawn the camera's sightings are weighed against,
+/// metres (its field is sampled at half of it).
+pub const LAWN_RESOLUTION_M: f64 = 0.05;
+
+/// Why a garden's lawn field could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum LawnFieldError {
+    /// The garden's ground could not be rasterised.
+    #[error("the lawn's ground: {0}")]
+    Ground(#[from] tankerino_vision::GroundError),
+    /// The lawn is too large for a distance field.
+    #[error("the lawn's distance field: {0}")]
+    Field(#[from] crate::field::FieldError),
+}
+
+/// The lawn field of `garden`: its zones' lawn at [`LAWN_RESOLUTION_M`],
+/// sampled twice per cell edge, padded by a metre of not-lawn.
+pub fn lawn_field(garden: &tankerino_garden::Garden) -> Result<LawnField, LawnFieldError> {
+    let ground = tankerino_vision::GroundRaster::from_garden(garden, LAWN_RESOLUTION_M)?;
+    Ok(Arc::new(DistanceField::new(&ground.lawn_map(), 2, 1.0)?))
+}
+
 /// What one sighting says lies at its point.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum SightingKind {

@@ -578,7 +578,7 @@ impl Mcl {
 
     fn apply(&mut self, m: &Measurement, readings: bool) -> &Estimate {
         self.stats.reports += 1;
-        let off_ground = m.flags & (report_flags::LIFTED | report_flags::TILTED) != 0;
+        let off_ground = m.flags & report_flags::OFF_GROUND != 0;
         if off_ground {
             self.carried = true;
         } else if std::mem::take(&mut self.carried) {

@@ -248,16 +248,9 @@ fn lawn_field(cfg: &MissionConfig) -> anyhow::Result<Option<LawnField>> {
         tracing::warn!("the camera's lawn edges need an owner's garden: not weighed");
         return Ok(None);
     };
-    let ground = tankerino_vision::GroundRaster::from_garden(&garden, LAWN_RESOLUTION_M)
-        .with_context(|| format!("the lawn of {}", cfg.map))?;
-    let field = DistanceField::new(&ground.lawn_map(), 2, 1.0)
-        .with_context(|| format!("the lawn's distance field of {}", cfg.map))?;
-    Ok(Some(Arc::new(field)))
+    let field = crate::lawn::lawn_field(&garden).with_context(|| cfg.map.clone())?;
+    Ok(Some(field))
 }
-
-/// Cell size of the lawn the camera's sightings are weighed against,
-/// metres (its field is sampled at half of it).
-const LAWN_RESOLUTION_M: f64 = 0.05;
 
 /// How long the localizer waits at its start for a fitted receiver's
 /// serial device to appear (the simulator makes its pseudo-terminal at

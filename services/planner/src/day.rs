@@ -214,7 +214,7 @@ impl Day {
         self.on_contacts = flag(report_flags::DOCKED);
         self.charging = flag(report_flags::CHARGING);
         self.raining = flag(report_flags::RAIN);
-        self.lifted = flag(report_flags::LIFTED) || flag(report_flags::TILTED);
+        self.lifted = flag(report_flags::OFF_GROUND);
         if self.raining {
             self.counts.last_wet_ms = Some(now);
             self.wet_since_left = true;

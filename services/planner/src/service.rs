@@ -617,12 +617,8 @@ impl Planner {
             self.mission.set_covariance(p.covariance);
             self.mission
                 .blade_reported(p.flags & tankerino_ipc_types::report_flags::BLADE != 0);
-            self.mission.lifted_reported(
-                p.flags
-                    & (tankerino_ipc_types::report_flags::LIFTED
-                        | tankerino_ipc_types::report_flags::TILTED)
-                    != 0,
-            );
+            self.mission
+                .lifted_reported(p.flags & tankerino_ipc_types::report_flags::OFF_GROUND != 0);
         }
         while let Some(s) = inputs
             .statuses

@@ -16,6 +16,14 @@ pub const GROUND_RESOLUTION_M: f64 = 0.025;
 /// Before this hour the grass is wet with dew.
 const DEW_UNTIL_HOUR: f64 = 9.0;
 
+/// The light at `sim_ms` of a mission that started at `start_hour` (0 to
+/// 24): the sun of that hour, the grass wet while it rains or before the
+/// dew dried.
+pub fn light_at(start_hour: f64, sim_ms: u64, raining: bool) -> Conditions {
+    let hour = (start_hour + sim_ms as f64 / 3_600_000.0).rem_euclid(24.0);
+    Conditions::at_time_of_day(hour, raining || hour < DEW_UNTIL_HOUR)
+}
+
 /// Why the camera could not be fitted.
 #[derive(Debug, thiserror::Error)]
 pub enum CameraSimError {
@@ -71,11 +79,9 @@ impl SimCamera {
         self.seq
     }
 
-    /// The light at `sim_ms`: the sun of that hour, the grass wet while it
-    /// rains or before the dew dried.
+    /// The light at `sim_ms` ([`light_at`] of the mission's start hour).
     pub fn light(&self, sim_ms: u64, raining: bool) -> Conditions {
-        let hour = (self.start_hour + sim_ms as f64 / 3_600_000.0).rem_euclid(24.0);
-        Conditions::at_time_of_day(hour, raining || hour < DEW_UNTIL_HOUR)
+        light_at(self.start_hour, sim_ms, raining)
     }
 
     /// Renders what the camera sees from the true `pose` under `light`
