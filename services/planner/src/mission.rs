@@ -418,10 +418,12 @@ pub struct Mission {
     /// Set down after a lift: looking for where it is, blade off, before
     /// it mows on; the turns it took to look.
     searching: Option<u32>,
-    /// Found again after a lift: the way to the waypoint it was heading
-    /// for is driven with the blade off (a pose just found is the least
-    /// sure); mowing goes on from that waypoint.
-    back_to_plan: bool,
+    /// Where the mower stood when it was lifted (its last pose before).
+    lifted_at: Option<(f64, f64)>,
+    /// Found again after a lift: the way back to where it was lifted,
+    /// driven with the blade off over the garden's ways; mowing goes on
+    /// from there, so nothing of the lane is left uncut.
+    back_to: Option<(f64, f64)>,
     /// The safety rule, when one is set.
     safety: Option<SafetyPolicy>,
     guard: Option<Guard>,
@@ -509,7 +511,8 @@ impl Mission {
             back_off: false,
             lifted: false,
             searching: None,
-            back_to_plan: false,
+            lifted_at: None,
+            back_to: None,
             safety: None,
             guard: None,
             covariance: [0.0; 9],
@@ -754,7 +757,8 @@ impl Mission {
     pub fn lifted_reported(&mut self, lifted: bool) {
         if lifted && !self.lifted {
             self.searching = Some(0);
-            self.back_to_plan = false;
+            self.lifted_at = self.pose.map(|p| (p.x, p.y)).or(self.lifted_at);
+            self.back_to = None;
             self.leg.clear();
             self.line_from = None;
         }
@@ -785,7 +789,8 @@ impl Mission {
         if sigma < FOUND_SIGMA_M && looks >= MIN_LOOKS {
             tracing::info!(looks, sigma_m = sigma, "found again after the lift");
             self.searching = None;
-            self.back_to_plan = true;
+            self.back_to = self.lifted_at.take();
+            self.errand_leg.clear();
             self.leg.clear();
             self.line_from = None;
             return false;
@@ -802,6 +807,42 @@ impl Mission {
         }
         self.searching = Some(looks + 1);
         self.request(CommandKind::TurnLeft, LOOK_TURN_MDEG, now, ids, out);
+        true
+    }
+
+    /// One move of the way back to where the mower was lifted, blade off:
+    /// `true` while it goes on, `false` once it is there (or no way
+    /// there is known: the plan's own leg takes it on).
+    fn return_after_lift(
+        &mut self,
+        pose: Pose,
+        now: u64,
+        ids: &mut dyn IdSource,
+        out: &mut Vec<Output>,
+    ) -> bool {
+        let Some(goal) = self.back_to else {
+            return false;
+        };
+        if self.blade_on != Some(false) {
+            self.request(CommandKind::Blade, 0, now, ids, out);
+            return true;
+        }
+        if self.errand_leg.is_empty() {
+            match self.errand_way(pose, goal) {
+                Some(leg) => self.errand_leg = leg,
+                None => {
+                    self.back_to = None;
+                    return false;
+                }
+            }
+        }
+        if self.follow_errand_leg(pose, now, ids, out) {
+            self.back_to = None;
+            self.errand_leg.clear();
+            self.leg.clear();
+            self.line_from = None;
+            return false;
+        }
         true
     }
 
@@ -1095,7 +1136,9 @@ impl Mission {
                 if std::mem::take(&mut self.obstructed) {
                     self.after_obstruction(pose, &mut out);
                 }
-                if self.search(now, ids, &mut out) {
+                if self.search(now, ids, &mut out)
+                    || self.return_after_lift(pose, now, ids, &mut out)
+                {
                     return out;
                 }
                 if std::mem::take(&mut self.back_off) {
@@ -1169,7 +1212,6 @@ impl Mission {
                 if self.leg.is_empty() {
                     self.next += 1;
                     self.obstructions = 0;
-                    self.back_to_plan = false;
                     out.push(Output::Progress);
                 }
                 continue;
@@ -1177,7 +1219,7 @@ impl Mission {
             let from = self.line_from.unwrap_or((pose.x, pose.y));
             let first = line_step(pose, from, target, self.precision);
             // The blade as the leg wants it, before the leg's first move.
-            let want = !self.back_to_plan && self.blade.get(self.next).copied().unwrap_or(true);
+            let want = self.blade.get(self.next).copied().unwrap_or(true);
             if first.is_some() && self.blade_on != Some(want) {
                 self.request(CommandKind::Blade, u32::from(want), now, ids, out);
                 return;
@@ -1593,10 +1635,10 @@ mod tests {
         (m, ids, pose)
     }
 
-    /// Lifted while it mows and set down again: nothing is asked while it
-    /// is off the ground; standing again, the blade goes off and it turns
-    /// round on the spot to look until the pose is sure, a whole turn at
-    /// least; then it drives to the waypoint it was heading for with the
+    /// Lifted while it mows and set down elsewhere: nothing is asked while
+    /// it is off the ground; standing again, the blade goes off and it
+    /// turns round on the spot to look until the pose is sure, a whole
+    /// turn at least; then it drives back to where it was lifted with the
     /// blade off, and mows on from there.
     #[test]
     fn set_down_after_a_lift_it_looks_round_with_the_blade_off_then_mows_on() {
@@ -1640,8 +1682,11 @@ mod tests {
         let cutting = drive(&mut m, &mut t, &mut ids, &mut pose, &mut |m, r| {
             kind(r) == CommandKind::Forward && m.blade_on() == Some(true)
         });
+        pose = ideal_after(pose, cutting);
         m.status(&done(cutting.id));
+        m.set_pose(pose.x, pose.y, pose.theta);
         m.lifted_reported(true);
+        let lifted_at = (pose.x, pose.y);
         m.set_pose(pose.x, pose.y, pose.theta);
         for _ in 0..20 {
             t += 100;
@@ -1650,14 +1695,16 @@ mod tests {
                 .any(|o| matches!(o, Output::Request { .. }));
             assert!(!asked, "nothing is asked off the ground");
         }
-        // Set down, the pose lost: the blade off, then looks round.
+        // Set down elsewhere on the west lawn, the pose lost: the blade
+        // off, then looks round.
+        pose = Pose::new(1.2, 0.8, 2.0);
+        m.set_pose(pose.x, pose.y, pose.theta);
         m.lifted_reported(false);
         m.set_covariance([1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.01]);
         for _ in 0..SETTLE_POSES {
             m.set_pose(pose.x, pose.y, pose.theta);
         }
         assert!(m.searching());
-        let waypoint = m.plan().1;
         let mut turns = 0;
         let first = drive(&mut m, &mut t, &mut ids, &mut pose, &mut |_, r| {
             kind(r) != CommandKind::Blade
@@ -1671,8 +1718,9 @@ mod tests {
         turns += 1;
         // Sure again after two looks: it looks on, a whole turn round.
         m.set_covariance([0.004, 0.0, 0.0, 0.0, 0.004, 0.0, 0.0, 0.0, 0.001]);
-        let next = drive(&mut m, &mut t, &mut ids, &mut pose, &mut |_, r| {
-            if kind(r) == CommandKind::TurnLeft {
+        let next = drive(&mut m, &mut t, &mut ids, &mut pose, &mut |m, r| {
+            if m.searching() {
+                assert_eq!((kind(r), r.value), (CommandKind::TurnLeft, LOOK_TURN_MDEG));
                 turns += 1;
                 false
             } else {
@@ -1686,11 +1734,12 @@ mod tests {
         m.status(&done(next.id));
         m.set_pose(pose.x, pose.y, pose.theta);
         m.set_pose(pose.x, pose.y, pose.theta);
-        // Back to the waypoint with the blade off; on again after it.
+        // Back to where it was lifted with the blade off; on again there.
         let blade_on = drive(&mut m, &mut t, &mut ids, &mut pose, &mut |_, r| {
             kind(r) == CommandKind::Blade && r.value == 1
         });
-        assert!(m.plan().1 > waypoint, "{blade_on:?} before the waypoint");
+        let off = (pose.x - lifted_at.0).hypot(pose.y - lifted_at.1);
+        assert!(off < 0.05, "{blade_on:?} {off} m from where it was lifted");
     }
 
     /// Drives a garden with an ideal robot: the blade is switched before

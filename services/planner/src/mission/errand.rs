@@ -166,7 +166,7 @@ impl Mission {
     /// The points that take the mower from `pose` to `goal` with the blade
     /// off: on a garden the way its transits would take, else the leg the
     /// plan's own detours take.
-    fn errand_way(&self, pose: Pose, goal: (f64, f64)) -> Option<Vec<(f64, f64)>> {
+    pub(super) fn errand_way(&self, pose: Pose, goal: (f64, f64)) -> Option<Vec<(f64, f64)>> {
         match &self.ways {
             Some(w) => w
                 .way((pose.x, pose.y), goal)
@@ -425,7 +425,7 @@ impl Mission {
     }
 
     /// One move along the errand's leg; `true` when its end is reached.
-    fn follow_errand_leg(
+    pub(super) fn follow_errand_leg(
         &mut self,
         pose: Pose,
         now: u64,
