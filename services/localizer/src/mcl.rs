@@ -110,6 +110,14 @@ pub struct MclParams {
     pub compass_outlier: f64,
     /// The calibration learns while the heading deviation is under this, radians.
     pub compass_learn_below: f64,
+    /// The magnetometer is weighed once per this much travel, metres:
+    /// its error is a bias that changes slowly with the heading, not noise
+    /// that averages out, so weighing it at every update (a hundred times
+    /// a metre) would pin the heading to its bias against the edges and
+    /// walls that show the true one.
+    pub compass_every_m: f64,
+    /// See [`MclParams::compass_every_m`]: once per this much turn, radians.
+    pub compass_every_rad: f64,
     /// Resample when the effective number of particles falls under this
     /// fraction of them (rarer resampling keeps the odometry errors the
     /// particles carry from drifting by chance).
@@ -191,6 +199,8 @@ impl Default for MclParams {
             compass_sigma_calibrated: 0.04,
             compass_outlier: 0.05,
             compass_learn_below: 0.02,
+            compass_every_m: 0.01,
+            compass_every_rad: 0.02,
             resample_below: 0.2,
             update_min_m: 0.01,
             update_min_rad: 0.02,
@@ -320,6 +330,8 @@ pub struct Mcl {
     move_command: u64,
     since_update_m: f64,
     since_update_rad: f64,
+    since_compass_m: f64,
+    since_compass_rad: f64,
     last_lidar_angle: Option<i32>,
     compass: CompassCalibration,
     w_slow: f64,
@@ -359,6 +371,8 @@ impl Mcl {
             move_command: 0,
             since_update_m: 0.0,
             since_update_rad: 0.0,
+            since_compass_m: f64::INFINITY,
+            since_compass_rad: 0.0,
             last_lidar_angle: None,
             compass: CompassCalibration::default(),
             w_slow: 0.0,
@@ -652,6 +666,8 @@ impl Mcl {
         let ramp = (self.run_m / p.straight_slip_ramp_m.max(1e-9)).min(1.0);
         self.since_update_m += ds.abs();
         self.since_update_rad += dtheta.abs();
+        self.since_compass_m += ds.abs();
+        self.since_compass_rad += dtheta.abs();
         let rng = &mut self.rng;
         for q in &mut self.particles {
             if new_move {
@@ -695,10 +711,16 @@ impl Mcl {
         } else {
             self.params.compass_sigma
         };
-        let compass = (
-            (f64::from(m.heading_mdeg) / 1000.0).to_radians() - offset,
-            sigma,
-        );
+        let due = self.since_compass_m >= self.params.compass_every_m
+            || self.since_compass_rad >= self.params.compass_every_rad;
+        let compass = due.then(|| {
+            self.since_compass_m = 0.0;
+            self.since_compass_rad = 0.0;
+            (
+                (f64::from(m.heading_mdeg) / 1000.0).to_radians() - offset,
+                sigma,
+            )
+        });
         // Beam directions in the robot frame, once per report.
         let dirs = beams.map(|b| Directions::of(&b));
         let mut lls = std::mem::take(&mut self.lls);
@@ -733,13 +755,14 @@ impl Mcl {
 
     /// Log-likelihood of the readings for particle `q`, and how many terms
     /// it has. `compass` is the magnetometer reading already corrected by
-    /// its calibration, with the deviation to weigh it by.
+    /// its calibration, with the deviation to weigh it by; `None` when it
+    /// is not weighed this time ([`MclParams::compass_every_m`]).
     fn log_likelihood(
         &self,
         q: &Particle,
         beams: &[Beam; 6],
         dirs: &[Directions; 6],
-        compass: (f64, f64),
+        compass: Option<(f64, f64)>,
     ) -> (f64, u32) {
         let p = &self.params;
         let field = &*self.field;
@@ -774,11 +797,12 @@ impl Mcl {
             }
         }
         let mut ll = p.range_weight * (range_l.ln() + f64::from(missing) * p.missing_echo.ln());
-        let (z, sigma) = compass;
-        let nu = wrap(z - q.theta) / sigma;
-        let l = (1.0 - p.compass_outlier) * (-0.5 * nu * nu).exp() + p.compass_outlier;
-        ll += p.compass_weight * l.ln();
-        terms += 1;
+        if let Some((z, sigma)) = compass {
+            let nu = wrap(z - q.theta) / sigma;
+            let l = (1.0 - p.compass_outlier) * (-0.5 * nu * nu).exp() + p.compass_outlier;
+            ll += p.compass_weight * l.ln();
+            terms += 1;
+        }
         if field.distance(q.x, q.y) < 0.0 {
             ll += INSIDE_SOLID.ln();
         }
