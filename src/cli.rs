@@ -134,9 +134,10 @@ pub struct SimArgs {
     /// Start in manual mode instead of mowing at once.
     #[arg(long)]
     pub manual: bool,
-    /// Check every straight move with the safety rule: shorten or refuse
-    /// moves that the pose's uncertainty leaves too little room for, and
-    /// scan first while the pose is too uncertain to mow.
+    /// Check every straight move with the safety rule on a raster map too
+    /// (on an owner's garden it always runs): shorten or refuse moves that
+    /// the pose's uncertainty leaves too little room for, and stop, blade
+    /// off, to re-localize where the pose is too uncertain that close.
     #[arg(long)]
     pub safety_guard: bool,
     /// The robot carries its camera: the simulator renders what it sees of

@@ -65,6 +65,8 @@ fn a_kidnapped_mower_is_found_again_and_never_mows_blind() {
         map: garden.world_map(),
         garden: Some(std::sync::Arc::new(garden)),
         camera: true,
+        // On a garden the planner service always runs the safety rule.
+        guard: true,
         seed: 2,
         kidnap: Some(harness::Kidnap {
             at_s: 120.0,

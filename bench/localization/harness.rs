@@ -69,8 +69,9 @@ pub struct Setup {
     /// Cutting width, metres.
     pub cut_width: f64,
     /// Check each straight move with the safety rule, as the planner
-    /// service does (`tankerino_planner::guard`): shorten or refuse unsafe
-    /// moves, scan before moving while the pose is too uncertain.
+    /// service does (`tankerino_planner::guard`; always on a garden):
+    /// shorten or refuse unsafe moves, stop and re-localize where the pose
+    /// is too uncertain that close to the edge.
     pub guard: bool,
     /// An RTK receiver is fitted: simulated ([`tankerino_gnss::SimReceiver`],
     /// the garden's obstacles hiding the sky near them), its NMEA read back
@@ -410,6 +411,18 @@ pub fn run(setup: &Setup) -> Outcome {
         outputs.extend(mission.poll(now, &mut ids));
         while !outputs.is_empty() {
             let o = outputs.remove(0);
+            if let (Output::Skipped { waypoint, reason }, Some(_)) =
+                (&o, std::env::var_os("HARNESS_DEBUG"))
+            {
+                let st = board.state;
+                eprintln!(
+                    "{:.1} s: waypoint {waypoint} skipped ({reason}) at ({:.2}, {:.2}), guard {:?}",
+                    now as f64 / 1000.0,
+                    st.x,
+                    st.y,
+                    mission.guarded()
+                );
+            }
             if let Output::Plan(job) = &o {
                 // The service plans on a worker thread; here, at once.
                 let result = job.run();
@@ -775,6 +788,8 @@ fn mcl_params(spec: &str) -> tankerino_localizer::mcl::MclParams {
             "injection_m" => p.injection_m = v,
             "resample_below" => p.resample_below = v,
             "unseen_error_m" => p.unseen_error_m = v,
+            "compass_every_m" => p.compass_every_m = v,
+            "compass_every_rad" => p.compass_every_rad = v,
             other => panic!("unknown parameter {other}"),
         }
     }

@@ -5,12 +5,14 @@
 //! ```text
 //! cargo run --release --example localization-bench -- \
 //!     [--localizer mcl|odometry] [--seeds 1,2,3] [--minutes 120] [--noise realistic|ideal] \
-//!     [--json] [--guard] [--gnss] [--camera] [--kidnap AT_S,LIFT_S,X,Y,THETA] MAP...
+//!     [--json] [--guard|--no-guard] [--gnss] [--camera] [--kidnap AT_S,LIFT_S,X,Y,THETA] MAP...
 //! ```
 //!
 //! Prints one line per run (or one JSON object per line with `--json`).
-//! `--guard` has the mission check its moves with the safety rule, as
-//! `tankerino sim --safety-guard` does; `--gnss` fits the simulated RTK
+//! `--guard` has the mission check its moves with the safety rule on a
+//! raster map too, as `tankerino sim --safety-guard` does (on an owner's
+//! garden it always runs, as in the planner service; `--no-guard` turns
+//! it off there, to measure what it does); `--gnss` fits the simulated RTK
 //! receiver, its fixes weighed in by the localizer; `--camera` (on an
 //! owner's garden, a `.geojson` MAP) fits the simulated camera, the lawn
 //! edges its detector finds weighed against the zones' outlines;
@@ -69,7 +71,7 @@ fn main() -> ExitCode {
     let mut minutes = 120.0;
     let mut noise = NoiseModel::REALISTIC;
     let mut json = false;
-    let mut guard = false;
+    let mut guard: Option<bool> = None;
     let mut gnss = false;
     let mut camera = false;
     let mut kidnap = None;
@@ -115,7 +117,8 @@ fn main() -> ExitCode {
                 }
             }
             "--json" => json = true,
-            "--guard" => guard = true,
+            "--guard" => guard = Some(true),
+            "--no-guard" => guard = Some(false),
             "--gnss" => gnss = true,
             "--camera" => camera = true,
             "--kidnap" => {
@@ -135,7 +138,7 @@ fn main() -> ExitCode {
         }
     }
     if maps.is_empty() {
-        eprintln!("usage: localization-bench [--localizer NAME] [--seeds 1,2,3] [--minutes M] [--noise ideal|realistic] [--json] [--guard] [--gnss] [--camera] [--kidnap AT_S,LIFT_S,X,Y,THETA] MAP...");
+        eprintln!("usage: localization-bench [--localizer NAME] [--seeds 1,2,3] [--minutes M] [--noise ideal|realistic] [--json] [--guard|--no-guard] [--gnss] [--camera] [--kidnap AT_S,LIFT_S,X,Y,THETA] MAP...");
         return ExitCode::from(2);
     }
     for path in &maps {
@@ -166,7 +169,7 @@ fn main() -> ExitCode {
                 planner: tankerino_coverage::DEFAULT_PLANNER.into(),
                 max_sim_s: minutes * 60.0,
                 cut_width: tankerino_config::CUT_WIDTH_M,
-                guard,
+                guard: guard.unwrap_or(garden.is_some()),
                 gnss,
                 camera,
                 kidnap,

@@ -88,10 +88,12 @@ pub struct MissionConfig {
     /// "simulation" or "arduino".
     pub mode: String,
     /// Whether the planner checks every straight move with the safety rule
-    /// (`tankerino_map::safety`: shortened or refused where the pose's
-    /// uncertainty leaves too little room, a scan first while it is too
-    /// uncertain). Off unless asked for: it costs coverage in tight
-    /// gardens, and the localizer holds on walled lawns without it.
+    /// on a raster map too (`tankerino_map::safety`: shortened or refused
+    /// where the pose's uncertainty leaves too little room, a stop to
+    /// re-localize where it is too uncertain that close). On an owner's
+    /// garden the rule always runs (its no-go areas and off-limits ground
+    /// have no wall); on a raster map it is off unless asked for: the
+    /// localizer holds on walled lawns without it.
     #[serde(default)]
     pub safety_guard: bool,
     /// Of a garden, the zones to mow, in this order; empty mows them all.

@@ -1,44 +1,56 @@
 //! The safety rule on the mission's motions (sans-IO).
 //!
 //! Before the mission sends a forward or backward move, the guard checks it
-//! with [`tankerino_map::safety`] against the map and the pose estimate's
-//! covariance: a move that would bring the body, spread by what the robot
-//! does not know about its pose, within contact of an obstacle is
-//! shortened to the safe part, and refused when that part is too short to
-//! be worth driving; while the estimate is too uncertain the robot scans
-//! (the lidar sweep the localizer uses to find itself) before it moves,
-//! a few times at most, so a robot that cannot get sure still goes on.
+//! with [`tankerino_map::safety`] against the map (on a garden: its
+//! drivable ground, so no-go areas and off-limits ground count as
+//! obstacles) and the pose estimate's covariance:
+//!
+//! - while the estimate is good enough to mow (the policy's hysteresis
+//!   between its re-localize and resume bounds), every move is driven as
+//!   planned: the plan's own margins are the budget of a good pose;
+//! - while it is too uncertain, a move is driven whole only if its whole
+//!   length keeps the body, spread by what the robot does not know about
+//!   its pose, clear of contact: in the open, uncertainty does no harm;
+//! - a move that would not is not driven: the robot stops, turns the blade
+//!   off and re-localizes ([`Verdict::Relocalize`]: a lidar scan and a
+//!   turn round to look, see the mission), up to [`MAX_RELOCALIZATIONS`]
+//!   times in a spell of uncertainty; still unsure after them, it creeps
+//!   on in moves of at most [`CREEP_M`], each checked again, so that a
+//!   robot that cannot get sure still goes on, slowly, and is stopped
+//!   again as soon as the pose says it could reach the edge.
+//!
 //! Turns on the spot pass: the body is a disk.
 
 use tankerino_ipc_types::CommandKind;
 use tankerino_map::safety::{Localization, SafetyMap, SafetyPolicy, Uncertainty};
 use tankerino_map::GridMap;
 
-/// Scans in a row the guard asks for while the estimate stays too
-/// uncertain; after these the robot moves on (shortened moves still keep
-/// it clear).
-pub const MAX_SCANS: u32 = 3;
-/// Safe parts shorter than this are refused rather than driven, metres.
-pub const MIN_MOVE_M: f64 = 0.03;
+/// Times the robot stops to re-localize in one spell of uncertainty
+/// before it creeps on.
+pub const MAX_RELOCALIZATIONS: u32 = 2;
+/// The longest move driven while the pose is too uncertain that close to
+/// the edge, after the re-localizations, metres: the filter weighs the
+/// readings of every short move before the next is checked.
+pub const CREEP_M: f64 = 0.10;
 
 /// What the guard makes of a move.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Verdict {
     /// Drive it, this far (millimetres; at most what was asked).
     Drive(u32),
-    /// Do not drive it: the way is not safe (as if an obstacle stopped it).
-    Refuse,
-    /// Scan first, then ask again.
-    ScanFirst,
+    /// Too unsure this close to the edge: stop, blade off, re-localize,
+    /// then ask again.
+    Relocalize,
 }
 
-/// The safety rule with its state (whether the robot is re-localizing).
+/// The safety rule with its state (whether the estimate is good enough to
+/// mow, and how often this spell of uncertainty was re-localized).
 #[derive(Clone, Debug)]
 pub struct Guard {
     map: SafetyMap,
     policy: SafetyPolicy,
     state: Localization,
-    scans: u32,
+    relocalized: u32,
 }
 
 impl Guard {
@@ -48,7 +60,7 @@ impl Guard {
             map: SafetyMap::new(map),
             policy,
             state: Localization::Good,
-            scans: 0,
+            relocalized: 0,
         }
     }
 
@@ -62,6 +74,17 @@ impl Guard {
         self.state
     }
 
+    /// Judges the estimate of the row-major `covariance` of (x, y, theta)
+    /// (with the policy's hysteresis): whether it is good enough to mow.
+    pub fn assess(&mut self, covariance: &[f64; 9]) -> Localization {
+        let u = Uncertainty::from_covariance(covariance);
+        self.state = self.policy.localization(self.state, &u);
+        if self.state == Localization::Good {
+            self.relocalized = 0;
+        }
+        self.state
+    }
+
     /// Checks a move of `kind` and `value_mm` from `pose` (x, y, theta)
     /// whose estimate has the row-major `covariance` of (x, y, theta).
     pub fn check(
@@ -71,27 +94,50 @@ impl Guard {
         pose: (f64, f64, f64),
         covariance: &[f64; 9],
     ) -> Verdict {
-        let u = Uncertainty::from_covariance(covariance);
-        self.state = self.policy.localization(self.state, &u);
-        if self.state == Localization::Good {
-            self.scans = 0;
+        if self.assess(covariance) == Localization::Good {
+            return Verdict::Drive(value_mm);
         }
         let sign = match kind {
             CommandKind::Forward => 1.0,
             CommandKind::Backward => -1.0,
             _ => return Verdict::Drive(value_mm),
         };
-        if self.state == Localization::Relocalize && self.scans < MAX_SCANS {
-            self.scans += 1;
-            return Verdict::ScanFirst;
+        if self.safe_m(sign, value_mm, pose, covariance) >= f64::from(value_mm) / 1000.0 - 1e-6 {
+            return Verdict::Drive(value_mm);
         }
+        if self.relocalized < MAX_RELOCALIZATIONS {
+            self.relocalized += 1;
+            return Verdict::Relocalize;
+        }
+        Verdict::Drive(value_mm.min((CREEP_M * 1000.0) as u32))
+    }
+
+    /// Whether a forward move of `value_mm` from `pose` would be driven
+    /// whole by [`Guard::check`] (a step queued behind the running one:
+    /// only such a step is queued; the rest waits for the check). Changes
+    /// nothing.
+    pub fn passes_forward(
+        &self,
+        value_mm: u32,
+        pose: (f64, f64, f64),
+        covariance: &[f64; 9],
+    ) -> bool {
+        let u = Uncertainty::from_covariance(covariance);
+        self.policy.localization(self.state, &u) == Localization::Good
+            || self.safe_m(1.0, value_mm, pose, covariance) >= f64::from(value_mm) / 1000.0 - 1e-6
+    }
+
+    /// How far of a move of `value_mm` in direction `sign` is safe, metres.
+    fn safe_m(
+        &self,
+        sign: f64,
+        value_mm: u32,
+        pose: (f64, f64, f64),
+        covariance: &[f64; 9],
+    ) -> f64 {
+        let u = Uncertainty::from_covariance(covariance);
         let asked = sign * f64::from(value_mm) / 1000.0;
-        let safe = self.policy.safe_distance(&self.map, pose, &u, asked).abs();
-        if safe < MIN_MOVE_M {
-            Verdict::Refuse
-        } else {
-            Verdict::Drive(((safe * 1000.0).round() as u32).min(value_mm))
-        }
+        self.policy.safe_distance(&self.map, pose, &u, asked).abs()
     }
 }
 
@@ -118,72 +164,65 @@ mod tests {
     }
 
     #[test]
-    fn a_move_in_the_open_passes_whole() {
+    fn a_sure_robot_drives_the_plan_as_planned() {
         let mut g = Guard::new(&walled(), SafetyPolicy::default());
-        let v = g.check(
-            CommandKind::Forward,
-            400,
-            (3.0, 3.0, 0.0),
-            &round(0.02, 0.01),
-        );
-        assert_eq!(v, Verdict::Drive(400));
-        // A turn passes whatever is near.
-        let v = g.check(
-            CommandKind::TurnLeft,
-            90_000,
-            (0.3, 0.3, 0.0),
-            &round(0.02, 0.01),
-        );
-        assert_eq!(v, Verdict::Drive(90_000));
-    }
-
-    #[test]
-    fn a_move_towards_the_wall_is_shortened_then_refused() {
-        let mut g = Guard::new(&walled(), SafetyPolicy::default());
-        let cov = round(0.02, 0.01);
-        // Heading east from 0.4 m short of the east wall's cell centres: a
-        // 0.4 m step would touch; less of it is driven.
-        let x = 5.975 - 0.4;
-        let Verdict::Drive(mm) = g.check(CommandKind::Forward, 400, (x, 3.0, 0.0), &cov) else {
-            panic!("a shorter move is still safe");
-        };
-        assert!(mm > 0 && mm < 400, "{mm}");
-        // Standing as close as is safe: nothing left to drive.
-        let x = x + f64::from(mm) / 1000.0;
-        assert_eq!(
-            g.check(CommandKind::Forward, 400, (x, 3.0, 0.0), &cov),
-            Verdict::Refuse
-        );
-        // Backing away from it is fine.
-        assert_eq!(
-            g.check(CommandKind::Backward, 150, (x, 3.0, 0.0), &cov),
-            Verdict::Drive(150)
-        );
-    }
-
-    #[test]
-    fn a_lost_robot_scans_a_few_times_then_goes_on_carefully() {
-        let mut g = Guard::new(&walled(), SafetyPolicy::default());
-        let lost = round(0.5, 0.3);
-        for _ in 0..MAX_SCANS {
+        let sure = round(0.02, 0.01);
+        // In the open, and up to the wall: the plan's margins are the
+        // budget of a good pose.
+        for x in [3.0, 5.975 - 0.4, 5.975 - 0.2] {
             assert_eq!(
-                g.check(CommandKind::Forward, 400, (3.0, 3.0, 0.0), &lost),
-                Verdict::ScanFirst
+                g.check(CommandKind::Forward, 400, (x, 3.0, 0.0), &sure),
+                Verdict::Drive(400)
             );
-            assert_eq!(g.localization(), Localization::Relocalize);
         }
-        // Still unsure after the scans: a move, shortened by the spread.
-        let v = g.check(CommandKind::Forward, 400, (3.0, 3.0, 0.0), &lost);
-        assert!(matches!(v, Verdict::Drive(_) | Verdict::Refuse), "{v:?}");
-        // Sure again: back to whole moves, and the scan budget is renewed.
-        let sure = round(0.01, 0.01);
+        // A turn passes whatever is near.
         assert_eq!(
-            g.check(CommandKind::Forward, 400, (3.0, 3.0, 0.0), &sure),
-            Verdict::Drive(400)
+            g.check(CommandKind::TurnLeft, 90_000, (0.3, 0.3, 0.0), &sure),
+            Verdict::Drive(90_000)
         );
+        assert_eq!(g.localization(), Localization::Good);
+    }
+
+    #[test]
+    fn a_lost_robot_goes_on_in_the_open_and_relocalizes_near_the_edge_then_creeps() {
+        let mut g = Guard::new(&walled(), SafetyPolicy::default());
+        let lost = round(0.3, 0.1);
+        // In the middle of the lawn nothing is near: the move is driven.
         assert_eq!(
             g.check(CommandKind::Forward, 400, (3.0, 3.0, 0.0), &lost),
-            Verdict::ScanFirst
+            Verdict::Drive(400)
+        );
+        assert_eq!(g.localization(), Localization::Relocalize);
+        // Heading for the east wall, 0.9 m off: unsure this close, it
+        // re-localizes first, twice at most.
+        let near = (5.975 - 0.9, 3.0, 0.0);
+        for _ in 0..MAX_RELOCALIZATIONS {
+            assert_eq!(
+                g.check(CommandKind::Forward, 400, near, &lost),
+                Verdict::Relocalize
+            );
+        }
+        // Still unsure after them: on in short moves.
+        assert_eq!(
+            g.check(CommandKind::Forward, 400, near, &lost),
+            Verdict::Drive((CREEP_M * 1000.0) as u32)
+        );
+        // Backing away from the wall is safe whole.
+        assert_eq!(
+            g.check(CommandKind::Backward, 400, near, &lost),
+            Verdict::Drive(400)
+        );
+        // Sure again: the whole move, and the next spell of uncertainty
+        // re-localizes again.
+        let sure = round(0.01, 0.01);
+        assert_eq!(
+            g.check(CommandKind::Forward, 400, near, &sure),
+            Verdict::Drive(400)
+        );
+        assert_eq!(g.localization(), Localization::Good);
+        assert_eq!(
+            g.check(CommandKind::Forward, 400, near, &lost),
+            Verdict::Relocalize
         );
     }
 
@@ -193,7 +232,8 @@ mod tests {
         let broken = [f64::NAN, 0.0, 0.0, 0.0, 0.01, 0.0, 0.0, 0.0, 0.01];
         assert_eq!(
             g.check(CommandKind::Forward, 400, (3.0, 3.0, 0.0), &broken),
-            Verdict::ScanFirst
+            Verdict::Relocalize
         );
+        assert_eq!(g.localization(), Localization::Relocalize);
     }
 }

@@ -38,11 +38,15 @@
 //! waypoints closer ([`Precision::garden`]): its border laps run half a cut
 //! from open edges no sensor sees.
 //!
-//! With a [`SafetyPolicy`] set ([`Mission::set_safety`]), every straight
-//! move it drives passes the [`Guard`] first: shortened where the pose's
-//! uncertainty leaves too little room, refused (as if an obstacle had
-//! stopped it) where none is left, and preceded by a scan while the
-//! estimate is too uncertain to mow.
+//! With a [`SafetyPolicy`] set ([`Mission::set_safety`]; the planner
+//! service always sets one on a garden), every straight move it drives
+//! passes the [`Guard`] first: shortened where the pose's uncertainty
+//! leaves too little room before a no-go area, off-limits ground or an
+//! obstacle, refused (as if an obstacle had stopped it) where none is
+//! left; and where the estimate is too uncertain to mow that close, the
+//! mower stops, turns the blade off and re-localizes (a lidar scan, then
+//! a turn round in [`RELOCALIZE_LOOKS`] steps to look at the edges, until
+//! the pose is good again) before it goes on.
 
 use std::sync::Arc;
 
@@ -274,6 +278,11 @@ const MIN_LOOKS: u32 = 8;
 /// Looks (three turns round) before a search gives up and holds.
 const MAX_LOOKS: u32 = 24;
 
+/// Looks (45-degree turns after the lidar scan, a whole turn round) the
+/// mower takes at most when the safety rule finds its pose too uncertain
+/// near the edge; it goes on sooner once the pose is good again.
+pub const RELOCALIZE_LOOKS: u32 = 8;
+
 /// How much further inside a garden's lawn than half a cut the plan
 /// keeps when the robot localizes on the lawn's edges by its camera,
 /// metres: its pose near an edge is off by a few centimetres, and a disk
@@ -424,6 +433,9 @@ pub struct Mission {
     /// driven with the blade off over the garden's ways; mowing goes on
     /// from there, so nothing of the lane is left uncut.
     back_to: Option<(f64, f64)>,
+    /// Too unsure near the edge: re-localizing with the blade off before
+    /// the plan goes on; the looks taken (the first is a lidar scan).
+    relocalizing: Option<u32>,
     /// The safety rule, when one is set.
     safety: Option<SafetyPolicy>,
     guard: Option<Guard>,
@@ -464,11 +476,11 @@ pub struct Mission {
 /// What the safety rule did to the mission's moves.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct GuardCounts {
-    /// Moves driven shorter than planned.
+    /// Moves driven shorter than planned (creeping on, unsure near the
+    /// edge).
     pub shortened: u32,
-    /// Moves not driven at all.
-    pub refused: u32,
-    /// Scans made before a move because the pose was too uncertain.
+    /// Times the mower stopped, turned the blade off and re-localized
+    /// because its pose was too uncertain near the edge.
     pub scans: u32,
 }
 
@@ -513,6 +525,7 @@ impl Mission {
             searching: None,
             lifted_at: None,
             back_to: None,
+            relocalizing: None,
             safety: None,
             guard: None,
             covariance: [0.0; 9],
@@ -757,6 +770,7 @@ impl Mission {
     pub fn lifted_reported(&mut self, lifted: bool) {
         if lifted && !self.lifted {
             self.searching = Some(0);
+            self.relocalizing = None;
             self.lifted_at = self.pose.map(|p| (p.x, p.y)).or(self.lifted_at);
             self.back_to = None;
             self.leg.clear();
@@ -846,6 +860,42 @@ impl Mission {
         true
     }
 
+    /// Whether the mower stopped to re-localize because its pose was too
+    /// uncertain near the edge (blade off, scanning and looking round).
+    pub fn relocalizing(&self) -> bool {
+        self.relocalizing.is_some()
+    }
+
+    /// One step of re-localizing after the safety rule found the pose too
+    /// uncertain near the edge: the blade off, a lidar scan, then turns
+    /// round to look, until the pose is good again or a whole turn is
+    /// done. `true` while it goes on (a command was asked for), `false`
+    /// once the plan may go on (its leg turns the blade on again).
+    fn relocalize(&mut self, now: u64, ids: &mut dyn IdSource, out: &mut Vec<Output>) -> bool {
+        let Some(looks) = self.relocalizing else {
+            return false;
+        };
+        let good = self.guard.as_mut().is_none_or(|g| {
+            g.assess(&self.covariance) == tankerino_map::safety::Localization::Good
+        });
+        if (good && looks > 0) || looks > RELOCALIZE_LOOKS {
+            tracing::info!(looks, good, "re-localized: mowing on");
+            self.relocalizing = None;
+            return false;
+        }
+        if self.blade_on != Some(false) {
+            self.request(CommandKind::Blade, 0, now, ids, out);
+            return true;
+        }
+        self.relocalizing = Some(looks + 1);
+        if looks == 0 {
+            self.request(CommandKind::Scan, 0, now, ids, out);
+        } else {
+            self.request(CommandKind::TurnLeft, LOOK_TURN_MDEG, now, ids, out);
+        }
+        true
+    }
+
     /// An operator command.
     pub fn operator(
         &mut self,
@@ -868,6 +918,7 @@ impl Mission {
                 self.phase = Phase::Manual;
                 self.leg.clear();
                 self.obstructed = false;
+                self.relocalizing = None;
                 self.request(CommandKind::Stop, 0, now, ids, &mut out);
             }
             OperatorAction::AutopilotOn | OperatorAction::AutopilotOff => {}
@@ -909,11 +960,7 @@ impl Mission {
         ids: &mut dyn IdSource,
         out: &mut Vec<Output>,
     ) {
-        let Some((kind, value)) = self.guard_move(kind, value) else {
-            // Refused: what an obstacle stopping the move would have meant.
-            self.obstructed = true;
-            return;
-        };
+        let (kind, value) = self.guard_move(kind, value);
         let request = self.publish(kind, value, ids, out);
         if kind == CommandKind::Stop {
             // A stop stops the blade too; the next leg sets it again.
@@ -953,26 +1000,34 @@ impl Mission {
 
     /// The move to drive instead of `kind` with `value` under the safety
     /// rule (the same one when there is none or it is not a straight
-    /// move while driving the plan), or `None` when it is refused.
-    fn guard_move(&mut self, kind: CommandKind, value: u32) -> Option<(CommandKind, u32)> {
+    /// move while driving the plan): the move, a shorter one, or the first
+    /// command of re-localizing.
+    fn guard_move(&mut self, kind: CommandKind, value: u32) -> (CommandKind, u32) {
         let (Some(g), Some(p), Phase::Driving) = (self.guard.as_mut(), self.pose, self.phase)
         else {
-            return Some((kind, value));
+            return (kind, value);
         };
         match g.check(kind, value, (p.x, p.y, p.theta), &self.covariance) {
             Verdict::Drive(v) => {
                 if v < value {
                     self.guarded.shortened += 1;
                 }
-                Some((kind, v))
+                (kind, v)
             }
-            Verdict::Refuse => {
-                self.guarded.refused += 1;
-                None
-            }
-            Verdict::ScanFirst => {
+            Verdict::Relocalize => {
                 self.guarded.scans += 1;
-                Some((CommandKind::Scan, 0))
+                tracing::info!(
+                    sigma_m = tankerino_map::safety::Uncertainty::from_covariance(&self.covariance)
+                        .sigma_m,
+                    "too unsure this close to the edge: re-localizing, blade off"
+                );
+                self.relocalizing = Some(0);
+                if self.blade_on == Some(false) {
+                    self.relocalizing = Some(1);
+                    (CommandKind::Scan, 0)
+                } else {
+                    (CommandKind::Blade, 0)
+                }
             }
         }
     }
@@ -1138,6 +1193,7 @@ impl Mission {
                 }
                 if self.search(now, ids, &mut out)
                     || self.return_after_lift(pose, now, ids, &mut out)
+                    || self.relocalize(now, ids, &mut out)
                 {
                     return out;
                 }
@@ -2029,45 +2085,97 @@ mod tests {
     }
 
     #[test]
-    fn under_the_safety_rule_an_unsure_robot_scans_and_a_sure_one_mows_whole_lanes() {
+    fn under_the_safety_rule_an_unsure_robot_near_the_edge_stops_the_blade_and_looks_round() {
+        let kind = |r: CommandRequest| CommandKind::from_u8(r.kind).unwrap();
         let map = GridMap::new(20, 12, 0.1, (0.0, 0.0), Cell::Free);
         let mut m = Mission::new(planner_by_name("grid").unwrap(), 0.25);
         m.set_safety(Some(SafetyPolicy::default()));
         let mut ids = Counter(0);
         let mut t = 0;
         m.set_map(map);
-        let pose = Pose::new(1.0, 0.6, 0.0);
+        let mut pose = Pose::new(1.0, 0.6, 0.0);
         let lost = [0.09, 0.0, 0.0, 0.0, 0.09, 0.0, 0.0, 0.0, 0.01];
         m.set_covariance(lost);
         m.set_pose(pose.x, pose.y, pose.theta);
         m.operator(OperatorAction::AutopilotOn, 0, &mut ids);
-        // 30 cm of spread: a scan before the first straight move.
-        let first = loop {
+        // 30 cm of spread, 60 cm from the map's edge: before the first
+        // straight move the blade goes off and the lidar scans, then the
+        // mower turns round to look.
+        let mut sent = Vec::new();
+        let blade_off = loop {
             let r = next_request(&mut m, &mut t, &mut ids);
-            if r.kind != CommandKind::TurnLeft as u8 && r.kind != CommandKind::TurnRight as u8 {
+            assert_ne!(kind(r), CommandKind::Forward, "driven unsure: {r:?}");
+            if m.relocalizing() {
                 break r;
             }
+            assert!(sent.len() < 40, "{sent:?}");
+            sent.push(r);
             m.status(&done(r.id));
-            let p = ideal_after(pose, r);
+            if kind(r) == CommandKind::Blade {
+                m.blade_reported(r.value == 1);
+            }
+            pose = ideal_after(pose, r);
             for _ in 0..SETTLE_POSES {
-                m.set_pose(p.x, p.y, p.theta);
+                m.set_pose(pose.x, pose.y, pose.theta);
             }
         };
-        assert_eq!(first.kind, CommandKind::Scan as u8, "{first:?}");
         assert_eq!(m.guarded().scans, 1);
-        // Sure again after the scan: the planned step, whole.
-        m.set_covariance([1e-4, 0.0, 0.0, 0.0, 1e-4, 0.0, 0.0, 0.0, 1e-4]);
-        m.status(&done(first.id));
+        // The blade off first where it ran (here the way to the first lane
+        // is driven with it off already).
+        let mut scan = blade_off;
+        if kind(scan) == CommandKind::Blade {
+            assert_eq!(scan.value, 0, "{scan:?} after {sent:?}");
+            m.status(&done(scan.id));
+            m.blade_reported(false);
+            for _ in 0..SETTLE_POSES {
+                m.set_pose(pose.x, pose.y, pose.theta);
+            }
+            scan = next_request(&mut m, &mut t, &mut ids);
+        }
+
+        assert_eq!(kind(scan), CommandKind::Scan, "{scan:?}");
+        m.status(&done(scan.id));
         for _ in 0..SETTLE_POSES {
             m.set_pose(pose.x, pose.y, pose.theta);
         }
-        let r = next_request(&mut m, &mut t, &mut ids);
-        assert_ne!(r.kind, CommandKind::Scan as u8, "{r:?}");
+        // Still lost: a look round.
+        let look = next_request(&mut m, &mut t, &mut ids);
+        assert_eq!(
+            (kind(look), look.value),
+            (CommandKind::TurnLeft, LOOK_TURN_MDEG),
+            "{look:?}"
+        );
+        // Sure again after it: the plan's moves (the blade as its legs
+        // want it), without another stop to re-localize.
+        m.set_covariance([1e-4, 0.0, 0.0, 0.0, 1e-4, 0.0, 0.0, 0.0, 1e-4]);
+        m.status(&done(look.id));
+        pose = ideal_after(pose, look);
+        for _ in 0..SETTLE_POSES {
+            m.set_pose(pose.x, pose.y, pose.theta);
+        }
+        let mut after = Vec::new();
+        while !after.iter().any(|r| kind(*r) == CommandKind::Forward) && after.len() < 10 {
+            let r = next_request(&mut m, &mut t, &mut ids);
+            after.push(r);
+            m.status(&done(r.id));
+            if kind(r) == CommandKind::Blade {
+                m.blade_reported(r.value == 1);
+            }
+            pose = ideal_after(pose, r);
+            for _ in 0..SETTLE_POSES {
+                m.set_pose(pose.x, pose.y, pose.theta);
+            }
+        }
+        assert!(!m.relocalizing());
+        assert!(
+            after.iter().all(|r| kind(*r) != CommandKind::Scan),
+            "{after:?}"
+        );
         assert_eq!(m.guarded().scans, 1);
     }
 
     #[test]
-    fn under_the_safety_rule_a_move_towards_the_edge_is_shortened() {
+    fn under_the_safety_rule_a_robot_unsure_after_relocalizing_creeps_near_the_edge() {
         let map = GridMap::new(20, 12, 0.1, (0.0, 0.0), Cell::Free);
         let policy = SafetyPolicy::default();
         let safety_map = tankerino_map::safety::SafetyMap::new(&map);
@@ -2076,37 +2184,43 @@ mod tests {
         let mut ids = Counter(0);
         let mut t = 0;
         m.set_map(map);
-        // 7 cm of spread along x, 1 cm along y: sure enough to mow, too
-        // unsure to drive every planned step whole.
-        let cov = [0.0049, 0.0, 0.0, 0.0, 1e-4, 0.0, 0.0, 0.0, 1e-4];
+        // 20 cm of spread that no look takes away.
+        let cov = [0.04, 0.0, 0.0, 0.0, 0.04, 0.0, 0.0, 0.0, 1e-4];
         let u = tankerino_map::safety::Uncertainty::from_covariance(&cov);
         m.set_covariance(cov);
         let mut pose = Pose::new(0.15, 0.15, 0.0);
         m.set_pose(pose.x, pose.y, pose.theta);
         m.operator(OperatorAction::AutopilotOn, 0, &mut ids);
-        for _ in 0..200 {
+        let creep = (crate::guard::CREEP_M * 1000.0) as u32;
+        let mut crept = 0;
+        let mut asked = 0;
+        while m.phase() != Phase::Completed {
+            asked += 1;
+            assert!(asked < 5000, "the plan never ends: {:?}", m.guarded());
             let r = next_request(&mut m, &mut t, &mut ids);
-            assert_ne!(r.kind, CommandKind::Scan as u8, "sure enough to mow: {r:?}");
             if r.kind == CommandKind::Forward as u8 {
-                // Every step driven is safe by the rule.
+                // Every step driven is safe by the rule, or a short one.
                 let d = f64::from(r.value) / 1000.0;
-                assert!(
-                    policy
-                        .check_move(&safety_map, (pose.x, pose.y, pose.theta), &u, d)
-                        .is_ok(),
-                    "{r:?} from {pose:?}"
-                );
+                let safe = policy
+                    .check_move(&safety_map, (pose.x, pose.y, pose.theta), &u, d)
+                    .is_ok();
+                assert!(safe || r.value <= creep, "{r:?} from {pose:?}");
+                crept += u32::from(!safe);
             }
             pose = ideal_after(pose, r);
             m.status(&done(r.id));
+            if r.kind == CommandKind::Blade as u8 {
+                m.blade_reported(r.value == 1);
+            }
             for _ in 0..SETTLE_POSES {
                 m.set_pose(pose.x, pose.y, pose.theta);
             }
-            if m.guarded().shortened > 0 {
-                return;
-            }
         }
-        panic!("no step was shortened: {:?}", m.guarded());
+        // Stopped to re-localize as often as the rule says, then crept on
+        // in short moves, and mowed on: never stuck.
+        assert_eq!(m.guarded().scans, crate::guard::MAX_RELOCALIZATIONS);
+        assert!(crept > 0 && m.guarded().shortened > 0, "{:?}", m.guarded());
+        assert_eq!(m.phase(), Phase::Completed);
     }
 
     #[test]

@@ -245,14 +245,17 @@ fn load(cfg: &MissionConfig) -> anyhow::Result<Loaded> {
         .with_context(|| format!("unknown planner `{}`", cfg.planner))?;
     let mut mission = Mission::new(planner, cfg.cut_width_m);
     mission.set_queued(!cfg.one_move_at_a_time);
+    // On an owner's garden the safety rule always runs: no-go areas and
+    // off-limits ground have no wall to stop the mower.
+    let garden = cfg.load_garden()?;
     mission.set_safety(
-        cfg.safety_guard.then(|| {
+        (cfg.safety_guard || garden.is_some()).then(|| {
             SafetyPolicy::for_mower(cfg.cut_width_m, tankerino_config::CONTACT_TOLERANCE_M)
         }),
     );
     // An owner's garden is known: its plan is the zoned planner's, and its
     // moves are checked on its drivable ground, not on the mapper's map.
-    let fixed_map = match cfg.load_garden()? {
+    let fixed_map = match garden {
         Some(garden) => {
             if let Some(unknown) = cfg.zones.iter().find(|z| garden.zone(z).is_none()) {
                 anyhow::bail!("the garden has no zone `{unknown}`");

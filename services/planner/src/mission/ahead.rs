@@ -27,7 +27,6 @@ use tankerino_coverage::moves::{Move, Pose};
 use tankerino_ipc_types::{CommandKind, CommandState};
 
 use super::{line_step, IdSource, Mission, Output, Outstanding, Phase};
-use crate::guard::Verdict;
 
 /// A straight step of a lane: the line it follows and where it will end.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -125,14 +124,8 @@ impl Mission {
             return;
         }
         let mm = (distance_m * 1000.0).round() as u32;
-        if let Some(g) = self.guard.as_mut() {
-            let verdict = g.check(
-                CommandKind::Forward,
-                mm,
-                (start.x, start.y, start.theta),
-                &self.covariance,
-            );
-            if verdict != Verdict::Drive(mm) {
+        if let Some(g) = self.guard.as_ref() {
+            if !g.passes_forward(mm, (start.x, start.y, start.theta), &self.covariance) {
                 return;
             }
         }
