@@ -240,6 +240,7 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
         mode: "simulation".into(),
         safety_guard: args.safety_guard,
         camera: args.camera,
+        camera_device: None,
         gnss: args.gnss.then(|| tankerino_config::GnssConfig {
             device: data_dir.join("gnss.tty"),
             datum_lat_deg: tankerino_config::SIM_GNSS_DATUM.0,

@@ -104,6 +104,11 @@ pub struct MissionConfig {
     /// unused.
     #[serde(default)]
     pub camera: bool,
+    /// On the robot, the V4L2 device the camera service captures from
+    /// (`[camera]` of `tankerino.toml`); `None` in simulation, where the
+    /// simulator renders the frames instead.
+    #[serde(default)]
+    pub camera_device: Option<PathBuf>,
     /// The RTK receiver, when one is fitted: the localizer reads its NMEA
     /// and weighs its fixes; in simulation the simulator writes them. The
     /// thesis robot has none.
@@ -152,6 +157,16 @@ pub struct GnssConfig {
     pub datum_lat_deg: f64,
     /// See `datum_lat_deg`, degrees east.
     pub datum_lon_deg: f64,
+}
+
+/// The robot's camera: the `[camera]` section of its `tankerino.toml`.
+/// With it the camera service captures the frames the localizer's
+/// lawn-edge detector reads.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraConfig {
+    /// Its V4L2 capture device, e.g. `/dev/video0`.
+    pub device: PathBuf,
 }
 
 /// The simulated garden's place on the globe, degrees (latitude,
@@ -475,6 +490,7 @@ mod tests {
             mode: "simulation".into(),
             safety_guard: true,
             camera: false,
+            camera_device: None,
             gnss: None,
             zones: Vec::new(),
             fixed_link_timing: false,

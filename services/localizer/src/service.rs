@@ -840,6 +840,7 @@ mod tests {
             mode: "simulation".into(),
             safety_guard: false,
             camera: false,
+            camera_device: None,
             gnss: None,
             zones: Vec::new(),
             fixed_link_timing: false,
