@@ -51,9 +51,10 @@ pub mod names {
     pub const LAWN_EDGES: &str = "tankerino/perception/lawn_edges";
 }
 
-/// The services a mission runs, in start order; the last, the MQTT
-/// gateway, only when the mission names a broker.
-pub const SERVICE_NAMES: [&str; 7] = [
+/// The services a mission runs, in start order; the MQTT gateway only
+/// when the mission names a broker, and the camera service only on the
+/// robot with a camera (in simulation the simulator renders the frames).
+pub const SERVICE_NAMES: [&str; 8] = [
     "simulator",
     "serial-gateway",
     "localizer",
@@ -61,6 +62,7 @@ pub const SERVICE_NAMES: [&str; 7] = [
     "planner",
     "web-gateway",
     "mqtt-gateway",
+    "camera",
 ];
 
 /// The index of the service `name` in [`SERVICE_NAMES`], the number its

@@ -1,0 +1,340 @@
+//! The camera service's process shell: its iceoryx2 node, the sensor
+//! reports it stamps frames with, the V4L2 capture, and one WaitSet loop.
+//!
+//! The loop sleeps until a sensor report comes, the device has a filled
+//! buffer (its descriptor is readable), or the heartbeat interval fires;
+//! no loop polls. Each frame is converted straight into the loaned
+//! sample's shared memory. Without a usable device the service does not
+//! end: it says once why (the device's path and the reason; again only
+//! when the reason changes), keeps beating, and tries the device again
+//! every [`RETRY_EVERY`], so that a missing camera never makes the
+//! supervisor count the service as failing and stop the robot. A camera
+//! that fails while streaming (unplugged), or sends nothing for
+//! [`STALL`], is closed and opened again the same way.
+
+use std::io;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use tankerino_config::MissionConfig;
+use tankerino_ipc_types::channel::{Receiver, SliceSender};
+use tankerino_ipc_types::open::{create_node, Heartbeats, IpcError, Ports, HEARTBEAT_PERIOD};
+use tankerino_ipc_types::wake::{wait, waitset, Readable};
+use tankerino_ipc_types::{FrameHeader, SensorReport};
+
+use crate::device::{Capture, DeviceError};
+use crate::pixels::{Converter, OUT_HEIGHT, OUT_LEN, OUT_WIDTH};
+use crate::stamp::Stamper;
+use crate::{Counts, NODE_NAME};
+
+/// The device opened when the mission names none.
+pub const DEFAULT_DEVICE: &str = "/dev/video0";
+/// How often a missing or unusable device is tried again.
+pub const RETRY_EVERY: Duration = Duration::from_secs(3);
+/// A streaming camera that sends no frame for this long is opened again.
+pub const STALL: Duration = Duration::from_secs(10);
+/// How often the counts are logged while they change.
+const COUNTS_EVERY: Duration = Duration::from_secs(60);
+/// Most frames taken in one wake-up (the driver holds two buffers).
+const MAX_FRAMES_PER_WAKE: usize = 8;
+/// Most reports taken in one wake-up; the rest wake the loop again.
+const MAX_REPORTS_PER_WAKE: usize = 256;
+
+/// What the service says about opening its device (sans-IO): the first
+/// failure, and a failure for another reason, are worth an error in the
+/// log; the same failure every few seconds is not.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct OpenAttempts {
+    last_reason: Option<String>,
+    failed: u64,
+}
+
+impl OpenAttempts {
+    /// An attempt failed for `reason`; whether it is news.
+    pub fn failed(&mut self, reason: &str) -> bool {
+        self.failed += 1;
+        if self.last_reason.as_deref() == Some(reason) {
+            return false;
+        }
+        self.last_reason = Some(reason.to_string());
+        true
+    }
+
+    /// An attempt succeeded: how many had failed before it.
+    pub fn opened(&mut self) -> u64 {
+        self.last_reason = None;
+        std::mem::take(&mut self.failed)
+    }
+}
+
+/// Runs the camera service until SIGTERM or SIGINT.
+pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
+    let device = cfg
+        .camera_device
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(DEFAULT_DEVICE));
+    let iox = cfg.iox_config()?;
+    let node = create_node(NODE_NAME, &iox)?;
+    let ports = Ports::new(&node);
+    let reports = ports.sensor_reports()?.receiver()?;
+    let mut shell = Shell {
+        device,
+        frames: ports.camera_frames()?.sender(OUT_LEN)?,
+        beats: Heartbeats::open(&ports, NODE_NAME)?,
+        stamper: Stamper::new(),
+        published: 0,
+        refused: 0,
+        attempts: OpenAttempts::default(),
+        logged: Counts::default(),
+        last_log: Instant::now(),
+    };
+    shell.beats.beat()?;
+    tracing::info!(device = %shell.device.display(), "camera service starting");
+    while let Some(capture) = shell.wait_for_device(&reports)? {
+        if shell.stream(&reports, capture)? == Streamed::Stopped {
+            break;
+        }
+    }
+    tracing::info!(counts = %shell.counts(), "camera service stopping");
+    Ok(())
+}
+
+/// How a streaming spell ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Streamed {
+    /// SIGTERM or SIGINT.
+    Stopped,
+    /// The camera failed or went silent: open it again.
+    Lost,
+}
+
+/// The service's state between wake-ups and the ports it sends on.
+struct Shell {
+    device: PathBuf,
+    frames: SliceSender<u8, FrameHeader>,
+    beats: Heartbeats,
+    stamper: Stamper,
+    published: u64,
+    refused: u64,
+    attempts: OpenAttempts,
+    /// The counts last logged, and when.
+    logged: Counts,
+    last_log: Instant,
+}
+
+impl Shell {
+    /// What it counted.
+    fn counts(&self) -> Counts {
+        Counts {
+            published: self.published,
+            dropped: self.stamper.dropped(),
+            refused: self.refused,
+        }
+    }
+
+    /// Logs the counts when they changed and [`COUNTS_EVERY`] has passed.
+    fn log_counts_due(&mut self) {
+        let now = self.counts();
+        if now != self.logged && self.last_log.elapsed() >= COUNTS_EVERY {
+            tracing::info!(counts = %now, "camera frames");
+            self.logged = now;
+            self.last_log = Instant::now();
+        }
+    }
+
+    /// Takes the reports that came; the newest stamps the next frames.
+    fn take_reports(&mut self, reports: &Receiver<SensorReport>) -> anyhow::Result<()> {
+        reports.clear_wakeups();
+        let now = Instant::now();
+        let stamper = &mut self.stamper;
+        reports.take_each(MAX_REPORTS_PER_WAKE, |r| stamper.report(&r, now))?;
+        Ok(())
+    }
+
+    /// Tries the device now and every [`RETRY_EVERY`] until it opens,
+    /// beating and taking reports meanwhile; `None` when the process is
+    /// asked to stop.
+    fn wait_for_device(
+        &mut self,
+        reports: &Receiver<SensorReport>,
+    ) -> anyhow::Result<Option<Capture>> {
+        let waits = waitset()?;
+        let _reports = waits.attach_notification(reports)?;
+        let beat = waits.attach_interval(HEARTBEAT_PERIOD)?;
+        let retry = waits.attach_interval(RETRY_EVERY)?;
+        let mut try_now = true;
+        loop {
+            if try_now {
+                match Capture::open(&self.device) {
+                    Ok(capture) => {
+                        self.opened(&capture);
+                        return Ok(Some(capture));
+                    }
+                    Err(e) => self.open_failed(&e),
+                }
+            }
+            let (mut beat_due, mut retry_due) = (false, false);
+            if !wait(&waits, None, |id| {
+                beat_due |= id.has_event_from(&beat);
+                retry_due |= id.has_event_from(&retry);
+            })? {
+                return Ok(None);
+            }
+            self.take_reports(reports)?;
+            if beat_due {
+                self.beats.beat()?;
+            }
+            try_now = retry_due;
+        }
+    }
+
+    /// Says that the device opened, and in which format.
+    fn opened(&mut self, capture: &Capture) {
+        let failed = self.attempts.opened();
+        let src = capture.converter().source();
+        tracing::info!(
+            device = %capture.path().display(),
+            layout = ?src.layout,
+            width = src.width,
+            height = src.height,
+            factor = capture.converter().factor(),
+            failed_attempts = failed,
+            "camera streaming"
+        );
+    }
+
+    /// Says why the device cannot be used, once per reason.
+    fn open_failed(&mut self, e: &DeviceError) {
+        let reason = e.to_string();
+        if self.attempts.failed(&reason) {
+            tracing::error!(
+                device = %self.device.display(),
+                "{reason}; no camera frames, trying again every {} s",
+                RETRY_EVERY.as_secs()
+            );
+        } else {
+            tracing::debug!(device = %self.device.display(), "{reason}");
+        }
+    }
+
+    /// Streams from `capture` until the process is asked to stop or the
+    /// camera fails or goes silent.
+    fn stream(
+        &mut self,
+        reports: &Receiver<SensorReport>,
+        mut capture: Capture,
+    ) -> anyhow::Result<Streamed> {
+        let readable = Readable::of(&capture)?;
+        let waits = waitset()?;
+        let _reports = waits.attach_notification(reports)?;
+        let _device = waits.attach_notification(&readable)?;
+        let beat = waits.attach_interval(HEARTBEAT_PERIOD)?;
+        let mut last_frame = Instant::now();
+        loop {
+            let mut beat_due = false;
+            if !wait(&waits, None, |id| beat_due |= id.has_event_from(&beat))? {
+                return Ok(Streamed::Stopped);
+            }
+            // Reports first: a frame carries the newest one before it.
+            self.take_reports(reports)?;
+            match self.take_frames(&mut capture) {
+                Ok(0) => {}
+                Ok(_) => last_frame = Instant::now(),
+                Err(e) => {
+                    self.open_failed(&DeviceError::Negotiate {
+                        path: self.device.clone(),
+                        what: "capturing",
+                        source: e,
+                    });
+                    return Ok(Streamed::Lost);
+                }
+            }
+            if beat_due {
+                self.beats.beat()?;
+                if last_frame.elapsed() >= STALL {
+                    tracing::warn!(
+                        device = %self.device.display(),
+                        "no frame for {} s: opening the camera again",
+                        STALL.as_secs()
+                    );
+                    return Ok(Streamed::Lost);
+                }
+                self.log_counts_due();
+            }
+        }
+    }
+
+    /// Takes the frames the driver has filled and publishes each; how
+    /// many it took. An error is the device's.
+    fn take_frames(&mut self, capture: &mut Capture) -> io::Result<usize> {
+        let converter = *capture.converter();
+        let mut taken = 0;
+        while taken < MAX_FRAMES_PER_WAKE {
+            let Some(sent) =
+                capture.next_frame(|data, corrupt| self.publish(&converter, data, corrupt))?
+            else {
+                break;
+            };
+            sent.map_err(io::Error::other)?;
+            taken += 1;
+        }
+        Ok(taken)
+    }
+
+    /// Publishes one captured frame, converted into the loaned sample:
+    /// refused when its buffer is short or marked corrupt, dropped (by
+    /// the stamper) without a fresh report.
+    fn publish(
+        &mut self,
+        converter: &Converter,
+        data: &[u8],
+        corrupt: bool,
+    ) -> Result<(), IpcError> {
+        let checked = if corrupt {
+            Err("the driver marked the buffer corrupt".to_string())
+        } else {
+            converter.check(data.len()).map_err(|e| e.to_string())
+        };
+        if let Err(why) = checked {
+            if self.refused == 0 {
+                tracing::warn!(device = %self.device.display(), "camera frame refused: {why}");
+            }
+            self.refused += 1;
+            return Ok(());
+        }
+        let Some(header) = self.stamper.stamp(OUT_WIDTH, OUT_HEIGHT, Instant::now()) else {
+            return Ok(());
+        };
+        let mut converted = Ok(());
+        self.frames.send_with(header, OUT_LEN, |out| {
+            converted = converter.convert(data, out);
+        })?;
+        match converted {
+            Ok(()) => self.published += 1,
+            // Checked above: only a converter that disagrees with itself.
+            Err(e) => {
+                self.refused += 1;
+                tracing::warn!(device = %self.device.display(), "camera frame refused: {e}");
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_failure_is_news_once_per_reason_and_an_open_resets_it() {
+        let mut a = OpenAttempts::default();
+        assert!(a.failed("missing"));
+        assert!(!a.failed("missing"));
+        assert!(!a.failed("missing"));
+        assert!(a.failed("permission denied"));
+        assert!(a.failed("missing"), "the reason changed back");
+        assert_eq!(a.opened(), 5);
+        assert_eq!(a.opened(), 0);
+        assert!(a.failed("missing"), "lost again after an open: news");
+    }
+}
