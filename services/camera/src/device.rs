@@ -37,13 +37,21 @@ pub enum DeviceError {
         /// What opening it said.
         source: io::Error,
     },
-    /// The node is there but could not be opened as a V4L2 device
-    /// (permissions, busy, not a video device).
+    /// The node is there but could not be opened (permissions, busy).
     #[error("cannot open camera device {}: {source}", path.display())]
     Open {
         /// The device's path.
         path: PathBuf,
         /// What opening it said.
+        source: io::Error,
+    },
+    /// The node opens but answers no V4L2 request (`/dev/null`, a serial
+    /// port).
+    #[error("{} is not a V4L2 device: {source}", path.display())]
+    NotV4l2 {
+        /// The device's path.
+        path: PathBuf,
+        /// What the first V4L2 request said.
         source: io::Error,
     },
     /// The device captures no single-plane video.
@@ -147,6 +155,11 @@ impl Capture {
         let device = Device::open(path).map_err(|source| {
             if source.kind() == io::ErrorKind::NotFound {
                 DeviceError::Missing {
+                    path: path_buf.clone(),
+                    source,
+                }
+            } else if source.raw_os_error() == Some(nix::libc::ENOTTY) {
+                DeviceError::NotV4l2 {
                     path: path_buf.clone(),
                     source,
                 }
@@ -313,8 +326,11 @@ mod tests {
     fn a_file_that_is_no_video_device_is_refused_with_its_reason() {
         // /dev/null opens, but answers no V4L2 ioctl.
         let e = Capture::open(Path::new("/dev/null")).unwrap_err();
-        assert!(!e.is_missing());
-        assert!(e.to_string().contains("/dev/null"), "{e}");
+        assert!(matches!(e, DeviceError::NotV4l2 { .. }), "{e}");
+        assert!(
+            e.to_string().contains("/dev/null is not a V4L2 device"),
+            "{e}"
+        );
         assert_eq!(fourcc_text(*b"YU\x00V"), "YU?V");
     }
 }
