@@ -248,7 +248,7 @@ pub struct PlanArgs {
 #[derive(Args, Debug, Clone)]
 pub struct ServiceArgs {
     /// One of: simulator, serial-gateway, localizer, mapper, planner,
-    /// web-gateway, mqtt-gateway.
+    /// web-gateway, mqtt-gateway, camera.
     pub name: String,
     /// The mission's data directory (holds mission.json).
     #[arg(long)]

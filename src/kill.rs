@@ -27,9 +27,12 @@ pub const KILLABLE: [&str; 5] = [
 pub const POWER: &str = "power";
 
 /// Whether `--kill NAME@TIME` may name the service: any of a mission's
-/// services but the simulator (the MQTT gateway too, where it runs).
+/// services but the simulator (the MQTT gateway too, where it runs), and
+/// not the camera service, which runs on the robot only.
 pub fn killable_by_name(name: &str) -> bool {
-    name != "simulator" && tankerino_ipc_types::SERVICE_NAMES.contains(&name)
+    name != "simulator"
+        && name != tankerino_camera::NODE_NAME
+        && tankerino_ipc_types::SERVICE_NAMES.contains(&name)
 }
 
 /// A parsed kill schedule.
@@ -146,6 +149,8 @@ mod tests {
             ]))
         );
         assert!(KillSpec::parse("simulator@1s").is_err());
+        // The camera service runs on the robot only, never in a simulation.
+        assert!(KillSpec::parse("camera@1s").is_err());
         assert_eq!(
             KillSpec::parse("power@20s"),
             Ok(KillSpec::At(vec![(POWER.into(), 20_000)]))

@@ -34,12 +34,16 @@ pub const ROBOT_SERVICES: [&str; 5] = [
     "web-gateway",
 ];
 
-/// The services on the robot: [`ROBOT_SERVICES`], and the MQTT gateway
-/// when the configuration names a broker.
-fn robot_services(mqtt: bool) -> Vec<&'static str> {
+/// The services on the robot: [`ROBOT_SERVICES`], the MQTT gateway when
+/// the configuration names a broker, and the camera service when it names
+/// a camera.
+fn robot_services(mqtt: bool, camera: bool) -> Vec<&'static str> {
     let mut names = ROBOT_SERVICES.to_vec();
     if mqtt {
         names.push(tankerino_mqtt_gateway::NODE_NAME);
+    }
+    if camera {
+        names.push(tankerino_camera::NODE_NAME);
     }
     names
 }
@@ -67,6 +71,11 @@ pub struct RobotConfig {
     /// and the garden's datum); the thesis robot has none.
     #[serde(default)]
     pub gnss: Option<tankerino_config::GnssConfig>,
+    /// `[camera]`: the camera's V4L2 device; with it the camera service
+    /// captures frames, and the localizer's particle filter weighs the
+    /// lawn's edges it sees in them (on a garden map).
+    #[serde(default)]
+    pub camera: Option<tankerino_config::CameraConfig>,
 }
 
 /// `[robot]`.
@@ -223,7 +232,8 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         autostart: false,
         mode: "arduino".into(),
         safety_guard: false,
-        camera: false,
+        camera: robot.camera.is_some(),
+        camera_device: robot.camera.as_ref().map(|c| c.device.clone()),
         gnss: robot.gnss.clone(),
         zones: Vec::new(),
         day: robot.day.clone().map(|d| DayConfig {
@@ -257,8 +267,9 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
     let node = create_node("supervisor", &iox)?;
     let ports = Ports::new(&node);
     let mut supervision = Supervision::new(&ports)?;
+    let services = robot_services(cfg.mqtt.is_some(), cfg.camera);
     let mut supervisor = Supervisor::new(
-        child_specs(&exe, data_dir, &robot_services(cfg.mqtt.is_some()), policy),
+        child_specs(&exe, data_dir, &services, policy),
         Strategy::OneForOne,
         deadlines,
         iox.clone(),

@@ -36,6 +36,7 @@ pub fn run(args: ServiceArgs) -> anyhow::Result<()> {
             })
         }
         "mqtt-gateway" => tankerino_mqtt_gateway::run(&cfg),
+        "camera" => tankerino_camera::service::run(&cfg),
         other => Err(UsageError(format!(
             "unknown service `{other}`; one of: {}",
             tankerino_ipc_types::SERVICE_NAMES.join(", ")

@@ -107,12 +107,14 @@ fn validate(args: &SimArgs) -> Result<(), UsageError> {
 }
 
 /// The services of a simulated mission, in start order: every one of
-/// [`SERVICE_NAMES`], but the MQTT gateway only with a broker to talk to.
+/// [`SERVICE_NAMES`], but the MQTT gateway only with a broker to talk to,
+/// and never the camera service (the simulator renders the frames).
 pub fn mission_services(mqtt: bool) -> Vec<&'static str> {
     SERVICE_NAMES
         .iter()
         .copied()
         .filter(|n| mqtt || *n != tankerino_mqtt_gateway::NODE_NAME)
+        .filter(|n| *n != tankerino_camera::NODE_NAME)
         .collect()
 }
 
@@ -758,6 +760,16 @@ impl Progress {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_simulated_mission_never_starts_the_camera_service() {
+        for mqtt in [false, true] {
+            let names = mission_services(mqtt);
+            assert!(!names.contains(&tankerino_camera::NODE_NAME), "{names:?}");
+            assert_eq!(names.contains(&"mqtt-gateway"), mqtt);
+            assert_eq!(names[0], "simulator");
+        }
+    }
 
     #[test]
     fn the_written_report_reads_back_with_the_report_crate() {
