@@ -25,7 +25,7 @@ if [ -z "$bin" ] || [ ! -x "$bin" ]; then
   exit 2
 fi
 
-id -u tankerino >/dev/null 2>&1 || useradd --system --home-dir /var/lib/tankerino --shell /usr/sbin/nologin --groups dialout tankerino
+id -u tankerino >/dev/null 2>&1 || useradd --system --home-dir /var/lib/tankerino --shell /usr/sbin/nologin --groups dialout,video tankerino
 install -D -m 0755 "$bin" /usr/local/bin/tankerino
 install -D -m 0644 deploy/tankerino.service /etc/systemd/system/tankerino.service
 install -D -m 0644 deploy/99-tankerino.rules /etc/udev/rules.d/99-tankerino.rules
