@@ -37,6 +37,10 @@ pub const STALL: Duration = Duration::from_secs(10);
 const COUNTS_EVERY: Duration = Duration::from_secs(60);
 /// Most frames taken in one wake-up (the driver holds two buffers).
 const MAX_FRAMES_PER_WAKE: usize = 8;
+/// Wake-ups in a row by the device with no frame to take after which it
+/// counts as failed (a descriptor that stays ready without a buffer would
+/// otherwise spin the loop).
+const MAX_IDLE_WAKES: u32 = 100;
 /// Most reports taken in one wake-up; the rest wake the loop again.
 const MAX_REPORTS_PER_WAKE: usize = 256;
 
@@ -77,17 +81,7 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
     let node = create_node(NODE_NAME, &iox)?;
     let ports = Ports::new(&node);
     let reports = ports.sensor_reports()?.receiver()?;
-    let mut shell = Shell {
-        device,
-        frames: ports.camera_frames()?.sender(OUT_LEN)?,
-        beats: Heartbeats::open(&ports, NODE_NAME)?,
-        stamper: Stamper::new(),
-        published: 0,
-        refused: 0,
-        attempts: OpenAttempts::default(),
-        logged: Counts::default(),
-        last_log: Instant::now(),
-    };
+    let mut shell = Shell::open(device, &ports)?;
     shell.beats.beat()?;
     tracing::info!(device = %shell.device.display(), "camera service starting");
     while let Some(capture) = shell.wait_for_device(&reports)? {
@@ -123,6 +117,21 @@ struct Shell {
 }
 
 impl Shell {
+    /// The shell of the camera at `device`, sending on `ports`.
+    fn open(device: PathBuf, ports: &Ports) -> Result<Self, IpcError> {
+        Ok(Self {
+            device,
+            frames: ports.camera_frames()?.sender(OUT_LEN)?,
+            beats: Heartbeats::open(ports, NODE_NAME)?,
+            stamper: Stamper::new(),
+            published: 0,
+            refused: 0,
+            attempts: OpenAttempts::default(),
+            logged: Counts::default(),
+            last_log: Instant::now(),
+        })
+    }
+
     /// What it counted.
     fn counts(&self) -> Counts {
         Counts {
@@ -227,19 +236,36 @@ impl Shell {
         let readable = Readable::of(&capture)?;
         let waits = waitset()?;
         let _reports = waits.attach_notification(reports)?;
-        let _device = waits.attach_notification(&readable)?;
+        let device = waits.attach_notification(&readable)?;
         let beat = waits.attach_interval(HEARTBEAT_PERIOD)?;
         let mut last_frame = Instant::now();
+        let mut idle_wakes = 0;
         loop {
-            let mut beat_due = false;
-            if !wait(&waits, None, |id| beat_due |= id.has_event_from(&beat))? {
+            let (mut beat_due, mut device_due) = (false, false);
+            if !wait(&waits, None, |id| {
+                beat_due |= id.has_event_from(&beat);
+                device_due |= id.has_event_from(&device);
+            })? {
                 return Ok(Streamed::Stopped);
             }
             // Reports first: a frame carries the newest one before it.
             self.take_reports(reports)?;
             match self.take_frames(&mut capture) {
+                Ok(0) if device_due => {
+                    idle_wakes += 1;
+                    if idle_wakes >= MAX_IDLE_WAKES {
+                        tracing::warn!(
+                            device = %self.device.display(),
+                            "the device keeps waking with no frame: opening the camera again"
+                        );
+                        return Ok(Streamed::Lost);
+                    }
+                }
                 Ok(0) => {}
-                Ok(_) => last_frame = Instant::now(),
+                Ok(_) => {
+                    last_frame = Instant::now();
+                    idle_wakes = 0;
+                }
                 Err(e) => {
                     self.open_failed(&DeviceError::Negotiate {
                         path: self.device.clone(),
@@ -303,6 +329,9 @@ impl Shell {
             return Ok(());
         }
         let Some(header) = self.stamper.stamp(OUT_WIDTH, OUT_HEIGHT, Instant::now()) else {
+            if self.stamper.dropped() == 1 {
+                tracing::info!("camera frames dropped until a fresh sensor report comes");
+            }
             return Ok(());
         };
         let mut converted = Ok(());
@@ -310,7 +339,12 @@ impl Shell {
             converted = converter.convert(data, out);
         })?;
         match converted {
-            Ok(()) => self.published += 1,
+            Ok(()) => {
+                self.published += 1;
+                if self.published == 1 {
+                    tracing::info!(seq = header.seq, "first camera frame published");
+                }
+            }
             // Checked above: only a converter that disagrees with itself.
             Err(e) => {
                 self.refused += 1;
@@ -324,6 +358,85 @@ impl Shell {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::pixels::{Layout, SourceFormat};
+
+    #[test]
+    fn a_captured_frame_is_converted_into_the_sample_and_stamped_once_a_report_came() {
+        iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
+        let instance = format!("camunit{}", std::process::id());
+        let iox = tankerino_ipc_types::config_for_instance(Some(&instance)).unwrap();
+        {
+            let node = create_node("camera-unit-test", &iox).unwrap();
+            let ports = Ports::new(&node);
+            let received = ports.camera_frames().unwrap().receiver().unwrap();
+            let mut shell = Shell::open(PathBuf::from("/dev/video-test"), &ports).unwrap();
+            // A white VGA frame in YUYV, as a webcam sends it.
+            let vga = Converter::new(SourceFormat {
+                layout: Layout::Yuyv,
+                width: 640,
+                height: 480,
+                stride: 0,
+            })
+            .unwrap();
+            let white = [235u8, 128, 235, 128].repeat(640 * 480 / 2);
+            // No report yet: dropped.
+            shell.publish(&vga, &white, false).unwrap();
+            shell.stamper.report(
+                &SensorReport {
+                    epoch: 2,
+                    device_time_ms: 1_234,
+                    ..SensorReport::default()
+                },
+                Instant::now(),
+            );
+            // A truncated buffer, and one the driver marked corrupt: refused.
+            shell.publish(&vga, &white[..1000], false).unwrap();
+            shell.publish(&vga, &white, true).unwrap();
+            shell.publish(&vga, &white, false).unwrap();
+            assert_eq!(
+                shell.counts(),
+                Counts {
+                    published: 1,
+                    dropped: 1,
+                    refused: 2
+                }
+            );
+            let sample = received.receive().unwrap().expect("a frame was published");
+            let h = *sample.user_header();
+            assert_eq!(
+                (
+                    h.seq,
+                    h.epoch,
+                    h.device_time_ms,
+                    h.width,
+                    h.height,
+                    h.format
+                ),
+                (
+                    0,
+                    2,
+                    1_234,
+                    320,
+                    240,
+                    tankerino_ipc_types::frame_format::RGB24
+                )
+            );
+            assert_eq!(sample.payload().len(), OUT_LEN);
+            assert!(sample.payload().iter().all(|&b| b == 255));
+            assert!(received.receive().unwrap().is_none(), "one frame only");
+        }
+        // The instance's management segment, once its node is gone.
+        let prefix = format!("iox2_tk_{instance}_");
+        for e in std::fs::read_dir("/dev/shm")
+            .into_iter()
+            .flatten()
+            .flatten()
+        {
+            if e.file_name().to_string_lossy().starts_with(&prefix) {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+    }
 
     #[test]
     fn a_failure_is_news_once_per_reason_and_an_open_resets_it() {
