@@ -10,7 +10,9 @@
 //! every [`RETRY_EVERY`], so that a missing camera never makes the
 //! supervisor count the service as failing and stop the robot. A camera
 //! that fails while streaming (unplugged), or sends nothing for
-//! [`STALL`], is closed and opened again the same way.
+//! [`STALL`], is closed and tried again the same way, the first time
+//! after [`RETRY_EVERY`] (a camera that opens and fails at once never
+//! spins the loop).
 
 use std::io;
 use std::path::PathBuf;
@@ -44,17 +46,21 @@ const MAX_IDLE_WAKES: u32 = 100;
 /// Most reports taken in one wake-up; the rest wake the loop again.
 const MAX_REPORTS_PER_WAKE: usize = 256;
 
-/// What the service says about opening its device (sans-IO): the first
-/// failure, and a failure for another reason, are worth an error in the
-/// log; the same failure every few seconds is not.
+/// What the service says about its device (sans-IO), so that a camera
+/// that stays missing, or one that opens and fails at once, says so once
+/// and not every few seconds: a failure is news when its reason differs
+/// from the last one's, an open when none was said since the camera last
+/// gave frames; both start afresh once frames come.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub struct OpenAttempts {
     last_reason: Option<String>,
+    open_said: bool,
     failed: u64,
 }
 
 impl OpenAttempts {
-    /// An attempt failed for `reason`; whether it is news.
+    /// An attempt failed (or a stream ended) for `reason`; whether it is
+    /// news.
     pub fn failed(&mut self, reason: &str) -> bool {
         self.failed += 1;
         if self.last_reason.as_deref() == Some(reason) {
@@ -64,10 +70,17 @@ impl OpenAttempts {
         true
     }
 
-    /// An attempt succeeded: how many had failed before it.
-    pub fn opened(&mut self) -> u64 {
-        self.last_reason = None;
-        std::mem::take(&mut self.failed)
+    /// The device opened: whether that is news, and how many attempts had
+    /// failed since it last gave frames.
+    pub fn opened(&mut self) -> (bool, u64) {
+        let news = !self.open_said;
+        self.open_said = true;
+        (news, self.failed)
+    }
+
+    /// Frames came: what follows is news again.
+    pub fn streaming(&mut self) {
+        *self = Self::default();
     }
 }
 
@@ -84,7 +97,10 @@ pub fn run(cfg: &MissionConfig) -> anyhow::Result<()> {
     let mut shell = Shell::open(device, &ports)?;
     shell.beats.beat()?;
     tracing::info!(device = %shell.device.display(), "camera service starting");
-    while let Some(capture) = shell.wait_for_device(&reports)? {
+    let mut at_once = true;
+    while let Some(capture) = shell.wait_for_device(&reports, at_once)? {
+        // A camera lost is tried again after a pause, not in a loop.
+        at_once = false;
         if shell.stream(&reports, capture)? == Streamed::Stopped {
             break;
         }
@@ -160,18 +176,19 @@ impl Shell {
         Ok(())
     }
 
-    /// Tries the device now and every [`RETRY_EVERY`] until it opens,
-    /// beating and taking reports meanwhile; `None` when the process is
-    /// asked to stop.
+    /// Tries the device (`at_once`, or first after [`RETRY_EVERY`]) and
+    /// every [`RETRY_EVERY`] until it opens, beating and taking reports
+    /// meanwhile; `None` when the process is asked to stop.
     fn wait_for_device(
         &mut self,
         reports: &Receiver<SensorReport>,
+        at_once: bool,
     ) -> anyhow::Result<Option<Capture>> {
         let waits = waitset()?;
         let _reports = waits.attach_notification(reports)?;
         let beat = waits.attach_interval(HEARTBEAT_PERIOD)?;
         let retry = waits.attach_interval(RETRY_EVERY)?;
-        let mut try_now = true;
+        let mut try_now = at_once;
         loop {
             if try_now {
                 match Capture::open(&self.device) {
@@ -199,8 +216,12 @@ impl Shell {
 
     /// Says that the device opened, and in which format.
     fn opened(&mut self, capture: &Capture) {
-        let failed = self.attempts.opened();
+        let (news, failed) = self.attempts.opened();
         let src = capture.converter().source();
+        if !news {
+            tracing::debug!(device = %capture.path().display(), "camera open again");
+            return;
+        }
         tracing::info!(
             device = %capture.path().display(),
             layout = ?src.layout,
@@ -265,6 +286,7 @@ impl Shell {
                 Ok(_) => {
                     last_frame = Instant::now();
                     idle_wakes = 0;
+                    self.attempts.streaming();
                 }
                 Err(e) => {
                     self.open_failed(&DeviceError::Negotiate {
@@ -439,15 +461,21 @@ mod tests {
     }
 
     #[test]
-    fn a_failure_is_news_once_per_reason_and_an_open_resets_it() {
+    fn a_failure_is_news_once_per_reason_and_frames_start_afresh() {
         let mut a = OpenAttempts::default();
         assert!(a.failed("missing"));
         assert!(!a.failed("missing"));
         assert!(!a.failed("missing"));
         assert!(a.failed("permission denied"));
         assert!(a.failed("missing"), "the reason changed back");
-        assert_eq!(a.opened(), 5);
-        assert_eq!(a.opened(), 0);
-        assert!(a.failed("missing"), "lost again after an open: news");
+        assert_eq!(a.opened(), (true, 5));
+        // A camera that opens and fails at once, over and over: said once.
+        assert!(a.failed("capturing: no such device"));
+        assert_eq!(a.opened(), (false, 6));
+        assert!(!a.failed("capturing: no such device"));
+        // Frames came: the next loss and the next open are news.
+        a.streaming();
+        assert!(a.failed("capturing: no such device"));
+        assert_eq!(a.opened(), (true, 1));
     }
 }
