@@ -87,6 +87,13 @@ pub enum DeviceError {
         /// Why the size does not do.
         source: ConvertError,
     },
+    /// The V4L2 library gave up on the driver's answers (it panicked on
+    /// one it did not expect; the panic's message is on stderr).
+    #[error("{}: the driver's answers made the V4L2 library give up", path.display())]
+    Driver {
+        /// The device's path.
+        path: PathBuf,
+    },
 }
 
 impl DeviceError {
@@ -149,8 +156,18 @@ impl std::fmt::Debug for Capture {
 
 impl Capture {
     /// Opens the device at `path`, settles a layout and size the
-    /// converter takes, and starts mmap streaming, non-blocking.
+    /// converter takes, and starts mmap streaming, non-blocking. A panic
+    /// of the library on a driver's unexpected answer (it has a few
+    /// `unreachable!`s) is an error here, not the end of the service.
     pub fn open(path: &Path) -> Result<Self, DeviceError> {
+        std::panic::catch_unwind(|| Self::open_unguarded(path)).unwrap_or_else(|_| {
+            Err(DeviceError::Driver {
+                path: path.to_path_buf(),
+            })
+        })
+    }
+
+    fn open_unguarded(path: &Path) -> Result<Self, DeviceError> {
         let path_buf = path.to_path_buf();
         let device = Device::open(path).map_err(|source| {
             if source.kind() == io::ErrorKind::NotFound {
