@@ -1,18 +1,22 @@
 //! `tankerino service camera` without its camera: the real service process
 //! with a device path that does not exist lives on (its heartbeats keep
 //! coming, so the supervisor would not count it as failing), says in its
-//! log which device is missing, and stops cleanly on SIGTERM. A capture
-//! from a real device is not tested: the machines the tests run on have
-//! no `/dev/video*` and no `v4l2loopback`.
+//! log which device is missing, and stops cleanly on SIGTERM; and under
+//! `tankerino run` with `[camera]` in `tankerino.toml` the supervisor
+//! starts it, the mission has its camera, and the service stays running,
+//! never restarted, the robot not stopped. A capture from a real device
+//! is not tested: the machines the tests run on have no `/dev/video*` and
+//! no `v4l2loopback`.
 
 mod common;
 
 use std::io::{BufRead, BufReader};
-use std::process::{Command, Stdio};
+use std::os::unix::net::UnixDatagram;
+use std::process::{Child, Command, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
-use common::{bin, Scratch};
+use common::{bin, shared, Scratch};
 use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
 use tankerino_ipc_types::open::{create_node, Ports};
@@ -60,6 +64,34 @@ impl Drop for Running {
     }
 }
 
+/// Waits, event-driven and within 30 s, until three heartbeats of the
+/// camera service (from `pid`, where given) came over at least 4 s (past
+/// its first retry of the device, every 3 s), while `child` lives on.
+fn camera_beats_for(iox: &iceoryx2::config::Config, pid: Option<u32>, child: &mut Child) {
+    let node = create_node("camera-test", iox).unwrap();
+    let beats = Ports::new(&node).heartbeats().unwrap().receiver().unwrap();
+    let waits = waitset().unwrap();
+    let _guard = waits.attach_notification(&beats).unwrap();
+    let camera = tankerino_ipc_types::service_index("camera").unwrap();
+    let mut seen = 0;
+    let first = Instant::now();
+    let deadline = first + Duration::from_secs(30);
+    while seen < 3 || first.elapsed() < Duration::from_secs(4) {
+        let left = deadline.saturating_duration_since(Instant::now());
+        assert!(!left.is_zero(), "{seen} heartbeats from the camera service");
+        assert!(wait(&waits, Some(left), |_| {}).unwrap());
+        beats.clear_wakeups();
+        beats
+            .take_each(64, |b| {
+                if b.service == camera && pid.is_none_or(|p| b.pid == p) {
+                    seen += 1;
+                }
+            })
+            .unwrap();
+        assert!(child.try_wait().unwrap().is_none(), "the process ended");
+    }
+}
+
 #[test]
 fn without_its_device_the_camera_service_lives_on_says_so_and_stops_on_sigterm() {
     iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
@@ -102,31 +134,9 @@ fn without_its_device_the_camera_service_lives_on_says_so_and_stops_on_sigterm()
         }
     }
     // Its heartbeats keep coming after the error: it is alive and well
-    // for the supervisor. Three beats from its pid, well past the first
-    // retry of the device (every 3 s).
+    // for the supervisor, well past the first retry of the device.
     let iox = tankerino_ipc_types::config_for_instance(Some(&s.instance)).unwrap();
-    let node = create_node("camera-test", &iox).unwrap();
-    let beats = Ports::new(&node).heartbeats().unwrap().receiver().unwrap();
-    let waits = waitset().unwrap();
-    let guard = waits.attach_notification(&beats).unwrap();
-    let camera = tankerino_ipc_types::service_index("camera").unwrap();
-    let mut seen = 0;
-    let first = Instant::now();
-    let deadline = Instant::now() + Duration::from_secs(30);
-    while seen < 3 || first.elapsed() < Duration::from_secs(4) {
-        let left = deadline.saturating_duration_since(Instant::now());
-        assert!(!left.is_zero(), "{seen} heartbeats from the camera service");
-        assert!(wait(&waits, Some(left), |_| {}).unwrap());
-        beats.clear_wakeups();
-        beats
-            .take_each(64, |b| {
-                if b.service == camera && b.pid == pid {
-                    seen += 1;
-                }
-            })
-            .unwrap();
-        assert!(child.0.try_wait().unwrap().is_none(), "the service ended");
-    }
+    camera_beats_for(&iox, Some(pid), &mut child.0);
     // The same reason is not said again at every retry.
     while let Ok(line) = lines.try_recv() {
         log.push(line);
@@ -136,9 +146,6 @@ fn without_its_device_the_camera_service_lives_on_says_so_and_stops_on_sigterm()
         1,
         "{log:#?}"
     );
-    drop(guard);
-    drop(beats);
-    drop(node);
     kill(Pid::from_raw(pid as i32), Signal::SIGTERM).unwrap();
     // Its log ends when it exits: read to the end, within a deadline.
     let deadline = Instant::now() + Duration::from_secs(20);
@@ -164,5 +171,74 @@ fn without_its_device_the_camera_service_lives_on_says_so_and_stops_on_sigterm()
     // management segment goes once no node of it is alive (nothing is
     // removed while one is), and then nothing of the instance is left.
     tankerino_supervisor::process::remove_instance_files(&iox);
+    s.assert_nothing_left();
+}
+
+#[test]
+fn tankerino_run_with_a_camera_section_runs_the_camera_service_and_it_is_not_failing() {
+    iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
+    let s = Scratch::new("camrun");
+    let device = s.dir.join("video-not-plugged-in");
+    let config = s.dir.join("tankerino.toml");
+    std::fs::write(
+        &config,
+        format!(
+            "[robot]\nserial_device = \"{}\"\n\n[mission]\ndata_dir = \"{}\"\nmap = \"{}\"\nlisten = \"127.0.0.1:0\"\n\n[camera]\ndevice = \"{}\"\n",
+            s.dir.join("no-arduino-yet").display(),
+            s.dir.join("data").display(),
+            shared().join("maps/gardens/backyard_20x12.yaml").display(),
+            device.display()
+        ),
+    )
+    .unwrap();
+    let sock_path = s.dir.join("notify.sock");
+    let sock = UnixDatagram::bind(&sock_path).unwrap();
+    sock.set_read_timeout(Some(Duration::from_millis(500)))
+        .unwrap();
+    let mut child = Running(
+        Command::new(bin())
+            .args(["run", "--instance", &s.instance])
+            .arg("--config")
+            .arg(&config)
+            .env("NOTIFY_SOCKET", &sock_path)
+            .env("TANKERINO_LOG", "warn")
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("tankerino starts"),
+    );
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let mut buf = [0u8; 256];
+    loop {
+        assert!(Instant::now() < deadline, "no READY=1");
+        if let Ok(n) = sock.recv(&mut buf) {
+            if buf[..n].starts_with(b"READY=1") {
+                break;
+            }
+        }
+    }
+    // The robot's mission has the camera, for the localizer too.
+    let cfg = tankerino_config::MissionConfig::load(&s.dir.join("data")).unwrap();
+    assert!(cfg.camera);
+    assert_eq!(cfg.camera_device.as_deref(), Some(device.as_path()));
+    let iox = cfg.iox_config().unwrap();
+    camera_beats_for(&iox, None, &mut child.0);
+    let out = Command::new(bin())
+        .args(["status", "--json", "--instance", &s.instance])
+        .output()
+        .unwrap();
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let camera = v["services"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|e| e["name"] == "camera")
+        .unwrap_or_else(|| panic!("no camera service: {v}"));
+    assert_eq!(camera["state"], "running", "{v}");
+    assert_eq!(camera["restarts"], 0, "{v}");
+    assert_eq!(v["safe_stopped"], false, "{v}");
+    kill(Pid::from_raw(child.0.id() as i32), Signal::SIGTERM).unwrap();
+    let status = child.0.wait().unwrap();
+    assert!(status.success(), "{status:?}");
     s.assert_nothing_left();
 }
