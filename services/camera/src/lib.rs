@@ -27,7 +27,7 @@
 //! tests cover the conversions, the stamps, the choices, the refusal of a
 //! device that is not there or is no video device, and (in the root
 //! package's `tests/camera_device.rs`) the service process living on, and
-//! stopping cleanly, without its camera.
+//! stopping cleanly, without its camera, alone and under `tankerino run`.
 //!
 //! [`names::CAMERA_FRAMES`]: tankerino_ipc_types::names::CAMERA_FRAMES
 
