@@ -107,12 +107,14 @@ fn validate(args: &SimArgs) -> Result<(), UsageError> {
 }
 
 /// The services of a simulated mission, in start order: every one of
-/// [`SERVICE_NAMES`], but the MQTT gateway only with a broker to talk to.
+/// [`SERVICE_NAMES`], but the MQTT gateway only with a broker to talk to,
+/// and never the camera service (the simulator renders the frames).
 pub fn mission_services(mqtt: bool) -> Vec<&'static str> {
     SERVICE_NAMES
         .iter()
         .copied()
         .filter(|n| mqtt || *n != tankerino_mqtt_gateway::NODE_NAME)
+        .filter(|n| *n != tankerino_camera::NODE_NAME)
         .collect()
 }
 
@@ -240,6 +242,7 @@ pub fn run(args: SimArgs) -> anyhow::Result<ExitCode> {
         mode: "simulation".into(),
         safety_guard: args.safety_guard,
         camera: args.camera,
+        camera_device: None,
         gnss: args.gnss.then(|| tankerino_config::GnssConfig {
             device: data_dir.join("gnss.tty"),
             datum_lat_deg: tankerino_config::SIM_GNSS_DATUM.0,
@@ -757,6 +760,16 @@ impl Progress {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_simulated_mission_never_starts_the_camera_service() {
+        for mqtt in [false, true] {
+            let names = mission_services(mqtt);
+            assert!(!names.contains(&tankerino_camera::NODE_NAME), "{names:?}");
+            assert_eq!(names.contains(&"mqtt-gateway"), mqtt);
+            assert_eq!(names[0], "simulator");
+        }
+    }
 
     #[test]
     fn the_written_report_reads_back_with_the_report_crate() {
