@@ -113,8 +113,12 @@ pub struct MclParams {
     /// The magnetometer is weighed once per this much travel, metres:
     /// its error is a bias that changes slowly with the heading, not noise
     /// that averages out, so weighing it at every update (a hundred times
-    /// a metre) would pin the heading to its bias against the edges and
-    /// walls that show the true one.
+    /// a metre) pins the heading to its bias against the edges and walls
+    /// that show the true one, and the published heading deviation claims
+    /// a certainty the bias does not have. On a 16 m lawn with open edges
+    /// a degree and a half of it walked the estimate two metres across the
+    /// lanes while its deviation said 6 cm; weighed every 25 cm the
+    /// camera's edges at the lanes' ends keep the heading true.
     pub compass_every_m: f64,
     /// See [`MclParams::compass_every_m`]: once per this much turn, radians.
     pub compass_every_rad: f64,
@@ -199,8 +203,8 @@ impl Default for MclParams {
             compass_sigma_calibrated: 0.04,
             compass_outlier: 0.05,
             compass_learn_below: 0.02,
-            compass_every_m: 0.01,
-            compass_every_rad: 0.02,
+            compass_every_m: 0.25,
+            compass_every_rad: 0.2,
             resample_below: 0.2,
             update_min_m: 0.01,
             update_min_rad: 0.02,
@@ -1174,7 +1178,8 @@ mod tests {
             ..Default::default()
         };
         f.update(&m);
-        for i in 1..=100 {
+        // 4 m, 1 cm a report: the compass is weighed every 25 cm.
+        for i in 1..=400 {
             m.ticks_left += 680;
             m.ticks_right += 680;
             m.device_time_ms = i * 50;
