@@ -2175,6 +2175,47 @@ mod tests {
     }
 
     #[test]
+    fn a_mower_mowing_when_its_pose_turns_unsure_near_the_edge_stops_its_blade_first() {
+        let kind = |r: CommandRequest| CommandKind::from_u8(r.kind).unwrap();
+        let map = GridMap::new(20, 12, 0.1, (0.0, 0.0), Cell::Free);
+        let mut m = Mission::new(planner_by_name("grid").unwrap(), 0.25);
+        m.set_safety(Some(SafetyPolicy::default()));
+        let mut ids = Counter(0);
+        let mut t = 0;
+        m.set_map(map);
+        let sure = [1e-4, 0.0, 0.0, 0.0, 1e-4, 0.0, 0.0, 0.0, 1e-4];
+        m.set_covariance(sure);
+        let mut pose = Pose::new(0.15, 0.15, 0.0);
+        m.set_pose(pose.x, pose.y, pose.theta);
+        m.operator(OperatorAction::AutopilotOn, 0, &mut ids);
+        // Sure: it mows, the blade on, until the pose turns unsure.
+        let mut lost = false;
+        for _ in 0..400 {
+            let r = next_request_any(&mut m, &mut t, &mut ids);
+            if lost {
+                assert_ne!(kind(r), CommandKind::Forward, "driven unsure: {r:?}");
+                if m.relocalizing() {
+                    assert_eq!((kind(r), r.value), (CommandKind::Blade, 0), "{r:?}");
+                    return;
+                }
+            }
+            m.status(&done(r.id));
+            if kind(r) == CommandKind::Blade {
+                m.blade_reported(r.value == 1);
+            }
+            pose = ideal_after(pose, r);
+            for _ in 0..SETTLE_POSES {
+                m.set_pose(pose.x, pose.y, pose.theta);
+            }
+            if !lost && m.blade_on() == Some(true) && kind(r) == CommandKind::Forward {
+                lost = true;
+                m.set_covariance([0.09, 0.0, 0.0, 0.0, 0.09, 0.0, 0.0, 0.0, 0.01]);
+            }
+        }
+        panic!("never re-localized: {:?}", m.guarded());
+    }
+
+    #[test]
     fn under_the_safety_rule_a_robot_unsure_after_relocalizing_creeps_near_the_edge() {
         let map = GridMap::new(20, 12, 0.1, (0.0, 0.0), Cell::Free);
         let policy = SafetyPolicy::default();
