@@ -790,6 +790,8 @@ fn mcl_params(spec: &str) -> tankerino_localizer::mcl::MclParams {
             "unseen_error_m" => p.unseen_error_m = v,
             "compass_every_m" => p.compass_every_m = v,
             "compass_every_rad" => p.compass_every_rad = v,
+            "lawn_compass_every_m" => p.lawn_compass_every_m = v,
+            "lawn_compass_every_rad" => p.lawn_compass_every_rad = v,
             other => panic!("unknown parameter {other}"),
         }
     }

@@ -110,18 +110,24 @@ pub struct MclParams {
     pub compass_outlier: f64,
     /// The calibration learns while the heading deviation is under this, radians.
     pub compass_learn_below: f64,
-    /// The magnetometer is weighed once per this much travel, metres:
-    /// its error is a bias that changes slowly with the heading, not noise
-    /// that averages out, so weighing it at every update (a hundred times
-    /// a metre) pins the heading to its bias against the edges and walls
-    /// that show the true one, and the published heading deviation claims
-    /// a certainty the bias does not have. On a 16 m lawn with open edges
-    /// a degree and a half of it walked the estimate two metres across the
-    /// lanes while its deviation said 6 cm; weighed every 25 cm the
-    /// camera's edges at the lanes' ends keep the heading true.
+    /// The magnetometer is weighed once per this much travel, metres (0:
+    /// at every update, as on a walled lawn, where the walls in range hold
+    /// the heading and the magnetometer smooths it between them).
     pub compass_every_m: f64,
     /// See [`MclParams::compass_every_m`]: once per this much turn, radians.
     pub compass_every_rad: f64,
+    /// [`MclParams::compass_every_m`] while the camera's lawn edges are
+    /// weighed ([`Mcl::set_lawn`]). The magnetometer's error is a bias that
+    /// changes slowly with the heading, not noise that averages out:
+    /// weighed a hundred times a metre, it pins the heading to its bias
+    /// against the edges that show the true one, and the published heading
+    /// deviation claims a certainty the bias does not have. On a 16 m lawn
+    /// with open edges a degree and a half of it walked the estimate two
+    /// metres across the lanes while its deviation said 6 cm; weighed every
+    /// 25 cm, the lawn's edges at the lanes' ends keep the heading true.
+    pub lawn_compass_every_m: f64,
+    /// See [`MclParams::lawn_compass_every_m`], radians of turn.
+    pub lawn_compass_every_rad: f64,
     /// Resample when the effective number of particles falls under this
     /// fraction of them (rarer resampling keeps the odometry errors the
     /// particles carry from drifting by chance).
@@ -203,8 +209,10 @@ impl Default for MclParams {
             compass_sigma_calibrated: 0.04,
             compass_outlier: 0.05,
             compass_learn_below: 0.02,
-            compass_every_m: 0.25,
-            compass_every_rad: 0.2,
+            compass_every_m: 0.0,
+            compass_every_rad: 0.0,
+            lawn_compass_every_m: 0.25,
+            lawn_compass_every_rad: 0.2,
             resample_below: 0.2,
             update_min_m: 0.01,
             update_min_rad: 0.02,
@@ -715,8 +723,15 @@ impl Mcl {
         } else {
             self.params.compass_sigma
         };
-        let due = self.since_compass_m >= self.params.compass_every_m
-            || self.since_compass_rad >= self.params.compass_every_rad;
+        let (every_m, every_rad) = if self.lawn.is_some() {
+            (
+                self.params.lawn_compass_every_m,
+                self.params.lawn_compass_every_rad,
+            )
+        } else {
+            (self.params.compass_every_m, self.params.compass_every_rad)
+        };
+        let due = self.since_compass_m >= every_m || self.since_compass_rad >= every_rad;
         let compass = due.then(|| {
             self.since_compass_m = 0.0;
             self.since_compass_rad = 0.0;
@@ -1178,8 +1193,7 @@ mod tests {
             ..Default::default()
         };
         f.update(&m);
-        // 4 m, 1 cm a report: the compass is weighed every 25 cm.
-        for i in 1..=400 {
+        for i in 1..=100 {
             m.ticks_left += 680;
             m.ticks_right += 680;
             m.device_time_ms = i * 50;
