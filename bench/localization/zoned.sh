@@ -10,6 +10,9 @@
 #                 against the zones' outlines (the target row)
 #   mcl+camera+gnss  with an RTK receiver fitted besides
 #
+# and, asked for by name, mcl+camera-unguarded: the target row without the
+# safety rule (which runs on every garden), to measure what the rule does.
+#
 # and the targets judged per garden (bench/localization/zoned_table.py).
 #
 #   bench/localization/zoned.sh [--seeds "1 2 3"] [--minutes 120]
@@ -64,6 +67,7 @@ if [ -z "$tables_only" ]; then
             odometry) flags=(--localizer odometry) ;;
             mcl) flags=() ;;
             mcl+camera) flags=(--camera) ;;
+            mcl+camera-unguarded) flags=(--camera --no-guard) ;;
             mcl+gnss) flags=(--gnss) ;;
             mcl+camera+gnss) flags=(--camera --gnss) ;;
             *) echo "unknown row $row" >&2; return 2 ;;

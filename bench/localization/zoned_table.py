@@ -18,7 +18,7 @@ with the row's name added) and prints, in Markdown:
 import json
 import sys
 
-ROWS = ["odometry", "mcl", "mcl+camera", "mcl+gnss", "mcl+camera+gnss"]
+ROWS = ["odometry", "mcl", "mcl+camera-unguarded", "mcl+camera", "mcl+gnss", "mcl+camera+gnss"]
 
 
 def load(path):
