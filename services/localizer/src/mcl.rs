@@ -723,7 +723,9 @@ impl Mcl {
         } else {
             self.params.compass_sigma
         };
-        let (every_m, every_rad) = if self.lawn.is_some() {
+        // Searching over the whole lawn the heading is the one thing the
+        // particles agree on: the magnetometer is weighed at every update.
+        let (every_m, every_rad) = if self.lawn.is_some() && !self.searching {
             (
                 self.params.lawn_compass_every_m,
                 self.params.lawn_compass_every_rad,
