@@ -117,7 +117,7 @@ pub struct MclParams {
     /// See [`MclParams::compass_every_m`]: once per this much turn, radians.
     pub compass_every_rad: f64,
     /// [`MclParams::compass_every_m`] while the camera's lawn edges are
-    /// weighed ([`Mcl::set_lawn`]). The magnetometer's error is a bias that
+    /// weighed ([`Mcl::set_lawn`]) and no position fix came (no GNSS). The magnetometer's error is a bias that
     /// changes slowly with the heading, not noise that averages out:
     /// weighed a hundred times a metre, it pins the heading to its bias
     /// against the edges that show the true one, and the published heading
@@ -724,8 +724,12 @@ impl Mcl {
             self.params.compass_sigma
         };
         // Searching over the whole lawn the heading is the one thing the
-        // particles agree on: the magnetometer is weighed at every update.
-        let (every_m, every_rad) = if self.lawn.is_some() && !self.searching {
+        // particles agree on, and with a receiver's fixes the position
+        // holds against the bias while the magnetometer carries the heading
+        // through the receiver's shadows: in both it is weighed at every
+        // update.
+        let camera_only = self.lawn.is_some() && self.stats.position_fixes == 0;
+        let (every_m, every_rad) = if camera_only && !self.searching {
             (
                 self.params.lawn_compass_every_m,
                 self.params.lawn_compass_every_rad,
