@@ -70,8 +70,8 @@ pub struct Setup {
     pub cut_width: f64,
     /// Check each straight move with the safety rule, as the planner
     /// service does (`tankerino_planner::guard`; always on a garden):
-    /// shorten or refuse unsafe moves, stop and re-localize where the pose
-    /// is too uncertain that close to the edge.
+    /// while the pose is too uncertain near the edge, stop and re-localize
+    /// with the blade off, then creep on in short moves.
     pub guard: bool,
     /// An RTK receiver is fitted: simulated ([`tankerino_gnss::SimReceiver`],
     /// the garden's obstacles hiding the sky near them), its NMEA read back

@@ -102,7 +102,12 @@ impl Guard {
             CommandKind::Backward => -1.0,
             _ => return Verdict::Drive(value_mm),
         };
-        if self.safe_m(sign, value_mm, pose, covariance) >= f64::from(value_mm) / 1000.0 - 1e-6 {
+        if self.safe_whole(
+            sign,
+            value_mm,
+            pose,
+            &Uncertainty::from_covariance(covariance),
+        ) {
             return Verdict::Drive(value_mm);
         }
         if self.relocalized < MAX_RELOCALIZATIONS {
@@ -124,20 +129,14 @@ impl Guard {
     ) -> bool {
         let u = Uncertainty::from_covariance(covariance);
         self.policy.localization(self.state, &u) == Localization::Good
-            || self.safe_m(1.0, value_mm, pose, covariance) >= f64::from(value_mm) / 1000.0 - 1e-6
+            || self.safe_whole(1.0, value_mm, pose, &u)
     }
 
-    /// How far of a move of `value_mm` in direction `sign` is safe, metres.
-    fn safe_m(
-        &self,
-        sign: f64,
-        value_mm: u32,
-        pose: (f64, f64, f64),
-        covariance: &[f64; 9],
-    ) -> f64 {
-        let u = Uncertainty::from_covariance(covariance);
+    /// Whether the whole of a move of `value_mm` in direction `sign` is
+    /// safe under the uncertainty `u`.
+    fn safe_whole(&self, sign: f64, value_mm: u32, pose: (f64, f64, f64), u: &Uncertainty) -> bool {
         let asked = sign * f64::from(value_mm) / 1000.0;
-        self.policy.safe_distance(&self.map, pose, &u, asked).abs()
+        self.policy.safe_distance(&self.map, pose, u, asked).abs() >= asked.abs() - 1e-6
     }
 }
 

@@ -40,13 +40,12 @@
 //!
 //! With a [`SafetyPolicy`] set ([`Mission::set_safety`]; the planner
 //! service always sets one on a garden), every straight move it drives
-//! passes the [`Guard`] first: shortened where the pose's uncertainty
-//! leaves too little room before a no-go area, off-limits ground or an
-//! obstacle, refused (as if an obstacle had stopped it) where none is
-//! left; and where the estimate is too uncertain to mow that close, the
-//! mower stops, turns the blade off and re-localizes (a lidar scan, then
-//! a turn round in [`RELOCALIZE_LOOKS`] steps to look at the edges, until
-//! the pose is good again) before it goes on.
+//! passes the [`Guard`] first. While the pose is good it is driven as
+//! planned; while it is too uncertain, a move that could bring the disk
+//! over a no-go area, off-limits ground or an obstacle stops the mower: it
+//! turns the blade off and re-localizes (a lidar scan, then a turn round
+//! in [`RELOCALIZE_LOOKS`] steps to look at the edges, until the pose is
+//! good again) before it goes on, in short moves if it is still unsure.
 
 use std::sync::Arc;
 
@@ -809,8 +808,7 @@ impl Mission {
             self.line_from = None;
             return false;
         }
-        if self.blade_on != Some(false) {
-            self.request(CommandKind::Blade, 0, now, ids, out);
+        if self.blade_off_first(now, ids, out) {
             return true;
         }
         if looks >= MAX_LOOKS {
@@ -837,8 +835,7 @@ impl Mission {
         let Some(goal) = self.back_to else {
             return false;
         };
-        if self.blade_on != Some(false) {
-            self.request(CommandKind::Blade, 0, now, ids, out);
+        if self.blade_off_first(now, ids, out) {
             return true;
         }
         if self.errand_leg.is_empty() {
@@ -857,6 +854,16 @@ impl Mission {
             self.line_from = None;
             return false;
         }
+        true
+    }
+
+    /// Asks for the blade off unless it is known to be off: `true` when it
+    /// asked (the caller's step waits for it).
+    fn blade_off_first(&mut self, now: u64, ids: &mut dyn IdSource, out: &mut Vec<Output>) -> bool {
+        if self.blade_on == Some(false) {
+            return false;
+        }
+        self.request(CommandKind::Blade, 0, now, ids, out);
         true
     }
 
@@ -883,8 +890,7 @@ impl Mission {
             self.relocalizing = None;
             return false;
         }
-        if self.blade_on != Some(false) {
-            self.request(CommandKind::Blade, 0, now, ids, out);
+        if self.blade_off_first(now, ids, out) {
             return true;
         }
         self.relocalizing = Some(looks + 1);
@@ -2084,15 +2090,32 @@ mod tests {
         );
     }
 
+    /// A mission on an open 2 m x 1.2 m lawn under the default safety rule.
+    fn guarded_mission() -> (Mission, Counter) {
+        let mut m = Mission::new(planner_by_name("grid").unwrap(), 0.25);
+        m.set_safety(Some(SafetyPolicy::default()));
+        m.set_map(GridMap::new(20, 12, 0.1, (0.0, 0.0), Cell::Free));
+        (m, Counter(0))
+    }
+
+    /// Answers `r` as an ideal robot: done, the blade reported as asked,
+    /// the pose moved by it and settled.
+    fn answer(m: &mut Mission, pose: &mut Pose, r: CommandRequest) {
+        m.status(&done(r.id));
+        if r.kind == CommandKind::Blade as u8 {
+            m.blade_reported(r.value == 1);
+        }
+        *pose = ideal_after(*pose, r);
+        for _ in 0..SETTLE_POSES {
+            m.set_pose(pose.x, pose.y, pose.theta);
+        }
+    }
+
     #[test]
     fn under_the_safety_rule_an_unsure_robot_near_the_edge_stops_the_blade_and_looks_round() {
         let kind = |r: CommandRequest| CommandKind::from_u8(r.kind).unwrap();
-        let map = GridMap::new(20, 12, 0.1, (0.0, 0.0), Cell::Free);
-        let mut m = Mission::new(planner_by_name("grid").unwrap(), 0.25);
-        m.set_safety(Some(SafetyPolicy::default()));
-        let mut ids = Counter(0);
+        let (mut m, mut ids) = guarded_mission();
         let mut t = 0;
-        m.set_map(map);
         let mut pose = Pose::new(1.0, 0.6, 0.0);
         let lost = [0.09, 0.0, 0.0, 0.0, 0.09, 0.0, 0.0, 0.0, 0.01];
         m.set_covariance(lost);
@@ -2110,14 +2133,7 @@ mod tests {
             }
             assert!(sent.len() < 40, "{sent:?}");
             sent.push(r);
-            m.status(&done(r.id));
-            if kind(r) == CommandKind::Blade {
-                m.blade_reported(r.value == 1);
-            }
-            pose = ideal_after(pose, r);
-            for _ in 0..SETTLE_POSES {
-                m.set_pose(pose.x, pose.y, pose.theta);
-            }
+            answer(&mut m, &mut pose, r);
         };
         assert_eq!(m.guarded().scans, 1);
         // The blade off first where it ran (here the way to the first lane
@@ -2125,19 +2141,12 @@ mod tests {
         let mut scan = blade_off;
         if kind(scan) == CommandKind::Blade {
             assert_eq!(scan.value, 0, "{scan:?} after {sent:?}");
-            m.status(&done(scan.id));
-            m.blade_reported(false);
-            for _ in 0..SETTLE_POSES {
-                m.set_pose(pose.x, pose.y, pose.theta);
-            }
+            answer(&mut m, &mut pose, scan);
             scan = next_request(&mut m, &mut t, &mut ids);
         }
 
         assert_eq!(kind(scan), CommandKind::Scan, "{scan:?}");
-        m.status(&done(scan.id));
-        for _ in 0..SETTLE_POSES {
-            m.set_pose(pose.x, pose.y, pose.theta);
-        }
+        answer(&mut m, &mut pose, scan);
         // Still lost: a look round.
         let look = next_request(&mut m, &mut t, &mut ids);
         assert_eq!(
@@ -2148,23 +2157,12 @@ mod tests {
         // Sure again after it: the plan's moves (the blade as its legs
         // want it), without another stop to re-localize.
         m.set_covariance([1e-4, 0.0, 0.0, 0.0, 1e-4, 0.0, 0.0, 0.0, 1e-4]);
-        m.status(&done(look.id));
-        pose = ideal_after(pose, look);
-        for _ in 0..SETTLE_POSES {
-            m.set_pose(pose.x, pose.y, pose.theta);
-        }
+        answer(&mut m, &mut pose, look);
         let mut after = Vec::new();
         while !after.iter().any(|r| kind(*r) == CommandKind::Forward) && after.len() < 10 {
             let r = next_request(&mut m, &mut t, &mut ids);
             after.push(r);
-            m.status(&done(r.id));
-            if kind(r) == CommandKind::Blade {
-                m.blade_reported(r.value == 1);
-            }
-            pose = ideal_after(pose, r);
-            for _ in 0..SETTLE_POSES {
-                m.set_pose(pose.x, pose.y, pose.theta);
-            }
+            answer(&mut m, &mut pose, r);
         }
         assert!(!m.relocalizing());
         assert!(
@@ -2177,12 +2175,8 @@ mod tests {
     #[test]
     fn a_mower_mowing_when_its_pose_turns_unsure_near_the_edge_stops_its_blade_first() {
         let kind = |r: CommandRequest| CommandKind::from_u8(r.kind).unwrap();
-        let map = GridMap::new(20, 12, 0.1, (0.0, 0.0), Cell::Free);
-        let mut m = Mission::new(planner_by_name("grid").unwrap(), 0.25);
-        m.set_safety(Some(SafetyPolicy::default()));
-        let mut ids = Counter(0);
+        let (mut m, mut ids) = guarded_mission();
         let mut t = 0;
-        m.set_map(map);
         let sure = [1e-4, 0.0, 0.0, 0.0, 1e-4, 0.0, 0.0, 0.0, 1e-4];
         m.set_covariance(sure);
         let mut pose = Pose::new(0.15, 0.15, 0.0);
@@ -2199,14 +2193,7 @@ mod tests {
                     return;
                 }
             }
-            m.status(&done(r.id));
-            if kind(r) == CommandKind::Blade {
-                m.blade_reported(r.value == 1);
-            }
-            pose = ideal_after(pose, r);
-            for _ in 0..SETTLE_POSES {
-                m.set_pose(pose.x, pose.y, pose.theta);
-            }
+            answer(&mut m, &mut pose, r);
             if !lost && m.blade_on() == Some(true) && kind(r) == CommandKind::Forward {
                 lost = true;
                 m.set_covariance([0.09, 0.0, 0.0, 0.0, 0.09, 0.0, 0.0, 0.0, 0.01]);
@@ -2248,14 +2235,7 @@ mod tests {
                 assert!(safe || r.value <= creep, "{r:?} from {pose:?}");
                 crept += u32::from(!safe);
             }
-            pose = ideal_after(pose, r);
-            m.status(&done(r.id));
-            if r.kind == CommandKind::Blade as u8 {
-                m.blade_reported(r.value == 1);
-            }
-            for _ in 0..SETTLE_POSES {
-                m.set_pose(pose.x, pose.y, pose.theta);
-            }
+            answer(&mut m, &mut pose, r);
         }
         // Stopped to re-localize as often as the rule says, then crept on
         // in short moves, and mowed on: never stuck.

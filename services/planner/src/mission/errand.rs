@@ -262,8 +262,7 @@ impl Mission {
         );
         let obstructed = std::mem::take(&mut self.obstructed);
         // Every errand runs with the blade off.
-        if errand != Errand::Docked && self.blade_on != Some(false) {
-            self.request(CommandKind::Blade, 0, now, ids, out);
+        if errand != Errand::Docked && self.blade_off_first(now, ids, out) {
             return;
         }
         match errand {
