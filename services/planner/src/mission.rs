@@ -480,7 +480,7 @@ pub struct GuardCounts {
     pub shortened: u32,
     /// Times the mower stopped, turned the blade off and re-localized
     /// because its pose was too uncertain near the edge.
-    pub scans: u32,
+    pub relocalizations: u32,
 }
 
 impl Mission {
@@ -1021,7 +1021,7 @@ impl Mission {
                 (kind, v)
             }
             Verdict::Relocalize => {
-                self.guarded.scans += 1;
+                self.guarded.relocalizations += 1;
                 tracing::info!(
                     sigma_m = tankerino_map::safety::Uncertainty::from_covariance(&self.covariance)
                         .sigma_m,
@@ -2135,7 +2135,7 @@ mod tests {
             sent.push(r);
             answer(&mut m, &mut pose, r);
         };
-        assert_eq!(m.guarded().scans, 1);
+        assert_eq!(m.guarded().relocalizations, 1);
         // The blade off first where it ran (here the way to the first lane
         // is driven with it off already).
         let mut scan = blade_off;
@@ -2169,7 +2169,7 @@ mod tests {
             after.iter().all(|r| kind(*r) != CommandKind::Scan),
             "{after:?}"
         );
-        assert_eq!(m.guarded().scans, 1);
+        assert_eq!(m.guarded().relocalizations, 1);
     }
 
     #[test]
@@ -2239,7 +2239,10 @@ mod tests {
         }
         // Stopped to re-localize as often as the rule says, then crept on
         // in short moves, and mowed on: never stuck.
-        assert_eq!(m.guarded().scans, crate::guard::MAX_RELOCALIZATIONS);
+        assert_eq!(
+            m.guarded().relocalizations,
+            crate::guard::MAX_RELOCALIZATIONS
+        );
         assert!(crept > 0 && m.guarded().shortened > 0, "{:?}", m.guarded());
         assert_eq!(m.phase(), Phase::Completed);
     }
